@@ -1,0 +1,25 @@
+"""``spvtp-bench synth OUT``: write a synthetic EgoSPT root."""
+
+from __future__ import annotations
+
+import click
+
+from ..synth import SCALES, generate, plan_episodes
+
+
+@click.command("synth")
+@click.argument("out", type=click.Path(file_okay=False))
+@click.option("--scale", type=click.Choice(list(SCALES)), default="tiny", show_default=True)
+@click.option("--seed", default=0, show_default=True, help="Dataset seed; same seed, same bytes.")
+@click.option("--width", type=int, default=None, help="Override the scale's video width (even).")
+@click.option("--height", type=int, default=None, help="Override the scale's video height (even).")
+@click.option("--force", is_flag=True, help="Replace OUT if it exists.")
+def command(out: str, scale: str, seed: int, width: int | None, height: int | None, force: bool) -> None:
+    """Generate a synthetic EgoSPT dataset in the real processed layout."""
+    from tqdm import tqdm
+
+    n = len(plan_episodes(scale, seed))
+    with tqdm(total=n, desc=f"synth {scale}", unit="ep") as bar:
+        generate(out, scale=scale, seed=seed, force=force, width=width, height=height,
+                 progress=lambda i, _n: bar.update(1))
+    click.echo(f"wrote {n} episodes to {out}")

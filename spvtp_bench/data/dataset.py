@@ -1,0 +1,179 @@
+"""The Python API over samples: ``EgoSPTDataset`` (len/getitem) and ``EpisodeReader``.
+
+No torch here; ``spvtp_bench.data.torch_dataset`` wraps this class for PyTorch users.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from ..types import Float32Array, UInt8Array
+from .config import SampleConfig
+from .episodes import Episode, EpisodeIndex, scan_data_root
+from .frames import FrameCache, FrameSource
+from .samples import SampleRef, build_sample_refs, episode_actions
+
+log = logging.getLogger("spvtp_bench.data")
+
+SPLITS = ("train", "val", "all")
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One SP-VTP sample.
+
+    Attributes:
+        sample_id: ``"<scene>/<task>/<episode>@<t>"``.
+        scene, task, episode: names from the episode key.
+        t: current strided step.
+        first_frame: (S, S, 3) uint8 RGB, valid frame 0.
+        current_frame: (S, S, 3) uint8 RGB at strided step t.
+        prompt_object: (4,) float32 object box ``[x1, y1, x2, y2]`` normalised by the source image size.
+        prompt_target: (4,) float32 target box, likewise.
+        history: (K, 10) float32 actions ``a_{t-K..t-1}`` relative to ``T_t``.
+        future: (H, 10) float32 target actions ``a_{t+1..t+H}``.
+        is_final_chunk: True for the last sample of the episode.
+    """
+
+    sample_id: str
+    scene: str
+    task: str
+    episode: str
+    t: int
+    first_frame: UInt8Array
+    current_frame: UInt8Array
+    prompt_object: Float32Array
+    prompt_target: Float32Array
+    history: Float32Array
+    future: Float32Array
+    is_final_chunk: bool
+
+
+class EgoSPTDataset:
+    """Samples of an EgoSPT data root, optionally restricted to one split of a manifest.
+
+    Args:
+        root: data root (``annotations_merged.json`` and the scene folders).
+        manifest: a ``SplitManifest`` or a path to ``split_manifest.json`` (optional).
+        split: ``"train"``, ``"val"`` or ``"all"`` (with a manifest); ignored without one.
+        config: sample construction parameters.
+        cache_dir: folder for the predecoded frame cache; None decodes directly.
+        frames: False to skip frames (trajectory-only use: targets, histories, prompts).
+    """
+
+    def __init__(
+        self,
+        root: str | Path,
+        manifest: object | None = None,
+        split: str = "val",
+        config: SampleConfig | None = None,
+        cache_dir: str | Path | None = None,
+        frames: bool = True,
+    ) -> None:
+        from ..protocol import SplitManifest, load_manifest
+
+        self.config = config or SampleConfig()
+        self.root = Path(root)
+        keys: list[str] | None = None
+        self.manifest: SplitManifest | None = None
+        if manifest is not None:
+            self.manifest = manifest if isinstance(manifest, SplitManifest) else load_manifest(manifest)  # type: ignore[arg-type]
+            if split not in SPLITS:
+                raise DataError(f"unknown split {split!r}", fix=f"use one of {', '.join(SPLITS)}")
+            keys = self.manifest.keys(split)
+        self.split = split if manifest is not None else "all"
+        self.index: EpisodeIndex = scan_data_root(self.root, self.config, keys=keys)
+        self.episodes: list[Episode] = self.index.episodes
+        self.samples: list[SampleRef] = build_sample_refs(self.episodes, self.config)
+        self._actions: dict[int, tuple[np.ndarray, Float32Array, Float32Array]] = {}
+        self._with_frames = frames
+        cache = FrameCache(cache_dir) if cache_dir is not None else None
+        self.frame_source = FrameSource(self.config.image_size, self.config.resize, cache)
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def actions(self, episode: int) -> tuple[np.ndarray, Float32Array, Float32Array]:
+        """(t (S,), future (S, H, 10), history (S, K, 10)) of one episode, float32, memoised."""
+        hit = self._actions.get(episode)
+        if hit is None:
+            t, fut, hist = episode_actions(self.episodes[episode], self.config)
+            hit = (t, fut.astype(np.float32), hist.astype(np.float32))
+            self._actions[episode] = hit
+        return hit
+
+    def episode_frames(self, episode: int) -> UInt8Array:
+        """(M, S, S, 3) uint8 strided frames of one episode (step 0 is the first frame)."""
+        ep = self.episodes[episode]
+        return self.frame_source.frames(ep.video_path, ep.strided_frames)
+
+    def prepare_frames(self, progress: bool = False) -> None:
+        """Decode every episode once into the frame cache (no-op without a cache)."""
+        if self.frame_source.cache is None:
+            return
+        from tqdm import tqdm
+
+        for i in tqdm(range(len(self.episodes)), desc="frame cache", unit="ep", disable=not progress):
+            self.episode_frames(i)
+
+    def __getitem__(self, i: int) -> Sample:
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"sample {i} out of range for {len(self)} samples")
+        ref = self.samples[i]
+        ep = self.episodes[ref.episode]
+        t0, fut, hist = self.actions(ref.episode)
+        j = ref.t - int(t0[0])
+        obj, tgt = ep.annotation.normalised()
+        if self._with_frames:
+            frames = self.episode_frames(ref.episode)
+            first, current = np.asarray(frames[0]), np.asarray(frames[ref.t])
+        else:
+            s = self.config.image_size
+            first = current = np.zeros((s, s, 3), dtype=np.uint8)
+        return Sample(
+            sample_id=ref.sample_id,
+            scene=ep.key.scene,
+            task=ep.key.task,
+            episode=ep.key.episode,
+            t=ref.t,
+            first_frame=first,
+            current_frame=current,
+            prompt_object=np.asarray(obj, dtype=np.float32),
+            prompt_target=np.asarray(tgt, dtype=np.float32),
+            history=hist[j],
+            future=fut[j],
+            is_final_chunk=ref.is_final_chunk,
+        )
+
+    def __iter__(self) -> Iterator[Sample]:
+        for i in range(len(self)):
+            yield self[i]
+
+
+class EpisodeReader:
+    """Episode-level access: strided trajectory arrays, sample targets and frames of one episode."""
+
+    def __init__(self, episode: Episode, config: SampleConfig | None = None, frame_source: FrameSource | None = None):
+        self.episode = episode
+        self.config = config or SampleConfig(stride=episode.stride)
+        self.frame_source = frame_source or FrameSource(self.config.image_size, self.config.resize)
+
+    def frames(self) -> UInt8Array:
+        """(M, S, S, 3) uint8 strided frames, decoded in one pass."""
+        return self.frame_source.frames(self.episode.video_path, self.episode.strided_frames)
+
+    def first_frame_source_resolution(self) -> UInt8Array:
+        """(H, W, 3) uint8 first frame at the video's own resolution."""
+        from .video import decode_frames
+
+        return decode_frames(self.episode.video_path, np.array([self.episode.first_frame_index]), None)[0]
+
+    def actions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t (S,), future (S, H, 10), history (S, K, 10)) in float64."""
+        return episode_actions(self.episode, self.config)

@@ -1,0 +1,275 @@
+"""Write a synthetic EgoSPT data root in the exact processed layout.
+
+``<out>/annotations_merged.json``, ``<out>/<scene>/<task>/recording_output_processed/<episode>/`` with
+``camera_1.mp4`` and the zarr arrays ``valid_indices``, ``pose_interp``, ``gripper_widths``, plus a sidecar
+``<out>/synth_truth.json`` with per-episode truth (object and target ids, subscene, true phase boundaries)
+that the loader ignores. Same seed and scale give the same bytes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from ..errors import ConfigError
+from ..io import dumps_pretty, stable_int
+from .render import Primitive, Renderer
+from .scene import (
+    FORK_HEIGHT_M,
+    FORKS,
+    N_SUBSCENES,
+    SCENES,
+    TASKS,
+    Layout,
+    Placed,
+    clutter_primitives,
+    fork_primitives,
+    parse_task,
+    receptacle_primitives,
+    scene_layout,
+)
+from .trajectory import TrajectoryPlan, plan_trajectory
+
+FPS = 30
+TRUTH_FILE = "synth_truth.json"
+GENERATOR_VERSION = 1
+#: the paper's per-scene episode counts (full EgoSPT)
+FULL_EPISODES = {"scene1": 931, "scene2": 919, "scene3": 991}
+
+
+@dataclass(frozen=True)
+class Scale:
+    """How big a synthetic dataset is."""
+
+    name: str
+    episodes_per_scene: dict[str, int]
+    n_tasks: int | None  # None: all 45 tasks
+    width: int
+    height: int
+    time_scale: float
+
+
+SCALES = {
+    "tiny": Scale("tiny", {"scene1": 6, "scene2": 6, "scene3": 6}, 3, 128, 72, 0.55),
+    "small": Scale("small", {s: math.ceil(n / 10) for s, n in FULL_EPISODES.items()}, None, 192, 108, 0.7),
+    "full": Scale("full", dict(FULL_EPISODES), None, 960, 540, 1.0),
+}
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """One episode to generate."""
+
+    scene: str
+    task: str
+    episode: str
+    subscene: int
+
+    @property
+    def key(self) -> str:
+        return f"{self.scene}/{self.task}/{self.episode}"
+
+
+def plan_episodes(scale: str, seed: int) -> list[EpisodePlan]:
+    """Every episode of a synthetic dataset (cheap: no rendering). Per-scene counts follow the scale."""
+    if scale not in SCALES:
+        raise ConfigError(f"unknown scale {scale!r}", fix=f"use one of {', '.join(SCALES)}")
+    sc = SCALES[scale]
+    plans: list[EpisodePlan] = []
+    for scene in SCENES:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, stable_int("tasks", scene) % 2**63]))
+        tasks = list(TASKS)
+        if sc.n_tasks is not None:
+            tasks = sorted(tasks[i] for i in rng.choice(len(TASKS), size=sc.n_tasks, replace=False))
+        n = sc.episodes_per_scene[scene]
+        per = np.full(len(tasks), n // len(tasks))
+        per[rng.choice(len(tasks), size=n % len(tasks), replace=False)] += 1
+        for ti, (task, count) in enumerate(zip(tasks, per)):
+            for j in range(int(count)):
+                sub = (j * 7 + ti) % N_SUBSCENES if scene == "scene3" else 0
+                plans.append(EpisodePlan(scene, task, f"episode_{j:03d}", sub))
+    return plans
+
+
+def _write_array(path: Path, arr: np.ndarray) -> None:
+    import zarr
+
+    kwargs: dict[str, Any] = {"zarr_format": 2} if int(zarr.__version__.split(".")[0]) >= 3 else {}
+    z = zarr.create_array(store=str(path), shape=arr.shape, dtype=arr.dtype, chunks=arr.shape, **kwargs) \
+        if hasattr(zarr, "create_array") else zarr.open_array(str(path), mode="w", shape=arr.shape, dtype=arr.dtype,
+                                                               chunks=arr.shape)
+    z[...] = arr
+
+
+def _encode(path: Path, frames: np.ndarray, fps: int) -> None:
+    import av
+
+    h, w = frames.shape[1:3]
+    with av.open(str(path), "w", format="mp4", options={"fflags": "+bitexact"}) as c:
+        s = c.add_stream("libx264", rate=fps, options={"crf": "18", "preset": "veryfast", "threads": "1"})
+        s.width, s.height, s.pix_fmt = w, h, "yuv420p"
+        for f in frames:
+            for p in s.encode(av.VideoFrame.from_ndarray(f, format="rgb24")):
+                c.mux(p)
+        for p in s.encode():
+            c.mux(p)
+
+
+def _static_primitives(layout: Layout, skip: str | None) -> list[Primitive]:
+    prims: list[Primitive] = []
+    for pl, hl, hw, h, color in layout.clutter:
+        prims += clutter_primitives(pl, hl, hw, h, color)
+    for name, pl in layout.objects.items():
+        if name == skip:
+            continue
+        if name.startswith("fork"):
+            prims += fork_primitives(pl, index=FORKS.index(name))
+        else:
+            prims += receptacle_primitives(pl)
+    return prims
+
+
+def _box_px(prims: list[Primitive], R: np.ndarray, c: np.ndarray, renderer: Renderer, extra_h: float = 0.0) -> list[float]:
+    pts = [p.outline(24) for p in prims]
+    pts += [np.concatenate([q[:, :1], np.zeros_like(q[:, :1]) + extra_h, q[:, 2:]], 1) for q in pts]
+    uv = renderer.cam.project_world(np.concatenate(pts), R, c)
+    W, H = renderer.cam.width, renderer.cam.height
+    x1, y1 = np.clip(uv.min(0), 0, [W, H])
+    x2, y2 = np.clip(uv.max(0), 0, [W, H])
+    return [round(float(v), 1) for v in (x1, y1, x2, y2)]
+
+
+def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Renderer) -> dict[str, Any]:
+    """Simulate and render one episode; returns frames, arrays, annotation and truth."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, stable_int("episode", plan.key) % 2**63]))
+    layout = scene_layout(plan.scene, plan.subscene, seed, rng)
+    obj, tgt = parse_task(plan.task)
+    traj: TrajectoryPlan = plan_trajectory(layout, obj, tgt, rng, scale.time_scale)
+    n_track = int(math.floor(traj.duration_s * FPS))
+    n_video = n_track + int(rng.integers(2, 7))
+    times = np.arange(n_video) / FPS
+    pos, R, g = traj.at(times)
+    g = np.clip(g + rng.normal(0, 0.0004, size=g.shape), 0.0, None)
+    start = int(rng.integers(1, 5))
+    cand = np.arange(start, n_track)
+    keep = rng.random(len(cand)) > 0.02
+    keep[0] = True
+    valid = cand[keep].astype(np.int64)
+
+    ph = traj.phase_times_s()
+    attach_s, detach_s = ph["pick_contact"], ph["place_contact"]
+    fork0 = layout.objects[obj]
+    static = _static_primitives(layout, skip=obj)
+    i_att = min(int(round(attach_s * FPS)), n_video - 1)
+    offset_c = (np.array([fork0.x, FORK_HEIGHT_M, fork0.z]) - pos[i_att]) @ R[i_att]
+    dir_c = np.array([np.cos(fork0.yaw), 0.0, np.sin(fork0.yaw)]) @ R[i_att]
+    frames = np.empty((n_video, scale.height, scale.width, 3), dtype=np.uint8)
+    for i in range(n_video):
+        if i < i_att:
+            fork = fork_primitives(fork0, index=FORKS.index(obj))
+        elif times[i] < detach_s:
+            ctr = pos[i] + R[i] @ offset_c
+            d = R[i] @ dir_c
+            fork = fork_primitives(Placed(obj, ctr[0], ctr[2], float(np.arctan2(d[2], d[0]))), height_m=float(ctr[1]),
+                                   index=FORKS.index(obj))
+        else:
+            tx, tz = traj.target_xz
+            fork = fork_primitives(Placed(obj, tx, tz, fork0.yaw), height_m=traj.target_top_m + 0.003,
+                                   index=FORKS.index(obj))
+        frames[i] = renderer.render(R[i], pos[i], static + fork, float(g[i]))
+
+    f0 = int(valid[0])
+    obj_prims = fork_primitives(fork0, index=FORKS.index(obj))
+    tgt_prims = receptacle_primitives(layout.objects[tgt])
+    obj_box = _box_px(obj_prims, R[f0], pos[f0], renderer)
+    tgt_box = _box_px(tgt_prims, R[f0], pos[f0], renderer)
+    poses = np.tile(np.eye(4), (len(valid), 1, 1))
+    poses[:, :3, :3] = R[valid]
+    poses[:, :3, 3] = pos[valid]
+    to_frame = {k: int(round(v * FPS)) for k, v in ph.items()}
+    strided = valid[::3]
+    return {
+        "frames": frames,
+        "valid_indices": valid,
+        "pose_interp": poses,
+        "gripper_widths": g[valid].astype(np.float64),
+        "annotation": {"object": obj_box, "target": tgt_box, "boxes": [obj_box, tgt_box],
+                       "image_size": {"width": scale.width, "height": scale.height}},
+        "truth": {
+            "object_id": obj,
+            "target_id": tgt,
+            "subscene": plan.subscene,
+            "phase_times_s": {k: round(v, 6) for k, v in ph.items()},
+            "phase_frames": to_frame,
+            "phase_steps": {k: int(np.searchsorted(strided, v)) for k, v in to_frame.items()},
+            "n_video_frames": n_video,
+        },
+    }
+
+
+def generate(
+    out: str | Path,
+    scale: str = "tiny",
+    seed: int = 0,
+    force: bool = False,
+    width: int | None = None,
+    height: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Generate a synthetic EgoSPT root at ``out``; written in a temporary folder and renamed into place."""
+    out = Path(out)
+    if out.exists():
+        if not force:
+            raise ConfigError(f"{out} already exists", where=str(out), fix="pass --force to replace it, or choose another folder")
+    plans = plan_episodes(scale, seed)
+    sc = SCALES[scale]
+    if width or height:
+        w, h = width or sc.width, height or sc.height
+        if w % 2 or h % 2 or w < 32 or h < 32:
+            raise ConfigError(f"resolution {w}x{h} must be even and at least 32x32", fix="e.g. --width 1920 --height 1080")
+        sc = Scale(sc.name, sc.episodes_per_scene, sc.n_tasks, w, h, sc.time_scale)
+    renderer = Renderer(sc.width, sc.height)
+    tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        annotations: dict[str, Any] = {}
+        truth: dict[str, Any] = {}
+        for n, plan in enumerate(plans):
+            ep = render_episode(plan, seed, sc, renderer)
+            d = tmp / plan.scene / plan.task / "recording_output_processed" / plan.episode
+            d.mkdir(parents=True)
+            _encode(d / "camera_1.mp4", ep["frames"], FPS)
+            for name in ("valid_indices", "pose_interp", "gripper_widths"):
+                _write_array(d / name, ep[name])
+            rel_video = f"{plan.scene}/{plan.task}/recording_output_processed/{plan.episode}/camera_1.mp4"
+            annotations[rel_video] = {**ep["annotation"], "video": rel_video}
+            truth[plan.key] = ep["truth"]
+            if progress:
+                progress(n + 1, len(plans))
+        (tmp / "annotations_merged.json").write_text(dumps_pretty(annotations))
+        meta = {"generator": "spvtp-bench synth", "generator_version": GENERATOR_VERSION, "tool_version": __version__,
+                "scale": scale, "seed": seed, "width": sc.width, "height": sc.height, "fps": FPS, "episodes": truth}
+        (tmp / TRUTH_FILE).write_text(dumps_pretty(meta))
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+    return out
+
+
+def read_truth(root: str | Path) -> dict[str, Any]:
+    """The sidecar truth of a synthetic root."""
+    return json.loads((Path(root) / TRUTH_FILE).read_text())
