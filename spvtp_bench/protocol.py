@@ -85,7 +85,7 @@ def _hash_content(content: dict[str, Any]) -> str:
     return sha256_bytes(canonical_json({k: v for k, v in content.items() if k not in UNHASHED_FIELDS}))
 
 
-def build_manifest(keys: list[EpisodeKey], seed: int = 42, val_ratio: float = 0.1, data_root: str | None = None) -> SplitManifest:
+def build_manifest(keys: list[EpisodeKey], seed: int = 42, val_ratio: float = 0.1) -> SplitManifest:
     """Split episode keys by scene and task; see the module docstring for the rule."""
     if not keys:
         raise ConfigError("no usable episodes to split", fix="run `spvtp-bench check DATA_ROOT` first")
@@ -110,7 +110,6 @@ def build_manifest(keys: list[EpisodeKey], seed: int = 42, val_ratio: float = 0.
         "format": MANIFEST_FORMAT,
         "version": MANIFEST_VERSION,
         "params": {"seed": int(seed), "val_ratio": float(val_ratio), "rule": "scene-task, v1"},
-        "data_root_name": Path(data_root).name if data_root else None,
         "n_episodes": {"train": len(splits["train"]), "val": len(splits["val"])},
         "train": section(splits["train"]),
         "val": section(splits["val"]),
@@ -165,9 +164,12 @@ def manifest_for_root(root: str | Path, seed: int, val_ratio: float) -> SplitMan
     from .data.episodes import scan_data_root
 
     index = scan_data_root(root)
-    return build_manifest([e.key for e in index.episodes], seed=seed, val_ratio=val_ratio, data_root=str(root))
+    return build_manifest([e.key for e in index.episodes], seed=seed, val_ratio=val_ratio)
 
 
-def jsonable(obj: Any) -> Any:
-    """Round-trip through JSON so the in-memory manifest equals the written one."""
-    return json.loads(json.dumps(obj))
+def synthetic_manifest(scale: str, data_seed: int = 0, seed: int = 42, val_ratio: float = 0.1) -> SplitManifest:
+    """The split of a synthetic dataset, computed from its episode plan (no rendering needed)."""
+    from .synth import plan_episodes
+
+    keys = [EpisodeKey(p.scene, p.task, p.episode) for p in plan_episodes(scale, data_seed)]
+    return build_manifest(keys, seed=seed, val_ratio=val_ratio)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -84,7 +84,7 @@ def normalise_episode_key(raw: str) -> EpisodeKey:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_schema(name: str) -> dict[str, Any]:
     """Load a packaged JSON Schema by file name (``spvtp_bench/schemas/<name>``)."""
     text = resources.files("spvtp_bench").joinpath("schemas", name).read_text(encoding="utf-8")

@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
+from ..data.layout import EpisodeKey
+from ..data.writer import write_episode
 from ..errors import ConfigError
 from ..io import dumps_pretty, stable_int
 from .render import Primitive, Renderer
@@ -98,30 +100,6 @@ def plan_episodes(scale: str, seed: int) -> list[EpisodePlan]:
                 sub = (j * 7 + ti) % N_SUBSCENES if scene == "scene3" else 0
                 plans.append(EpisodePlan(scene, task, f"episode_{j:03d}", sub))
     return plans
-
-
-def _write_array(path: Path, arr: np.ndarray) -> None:
-    import zarr
-
-    kwargs: dict[str, Any] = {"zarr_format": 2} if int(zarr.__version__.split(".")[0]) >= 3 else {}
-    z = zarr.create_array(store=str(path), shape=arr.shape, dtype=arr.dtype, chunks=arr.shape, **kwargs) \
-        if hasattr(zarr, "create_array") else zarr.open_array(str(path), mode="w", shape=arr.shape, dtype=arr.dtype,
-                                                               chunks=arr.shape)
-    z[...] = arr
-
-
-def _encode(path: Path, frames: np.ndarray, fps: int) -> None:
-    import av
-
-    h, w = frames.shape[1:3]
-    with av.open(str(path), "w", format="mp4", options={"fflags": "+bitexact"}) as c:
-        s = c.add_stream("libx264", rate=fps, options={"crf": "18", "preset": "veryfast", "threads": "1"})
-        s.width, s.height, s.pix_fmt = w, h, "yuv420p"
-        for f in frames:
-            for p in s.encode(av.VideoFrame.from_ndarray(f, format="rgb24")):
-                c.mux(p)
-        for p in s.encode():
-            c.mux(p)
 
 
 def _static_primitives(layout: Layout, skip: str | None) -> list[Primitive]:
@@ -247,13 +225,10 @@ def generate(
         truth: dict[str, Any] = {}
         for n, plan in enumerate(plans):
             ep = render_episode(plan, seed, sc, renderer)
-            d = tmp / plan.scene / plan.task / "recording_output_processed" / plan.episode
-            d.mkdir(parents=True)
-            _encode(d / "camera_1.mp4", ep["frames"], FPS)
-            for name in ("valid_indices", "pose_interp", "gripper_widths"):
-                _write_array(d / name, ep[name])
-            rel_video = f"{plan.scene}/{plan.task}/recording_output_processed/{plan.episode}/camera_1.mp4"
-            annotations[rel_video] = {**ep["annotation"], "video": rel_video}
+            key = EpisodeKey(plan.scene, plan.task, plan.episode)
+            write_episode(tmp, key, ep["frames"], ep["valid_indices"], ep["pose_interp"], ep["gripper_widths"], FPS)
+            # keyed by the relative video path, as the real annotation tool writes it
+            annotations[key.rel_video] = {**ep["annotation"], "video": key.rel_video}
             truth[plan.key] = ep["truth"]
             if progress:
                 progress(n + 1, len(plans))

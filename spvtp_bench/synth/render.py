@@ -111,7 +111,6 @@ class Renderer:
     ) -> UInt8Array:
         """One (H, W, 3) uint8 frame."""
         cam = self.cam
-        H, W = cam.height, cam.width
         d = cam.rays_c @ R.T  # world ray directions, (H, W, 3)
         dy = d[..., 1]
         down = dy < -1e-9

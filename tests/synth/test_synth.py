@@ -1,0 +1,110 @@
+"""The synthetic EgoSPT generator: layout, determinism, realism properties the benchmark relies on."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from spvtp_bench.cli import main
+from spvtp_bench.data.episodes import scan_data_root
+from spvtp_bench.synth import generate, plan_episodes, read_truth
+from spvtp_bench.synth.generator import FULL_EPISODES
+from spvtp_bench.synth.scene import RECEPTACLES, receptacle_primitives, scene_layout
+from spvtp_bench.synth.trajectory import TIP_C, plan_trajectory
+
+
+def tree_digest(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_same_seed_same_bytes(tiny_root: Path, tmp_path: Path) -> None:
+    again = generate(tmp_path / "again", scale="tiny", seed=0)
+    assert tree_digest(again) == tree_digest(tiny_root)
+
+
+def test_layout_matches_egospt(tiny_root: Path) -> None:
+    ann = json.loads((tiny_root / "annotations_merged.json").read_text())
+    for k in ann:
+        assert re.fullmatch(r"scene[123]/put_fork[1-5]_to_(plate|bowl|cup)[1-3]/recording_output_processed/episode_\d{3}/camera_1\.mp4", k)
+        d = tiny_root / Path(k).parent
+        assert {p.name for p in d.iterdir()} == {"camera_1.mp4", "valid_indices", "pose_interp", "gripper_widths"}
+    tasks = Counter(Path(k).parts[0] for k in {str(Path(k).parent.parent.parent) for k in ann})
+    assert set(tasks) == {"scene1", "scene2", "scene3"} and min(tasks.values()) >= 2
+
+
+def test_valid_indices_look_synchronised(tiny_root: Path) -> None:
+    eps = scan_data_root(tiny_root).episodes
+    assert all(e.valid_indices[0] > 0 for e in eps)  # start after frame 0
+    assert any(np.any(np.diff(e.valid_indices) > 1) for e in eps)  # the odd frame is skipped
+    assert all(e.video.n_frames > e.valid_indices[-1] for e in eps)
+
+
+def test_boxes_inside_image_and_prompts_normalised(tiny_root: Path) -> None:
+    for e in scan_data_root(tiny_root).episodes:
+        for box in e.annotation.normalised():
+            assert 0 <= box[0] < box[2] <= 1 and 0 <= box[1] < box[3] <= 1
+
+
+def test_target_ambiguous_without_prompt() -> None:
+    rng = np.random.default_rng(0)
+    lay = scene_layout("scene2", 0, 0, rng)
+    for kind in ("plate", "bowl", "cup"):
+        looks = {tuple((p.kind, p.color, p.radius_m, p.height_m) for p in receptacle_primitives(lay.objects[f"{kind}{j}"])) for j in (1, 2, 3)}
+        assert len(looks) == 1  # three identical-looking receptacles of each kind
+    assert len(RECEPTACLES) == 9
+
+
+@pytest.mark.parametrize("scene", ["scene1", "scene2", "scene3"])
+def test_pick_and_place_geometry(scene: str) -> None:
+    rng = np.random.default_rng(3)
+    lay = scene_layout(scene, 5, 0, rng)
+    traj = plan_trajectory(lay, "fork2", "bowl1", rng, 1.0)
+    ph = traj.phase_times_s()
+    order = ["approach_start", "pregrasp_start", "grasp_onset", "closure_complete", "transport_start",
+             "placement_start", "release_onset", "release_complete", "end"]
+    assert [ph[k] for k in order] == sorted(ph[k] for k in order)
+    pos, R, g = traj.at(np.array([ph["grasp_onset"], ph["closure_complete"], ph["release_onset"], ph["release_complete"]]))
+    tips = pos + np.einsum("nij,j->ni", R, TIP_C)
+    fork = lay.objects["fork2"]
+    bowl = lay.objects["bowl1"]
+    assert np.hypot(tips[0, 0] - fork.x, tips[0, 2] - fork.z) < 0.02  # fingers at the fork when closing
+    assert np.hypot(tips[2, 0] - bowl.x, tips[2, 2] - bowl.z) < 0.02  # and above the target when releasing
+    assert g[1] < 0.02 < 0.06 < g[0] and g[3] > 0.05  # closes on the fork, reopens on release
+    path = np.linalg.norm(np.diff(traj.at(np.linspace(0, ph["end"], 200))[0], axis=0), axis=1).sum()
+    assert 0.4 < path < 2.0  # meters, roughly EgoSPT's scale
+
+
+def test_truth_sidecar(tiny_root: Path) -> None:
+    truth = read_truth(tiny_root)
+    assert truth["scale"] == "tiny" and truth["seed"] == 0
+    assert len(truth["episodes"]) == 18
+    for key, t in truth["episodes"].items():
+        assert key.split("/")[1] == f"put_{t['object_id']}_to_{t['target_id']}"
+        steps = t["phase_steps"]
+        assert steps["pregrasp_start"] <= steps["grasp_onset"] <= steps["transport_start"] <= steps["placement_start"]
+
+
+def test_scale_counts() -> None:
+    full = Counter(p.scene for p in plan_episodes("full", 0))
+    assert dict(full) == FULL_EPISODES
+    small = Counter(p.scene for p in plan_episodes("small", 0))
+    assert dict(small) == {"scene1": 94, "scene2": 92, "scene3": 100}
+    assert len({p.subscene for p in plan_episodes("full", 0) if p.scene == "scene3"}) == 22
+    assert plan_episodes("small", 0) == plan_episodes("small", 0)
+    assert plan_episodes("small", 0) != plan_episodes("small", 1)
+
+
+def test_cli_refuses_existing_and_bad_resolution(tmp_path: Path) -> None:
+    (tmp_path / "x").mkdir()
+    r = CliRunner().invoke(main, ["synth", str(tmp_path / "x")])
+    assert r.exit_code == 2 and "already exists" in r.output and "--force" in r.output
+    r = CliRunner().invoke(main, ["synth", str(tmp_path / "y"), "--width", "33"])
+    assert r.exit_code == 2 and "even" in r.output
+    assert not (tmp_path / "y").exists()

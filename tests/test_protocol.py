@@ -1,0 +1,96 @@
+"""The scene-task split manifest: determinism, coverage, no leakage, hash verification."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from spvtp_bench.cli import main
+from spvtp_bench.data.layout import EpisodeKey
+from spvtp_bench.errors import ConfigError, ManifestError
+from spvtp_bench.protocol import build_manifest, load_manifest, n_val_tasks, synthetic_manifest
+
+PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"
+
+
+def keys(n_scenes: int = 3, n_tasks: int = 10, n_eps: int = 3) -> list[EpisodeKey]:
+    return [EpisodeKey(f"s{s}", f"task{t}", f"ep{e}") for s in range(n_scenes) for t in range(n_tasks) for e in range(n_eps)]
+
+
+def test_deterministic_and_seed_dependent() -> None:
+    a = build_manifest(keys(), seed=42, val_ratio=0.2)
+    b = build_manifest(list(reversed(keys())), seed=42, val_ratio=0.2)
+    c = build_manifest(keys(), seed=7, val_ratio=0.2)
+    assert a.content == b.content
+    assert a.sha256 != c.sha256
+    assert a.keys("val") != c.keys("val")
+
+
+def test_whole_tasks_every_scene_in_both_splits() -> None:
+    m = build_manifest(keys(), seed=42, val_ratio=0.2)
+    train, val = set(m.keys("train")), set(m.keys("val"))
+    assert not train & val
+    assert len(train) + len(val) == len(keys())
+    task_split = {}
+    for k in train | val:
+        ek = EpisodeKey.parse(k)
+        split = "val" if k in val else "train"
+        assert task_split.setdefault((ek.scene, ek.task), split) == split  # no task straddles
+    for s in ("s0", "s1", "s2"):
+        assert s in m.content["train"]["scenes"] and s in m.content["val"]["scenes"]
+        assert len(m.content["val"]["tasks"][s]) == 2  # 0.2 * 10 tasks
+
+
+@pytest.mark.parametrize("n, ratio, expected", [(45, 0.1, 5), (3, 0.1, 1), (2, 0.9, 1), (10, 0.25, 3)])
+def test_n_val_tasks(n: int, ratio: float, expected: int) -> None:
+    assert n_val_tasks(n, ratio) == expected
+
+
+def test_scene_with_one_task_is_refused() -> None:
+    with pytest.raises(ConfigError, match="at least 2"):
+        build_manifest([EpisodeKey("s", "t", "e0"), EpisodeKey("s", "t", "e1")])
+
+
+def test_hash_verified_on_load(tmp_path: Path, tiny_manifest_path: Path) -> None:
+    m = load_manifest(tiny_manifest_path)
+    data = json.loads(tiny_manifest_path.read_text())
+    data["val"]["episodes"] = data["val"]["episodes"][1:]
+    bad = tmp_path / "edited.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(ManifestError, match="hash mismatch"):
+        load_manifest(bad)
+    r = CliRunner().invoke(main, ["stats", str(tmp_path), "--manifest", str(bad), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "hash mismatch" in r.output and "Traceback" not in r.output
+    assert m.sha256 == data["sha256"]
+
+
+def test_overlap_refused_even_with_matching_hash(tmp_path: Path, tiny_manifest_path: Path) -> None:
+    from spvtp_bench.protocol import _hash_content
+
+    data = json.loads(tiny_manifest_path.read_text())
+    data["val"]["episodes"].append(data["train"]["episodes"][0])
+    data["sha256"] = _hash_content(data)
+    p = tmp_path / "overlap.json"
+    p.write_text(json.dumps(data))
+    with pytest.raises(ManifestError, match="both splits"):
+        load_manifest(p)
+
+
+def test_frozen_synthetic_manifests_are_current(tiny_manifest_path: Path) -> None:
+    """Regenerate with: spvtp-bench split <synthetic root> --seed 42 --val-ratio 0.1 --out protocols/synthetic-<scale>/split_manifest.json"""
+    for scale in ("tiny", "small"):
+        frozen = load_manifest(PROTOCOLS / f"synthetic-{scale}" / "split_manifest.json")
+        assert frozen.content == synthetic_manifest(scale).content
+    assert load_manifest(tiny_manifest_path).content == load_manifest(PROTOCOLS / "synthetic-tiny" / "split_manifest.json").content
+
+
+def test_split_cli(tiny_root: Path, tmp_path: Path) -> None:
+    out = tmp_path / "m.json"
+    r = CliRunner().invoke(main, ["split", str(tiny_root), "--seed", "42", "--val-ratio", "0.1", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert load_manifest(out).content["n_episodes"] == {"train": 12, "val": 6}
+    r = CliRunner().invoke(main, ["split", str(tiny_root), "--val-ratio", "1.5", "--out", str(out)])
+    assert r.exit_code == 2 and "val ratio" in r.output
