@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..geometry import actions_from_relative, relative_pose
-from ..types import Float64Array, IntArray
+from ..types import FloatArray, IntArray
 from .config import SampleConfig
 from .episodes import Episode
 
@@ -40,7 +40,7 @@ def sample_steps(n_strided: int, cfg: SampleConfig) -> IntArray:
     return np.arange(cfg.history, n_strided - cfg.horizon, dtype=np.int64)
 
 
-def episode_actions(ep: Episode, cfg: SampleConfig) -> tuple[IntArray, Float64Array, Float64Array]:
+def episode_actions(ep: Episode, cfg: SampleConfig) -> tuple[IntArray, FloatArray, FloatArray]:
     """All samples' targets and histories of one episode, vectorized.
 
     Returns:

@@ -70,7 +70,7 @@ def _resize(frame, size: int, mode: str) -> UInt8Array:  # type: ignore[no-untyp
     y0, x0 = (h - side) // 2, (w - side) // 2
     square = np.ascontiguousarray(rgb[y0 : y0 + side, x0 : x0 + side])
     sq = av.VideoFrame.from_ndarray(square, format="rgb24")
-    return sq.reformat(width=size, height=size, format="rgb24", interpolation="AREA").to_ndarray()
+    return np.asarray(sq.reformat(width=size, height=size, format="rgb24", interpolation="AREA").to_ndarray(), np.uint8)
 
 
 def decode_frames(path: str | Path, frame_indices: IntArray, size: int | None, mode: str = "squash") -> UInt8Array:

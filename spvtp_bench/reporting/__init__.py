@@ -1,0 +1,1 @@
+"""Readable tables for the terminal and for papers."""

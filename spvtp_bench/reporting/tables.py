@@ -1,0 +1,57 @@
+"""Plain-text tables: score summaries and bootstrap comparisons."""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: (summary key, column header, decimals)
+MAIN_COLUMNS = (
+    ("pos_l2_cm", "Pos.L2 cm", 2), ("fde_cm", "FDE cm", 2), ("rot_geo_deg", "Rot.geo deg", 2),
+    ("grip_l1_mm", "Grip.L1 mm", 2), ("s2_pct", "S@2 %", 2), ("s5_pct", "S@5 %", 2), ("s10_pct", "S@10 %", 2),
+    ("g_end_pct", "G-end %", 2), ("combined10_pct", "C@10 %", 2),
+)
+
+COMPARE_LABELS = {
+    "pos_l2_cm": "dPos.L2 (cm)", "fde_cm": "dFDE (cm)", "rot_geo_deg": "dRot.geo (deg)",
+    "rot_geo_end_deg": "dRot.geo end (deg)", "grip_l1_mm": "dGrip.L1 (mm)", "rot6d_l2": "dRot6D L2",
+    "s2_pct": "dS@2 (pp)", "s5_pct": "dS@5 (pp)", "s10_pct": "dS@10 (pp)", "r10_pct": "dR@10 (pp)",
+    "r20_pct": "dR@20 (pp)", "g_end_pct": "dG-end (pp)", "combined5_pct": "dCombined@5 (pp)",
+    "combined10_pct": "dCombined@10 (pp)",
+}
+
+
+def render(rows: list[list[str]], header: list[str]) -> str:
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    line = lambda r: "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *map(line, rows)])
+
+
+def _cell(mean: float, std: float | None, dec: int) -> str:
+    return f"{mean:.{dec}f}" if std is None else f"{mean:.{dec}f}±{std:.{dec}f}"
+
+
+def score_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """One row per (condition, scope): mean ± std over seeds of the main metrics."""
+    rows = []
+    first = summaries["all"]
+    for cond in first["conditions"]:
+        for scope, s in summaries.items():
+            c = s["per_condition"][cond]
+            m, sd = c["metrics"], c["metrics_std"]
+            rows.append([f"{cond}/{scope}", str(m["n_samples"]), *[_cell(m[k], sd[k], d) for k, _, d in MAIN_COLUMNS]])
+    cov = first["coverage"]
+    head = (f"model {first['model']}  protocol {first['protocol_id'][:12]}  seeds {first['seeds']}  "
+            f"coverage {cov['n_scored']}/{cov['n_total']} ({100 * cov['fraction']:.1f}%)")
+    return head + "\n" + render(rows, ["condition/scope", "N", *[h for _, h, _ in MAIN_COLUMNS]])
+
+
+def compare_table(result: dict[str, Any]) -> str:
+    """Bootstrap comparison in the form of the paper's table; * marks intervals that exclude zero."""
+    rows = []
+    for k, r in result["metrics"].items():
+        dec = 2 if k.endswith("_pct") else 4
+        mark = "*" if r["excludes_zero"] else ""
+        rows.append([COMPARE_LABELS.get(k, k), f"{r['delta']:+.{dec}f}", f"[{r['ci_low']:+.{dec}f}, {r['ci_high']:+.{dec}f}]", mark])
+    head = (f"{result['model_a']} minus {result['model_b']}  condition {result['condition']}  seeds {result['seeds']}  "
+            f"{result['n_episodes']} episodes, {result['n_samples']} samples, {result['resamples']} resamples, seed {result['seed']}")
+    return head + "\n" + render(rows, ["metric", "delta", "95% CI", "excl. 0"])

@@ -1,0 +1,101 @@
+"""Hierarchical paired bootstrap over seeds and validation episodes (paper Appendix D).
+
+For each resample b: draw S seeds with replacement (by index, shared by both models: seeds are paired by
+value) and E validation episodes with replacement; compute every metric of A and of B on that draw and record
+A - B. A metric on a draw is the mean of its per-sample values over every sample of every drawn episode under
+every drawn seed, with multiplicity:
+
+    metric_b = sum_s C[b, s] sum_e M[b, e] T[s, e] / (S * sum_e M[b, e] n_e)
+
+where C and M count how often each seed and episode was drawn, T[s, e] is the sum of the per-sample values of
+episode e under seed s and n_e its sample count. Because A and B share C and M, the difference is the same
+formula applied to T_A - T_B. Everything is matrix algebra over the resamples: no Python loop over them.
+The interval is the 2.5th and 97.5th percentile of the resampled differences (numpy's linear rule).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..types import FloatArray, IntArray
+
+
+def episode_totals(values: FloatArray, episode_idx: IntArray, n_episodes: int) -> tuple[FloatArray, FloatArray]:
+    """Sum per-sample values within episodes.
+
+    Args:
+        values: (S, N, K) per-sample values for S seeds.
+        episode_idx: (N,) episode index of each sample, in [0, n_episodes).
+
+    Returns:
+        T: (S, E, K) per-episode sums; n: (E,) samples per episode.
+    """
+    S, N, K = values.shape
+    onehot = np.zeros((n_episodes, N))
+    onehot[episode_idx, np.arange(N)] = 1.0
+    T = np.einsum("en,snk->sek", onehot, values)
+    return T, onehot.sum(axis=1)
+
+
+def draw_resamples(n_resamples: int, n_seeds: int, n_episodes: int, seed: int) -> tuple[IntArray, IntArray]:
+    """Seed indices (B, S) and episode indices (B, E), drawn with replacement from ``default_rng(seed)``."""
+    rng = np.random.default_rng(seed)
+    seed_idx = rng.integers(0, n_seeds, size=(n_resamples, n_seeds))
+    ep_idx = rng.integers(0, n_episodes, size=(n_resamples, n_episodes))
+    return seed_idx, ep_idx
+
+
+def _counts(idx: IntArray, n: int) -> FloatArray:
+    B = idx.shape[0]
+    flat = (idx + n * np.arange(B)[:, None]).ravel()
+    return np.bincount(flat, minlength=B * n).reshape(B, n).astype(np.float64)
+
+
+def resampled_metrics(T: FloatArray, n: FloatArray, seed_idx: IntArray, ep_idx: IntArray) -> FloatArray:
+    """(B, K) metric values on each resample, from per-episode sums T (S, E, K)."""
+    S, E, K = T.shape
+    C = _counts(seed_idx, S)
+    M = _counts(ep_idx, E)
+    MT = (M @ T.transpose(1, 0, 2).reshape(E, S * K)).reshape(-1, S, K)
+    num = np.einsum("bs,bsk->bk", C, MT)
+    den = S * (M @ n)
+    return num / den[:, None]
+
+
+@dataclass(frozen=True)
+class BootstrapResult:
+    """Point difference on the full data, the 95% percentile interval, and the resampled differences."""
+
+    point: FloatArray  # (K,)
+    lo: FloatArray  # (K,)
+    hi: FloatArray  # (K,)
+    samples: FloatArray  # (B, K)
+
+    @property
+    def excludes_zero(self) -> np.ndarray:
+        return (self.lo > 0) | (self.hi < 0)
+
+
+def paired_bootstrap(
+    values_a: FloatArray, values_b: FloatArray, episode_idx: IntArray, n_resamples: int = 10_000, seed: int = 0,
+    level: float = 0.95,
+) -> BootstrapResult:
+    """Hierarchical paired bootstrap of A - B.
+
+    Args:
+        values_a: (S, N, K) per-sample metric values of A, seeds paired with B's by position.
+        values_b: (S, N, K) the same for B, on the same samples.
+        episode_idx: (N,) episode index per sample (0..E-1).
+    """
+    if values_a.shape != values_b.shape:
+        raise ValueError(f"A and B differ in shape: {values_a.shape} vs {values_b.shape}")
+    E = int(episode_idx.max()) + 1
+    T, n = episode_totals(values_a - values_b, episode_idx, E)
+    point = T.sum(axis=(0, 1)) / (T.shape[0] * n.sum())
+    seed_idx, ep_idx = draw_resamples(n_resamples, T.shape[0], E, seed)
+    samples = resampled_metrics(T, n, seed_idx, ep_idx)
+    a = (1 - level) / 2 * 100
+    lo, hi = np.percentile(samples, [a, 100 - a], axis=0)
+    return BootstrapResult(point, lo, hi, samples)
