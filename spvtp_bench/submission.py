@@ -225,7 +225,11 @@ def load_gt(gt_dir: str | Path, verify: bool = True) -> GroundTruth:
     s = pq.read_table(d / "samples.parquet")
     e = pq.read_table(d / "episodes.parquet")
     H = int(protocol["horizon"])
-    actions = s.column("actions").combine_chunks().flatten().to_numpy().reshape(-1, H, ACTION_DIM)
+    col = s.column("actions").combine_chunks()
+    if getattr(col.type, "list_size", None) != H * ACTION_DIM:
+        raise SubmissionError("ground-truth content does not match protocol.json (horizon differs)", where=str(d),
+                              fix="rebuild the bundle with `spvtp-bench gt`")
+    actions = col.flatten().to_numpy().reshape(-1, H, ACTION_DIM)
     episodes = {}
     for row in e.to_pylist():
         m = row["n_steps"]
@@ -356,6 +360,14 @@ class ValidationReport:
                 "coverage": self.coverage}
 
 
+def _metadata_validator() -> Any:
+    import jsonschema
+
+    from .data.layout import load_schema
+
+    return jsonschema.Draft202012Validator(load_schema("predictions-metadata.schema.json"))
+
+
 def _examples(ids: np.ndarray | list[str], k: int = 5) -> list[str]:
     return [str(x) for x in list(ids)[:k]]
 
@@ -399,10 +411,11 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
         elif pid != gt.protocol_id:
             issues.append(Issue("protocol_mismatch", f"protocol id {pid[:16]}... is not the ground truth's {gt.protocol_id[:16]}...",
                                 "predict on the samples of this protocol, or score against the matching --gt", f))
-        if META_MODEL not in meta:
-            issues.append(Issue("missing_metadata", f"schema metadata lacks {META_MODEL}",
-                                f"set {META_MODEL} to your model's name", f))
-        else:
+        meta_errors = [e for e in _metadata_validator().iter_errors(meta) if META_PROTOCOL not in str(e.message)]
+        if meta_errors:
+            issues.append(Issue("missing_metadata", f"schema metadata: {meta_errors[0].message}",
+                                f"set {META_MODEL} to your model's name (see predictions-metadata.schema.json)", f))
+        if META_MODEL in meta:
             models.append(meta[META_MODEL])
         names = set(table.column_names)
         missing = [c for c in ("sample_id", "actions") if c not in names]

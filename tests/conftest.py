@@ -30,3 +30,31 @@ def tiny_copy(tiny_root: Path, tmp_path: Path) -> Path:
     dst = tmp_path / "copy"
     shutil.copytree(tiny_root, dst)
     return dst
+
+
+@pytest.fixture(scope="session", autouse=True)
+def private_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Keep the ground-truth registry and frame cache of the tests out of the user's home."""
+    import os
+
+    store = tmp_path_factory.mktemp("store")
+    old = {k: os.environ.get(k) for k in ("SPVTP_HOME", "SPVTP_CACHE_DIR")}
+    os.environ["SPVTP_HOME"] = str(store / "home")
+    os.environ["SPVTP_CACHE_DIR"] = str(store / "cache")
+    yield store
+    for k, v in old.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
+@pytest.fixture(scope="session")
+def tiny_gt(tiny_root: Path, tiny_manifest_path: Path, tmp_path_factory: pytest.TempPathFactory, private_store: Path) -> Path:
+    """The tiny protocol's ground-truth bundle (registered in the private store)."""
+    from spvtp_bench.protocol import load_manifest
+    from spvtp_bench.submission import build_gt
+
+    out = tmp_path_factory.mktemp("gt") / "gt"
+    build_gt(tiny_root, load_manifest(tiny_manifest_path), out)
+    return out
