@@ -113,14 +113,30 @@ class EgoSPTDataset:
         ep = self.episodes[episode]
         return self.frame_source.frames(ep.video_path, ep.strided_frames)
 
-    def prepare_frames(self, progress: bool = False) -> None:
-        """Decode every episode once into the frame cache (no-op without a cache)."""
-        if self.frame_source.cache is None:
+    def prepare_frames(self, progress: bool = False, workers: int | None = None) -> None:
+        """Decode every episode once into the frame cache (no-op without a cache).
+
+        Episodes are decoded by ``workers`` threads (default: the CPU count, at most 4); PyAV decoding and
+        file writes release the GIL, so decode and disk I/O of different videos overlap.
+        """
+        cache = self.frame_source.cache
+        if cache is None:
             return
+        import os
+        from concurrent.futures import ThreadPoolExecutor
+
         from tqdm import tqdm
 
-        for i in tqdm(range(len(self.episodes)), desc="frame cache", unit="ep", disable=not progress):
-            self.episode_frames(i)
+        n = workers or min(4, os.cpu_count() or 1)
+        jobs = [(ep.video_path, ep.strided_frames) for ep in self.episodes]
+        for v, _ in jobs:  # hash serially: the memo is shared
+            cache.content_hash(v)
+        cfg = self.config
+        with ThreadPoolExecutor(max_workers=n) as pool, tqdm(total=len(jobs), desc="frame cache", unit="ep",
+                                                               disable=not progress) as bar:
+            for _ in pool.map(lambda job: cache.build(job[0], job[1], cfg.image_size, cfg.resize), jobs):
+                bar.update(1)
+        cache.flush()
 
     def __getitem__(self, i: int) -> Sample:
         if not -len(self) <= i < len(self):

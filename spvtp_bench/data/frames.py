@@ -63,15 +63,20 @@ class FrameCache:
         idx_hash = sha256_bytes(np.ascontiguousarray(frame_indices, dtype=np.int64).tobytes())[:16]
         return self.directory / f"{self.content_hash(video)[:32]}-{size}-{mode}-{idx_hash}.npy"
 
-    def get(self, video: Path, frame_indices: IntArray, size: int, mode: str) -> UInt8Array:
-        """Frames from the cache, decoding and storing them first on a miss. (F, S, S, 3) uint8."""
+    def build(self, video: Path, frame_indices: IntArray, size: int, mode: str) -> Path:
+        """Decode and store one entry unless present; returns its path (does not load it back)."""
         path = self.entry_path(video, frame_indices, size, mode)
         if not path.exists():
             frames = decode_frames(video, frame_indices, size, mode)
             with atomic_path(path, suffix=".npy") as tmp:
                 with open(tmp, "wb") as fh:
                     np.save(fh, frames, allow_pickle=False)
-            self.flush()
+        return path
+
+    def get(self, video: Path, frame_indices: IntArray, size: int, mode: str) -> UInt8Array:
+        """Frames from the cache, decoding and storing them first on a miss. (F, S, S, 3) uint8."""
+        path = self.build(video, frame_indices, size, mode)
+        self.flush()
         arr = np.load(path, mmap_mode="r", allow_pickle=False)
         if arr.shape[0] != len(frame_indices):  # a damaged entry: rebuild it
             path.unlink()

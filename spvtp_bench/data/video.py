@@ -92,23 +92,27 @@ def decode_frames(path: str | Path, frame_indices: IntArray, size: int | None, m
     if wanted.min() < 0:
         raise DataError(f"negative frame index {int(wanted.min())}", where=str(path))
     unique = np.unique(wanted)
-    last = int(unique[-1])
-    got: dict[int, UInt8Array] = {}
     DECODE_PASSES[str(path)] += 1
     container = _open(path)
+    out: UInt8Array | None = None
+    slot = 0  # next position in `unique` to fill
+    pos = 0
     try:
         stream = container.streams.video[0]
-        stream.thread_type = "AUTO"
-        pos = 0
-        want_set = set(unique.tolist())
+        if stream.codec_context.width * stream.codec_context.height >= 640 * 360:
+            stream.thread_type = "AUTO"  # frame threading pays off only for large frames
         import av
 
         try:
             for frame in container.decode(stream):
-                if pos in want_set:
-                    got[pos] = frame.to_ndarray(format="rgb24") if size is None else _resize(frame, size, mode)
-                if pos >= last:
-                    break
+                if pos == unique[slot]:
+                    img = frame.to_ndarray(format="rgb24") if size is None else _resize(frame, size, mode)
+                    if out is None:
+                        out = np.empty((len(unique),) + img.shape, dtype=np.uint8)
+                    out[slot] = img
+                    slot += 1
+                    if slot == len(unique):
+                        break
                 pos += 1
         except av.error.FFmpegError as exc:  # type: ignore[attr-defined]
             raise DataError(
@@ -116,19 +120,17 @@ def decode_frames(path: str | Path, frame_indices: IntArray, size: int | None, m
             ) from None
     finally:
         container.close()
-    missing = [int(i) for i in unique if int(i) not in got]
-    if missing:
+    if out is None or slot < len(unique):
+        missing = len(unique) - slot
         raise DataError(
-            f"video has only {pos + 1} decodable frames but frame {missing[0]} is needed"
-            f" ({len(missing)} frames missing)",
+            f"video has only {pos} decodable frames but frame {int(unique[slot])} is needed"
+            f" ({missing} frames missing)",
             where=str(path),
             fix="check valid_indices against the video, or re-copy camera_1.mp4",
         )
-    first = got[int(unique[0])]
-    out = np.empty((wanted.size,) + first.shape, dtype=np.uint8)
-    for j, idx in enumerate(wanted.tolist()):
-        out[j] = got[idx]
-    return out
+    if len(unique) == len(wanted) and np.array_equal(unique, wanted):
+        return out
+    return out[np.searchsorted(unique, wanted)]
 
 
 def count_decodable_frames(path: str | Path) -> int:

@@ -33,23 +33,25 @@ def episode_totals(values: FloatArray, episode_idx: IntArray, n_episodes: int) -
         T: (S, E, K) per-episode sums; n: (E,) samples per episode.
     """
     S, N, K = values.shape
-    onehot = np.zeros((n_episodes, N))
-    onehot[episode_idx, np.arange(N)] = 1.0
-    T = np.einsum("en,snk->sek", onehot, values)
-    return T, onehot.sum(axis=1)
+    idx = np.asarray(episode_idx, dtype=np.int64)
+    # one bincount over (seed, metric, episode) bins: T[s, e, k] = sum of values[s, i, k] over i in e
+    bins = (np.arange(S * K)[:, None] * n_episodes + idx[None, :]).ravel()
+    flat = values.transpose(0, 2, 1).reshape(S * K, N).ravel()
+    T = np.bincount(bins, weights=flat, minlength=S * K * n_episodes).reshape(S, K, n_episodes).transpose(0, 2, 1)
+    return np.ascontiguousarray(T), np.bincount(idx, minlength=n_episodes).astype(np.float64)
 
 
 def draw_resamples(n_resamples: int, n_seeds: int, n_episodes: int, seed: int) -> tuple[IntArray, IntArray]:
     """Seed indices (B, S) and episode indices (B, E), drawn with replacement from ``default_rng(seed)``."""
     rng = np.random.default_rng(seed)
-    seed_idx = rng.integers(0, n_seeds, size=(n_resamples, n_seeds))
-    ep_idx = rng.integers(0, n_episodes, size=(n_resamples, n_episodes))
+    seed_idx = rng.integers(0, n_seeds, size=(n_resamples, n_seeds), dtype=np.int32)
+    ep_idx = rng.integers(0, n_episodes, size=(n_resamples, n_episodes), dtype=np.int32)
     return seed_idx, ep_idx
 
 
 def _counts(idx: IntArray, n: int) -> FloatArray:
     B = idx.shape[0]
-    flat = (idx + n * np.arange(B)[:, None]).ravel()
+    flat = (idx + (n * np.arange(B, dtype=idx.dtype))[:, None]).ravel()
     return np.bincount(flat, minlength=B * n).reshape(B, n).astype(np.float64)
 
 
