@@ -130,16 +130,14 @@ def make_protocol_id(manifest_sha256: str, gt_sha256: str, params: dict[str, Any
     return sha256_bytes(canonical_json({"manifest_sha256": manifest_sha256, "gt_sha256": gt_sha256, "params": params}))
 
 
-def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig | None = None,
-             register: bool = True) -> dict[str, Any]:
-    """Write the ground-truth bundle of the manifest's validation split; returns ``protocol.json``."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+def gt_content(ds: Any) -> dict[str, Any]:
+    """Ground-truth arrays and ``protocol.json`` content of a validation ``EgoSPTDataset``.
 
-    from .data.dataset import EgoSPTDataset
-
-    cfg = cfg or SampleConfig()
-    ds = EgoSPTDataset(root, manifest=manifest, split="val", config=cfg, frames=False)
+    Used by ``build_gt`` and by the harness, which stamps predictions with the same protocol id without
+    writing a bundle.
+    """
+    cfg = ds.config
+    root = ds.root
     wanted = ds.manifest.keys("val") if ds.manifest else []
     have = {str(e.key) for e in ds.episodes}
     missing = [k for k in wanted if k not in have]
@@ -177,6 +175,22 @@ def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig
         "protocol_id": make_protocol_id(manifest_sha, gt_sha, params), "n_samples": len(ids),
         "n_episodes": len(episodes), "scenes": sorted(set(scenes)), "created_with": f"spvtp-bench {__version__}",
     }
+    return {"protocol": protocol, "ids": ids, "episode_keys": ekeys, "scenes": scenes, "tasks": tasks, "t": ts,
+            "endpoint_step": ends, "endpoint_frame": end_frames, "actions": actions, "episodes": episodes}
+
+
+def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig | None = None,
+             register: bool = True) -> dict[str, Any]:
+    """Write the ground-truth bundle of the manifest's validation split; returns ``protocol.json``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from .data.dataset import EgoSPTDataset
+
+    cfg = cfg or SampleConfig()
+    c = gt_content(EgoSPTDataset(root, manifest=manifest, split="val", config=cfg, frames=False))
+    protocol, ids, ekeys, scenes, tasks = c["protocol"], c["ids"], c["episode_keys"], c["scenes"], c["tasks"]
+    ts, ends, end_frames, actions, episodes = c["t"], c["endpoint_step"], c["endpoint_frame"], c["actions"], c["episodes"]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     H = cfg.horizon

@@ -33,10 +33,12 @@ def main(verbose: bool) -> None:
 
 
 def _register() -> None:
-    from . import check, compare, demo, gt, score, split, stats, synth, validate
+    from . import check, compare, conformance, demo, gt, predict, score, split, stats, synth, validate
 
-    for mod in (synth, check, split, stats, gt, validate, score, compare, demo):
+    for mod in (synth, check, split, stats, gt, validate, score, compare, conformance, demo):
         main.add_command(mod.command)
+    for cmd in (predict.predict_command, predict.interventions_command, predict.merge_command):
+        main.add_command(cmd)
 
 
 _register()

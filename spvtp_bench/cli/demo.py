@@ -1,8 +1,16 @@
-"""placeholder"""
+"""``spvtp-bench demo``: the main job on the embedded synthetic default."""
+
+from __future__ import annotations
+
 import click
+
+from ..demo import run_demo
 
 
 @click.command("demo")
-def command() -> None:
-    """Not yet available."""
-    raise click.ClickException("not implemented yet")
+@click.option("--out", type=click.Path(file_okay=False), default="spvtp_demo", show_default=True)
+@click.option("--scale", type=click.Choice(["tiny", "small", "full"]), default="small", show_default=True)
+@click.option("--seed", default=0, show_default=True, help="Synthetic dataset seed.")
+def command(out: str, scale: str, seed: int) -> None:
+    """Synthesise EgoSPT, freeze its split, build the ground truth, run and score the simple baselines."""
+    run_demo(out, scale=scale, seed=seed)

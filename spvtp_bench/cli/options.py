@@ -25,6 +25,6 @@ def sample_options(f: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def config_from(kw: dict[str, Any]) -> SampleConfig:
-    """Pop the sample options out of a command's keyword arguments."""
-    return SampleConfig(horizon=kw.pop("horizon"), history=kw.pop("history"), stride=kw.pop("stride"),
-                        image_size=kw.pop("image_size"), resize=kw.pop("resize"))
+    """The sample options of a command's keyword arguments."""
+    return SampleConfig(horizon=kw["horizon"], history=kw["history"], stride=kw["stride"],
+                        image_size=kw["image_size"], resize=kw["resize"])

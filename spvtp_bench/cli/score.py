@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..reporting.tables import score_table
+from ..reporting.tables import intervention_table, score_table
 from ..scoring import score
 
 
@@ -17,4 +17,7 @@ def command(predictions: tuple[str, ...], gt_dir: str | None, out: str, allow_pa
     """Score predictions: every metric of the paper, overall, per scene and per condition."""
     summaries = score(list(predictions), gt_dir=gt_dir, out=out, allow_partial=allow_partial)
     click.echo(score_table(summaries))
+    if len(summaries["all"]["conditions"]) > 1:
+        click.echo("\nprompt conditions (all samples):")
+        click.echo(intervention_table(summaries["all"]))
     click.echo(f"wrote {out}/all/summary.json, per-scene summaries and {out}/per_sample.parquet")

@@ -148,3 +148,10 @@ def count_decodable_frames(path: str | Path) -> int:
     finally:
         container.close()
     return n
+
+
+def resize_rgb(rgb: UInt8Array, size: int, mode: str = "squash") -> UInt8Array:
+    """Resize an (H, W, 3) uint8 RGB array to (size, size, 3) with the same filter as decoded frames."""
+    import av
+
+    return _resize(av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24"), size, mode)

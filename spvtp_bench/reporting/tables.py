@@ -55,3 +55,26 @@ def compare_table(result: dict[str, Any]) -> str:
     head = (f"{result['model_a']} minus {result['model_b']}  condition {result['condition']}  seeds {result['seeds']}  "
             f"{result['n_episodes']} episodes, {result['n_samples']} samples, {result['resamples']} resamples, seed {result['seed']}")
     return head + "\n" + render(rows, ["metric", "delta", "95% CI", "excl. 0"])
+
+
+def leaderboard_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Models sorted by FDE: the paper's main metrics, mean ± std over seeds."""
+    rows = []
+    for name, s in sorted(summaries.items(), key=lambda kv: kv[1]["metrics"]["fde_cm"]):
+        m, sd = s["metrics"], s["metrics_std"]
+        rows.append([name, str(m["n_samples"]), *[_cell(m[k], sd[k], d) for k, _, d in MAIN_COLUMNS]])
+    return render(rows, ["model", "N", *[h for _, h, _ in MAIN_COLUMNS]])
+
+
+def intervention_table(summary: dict[str, Any]) -> str:
+    """The paper's intervention / prompt-noise table: FDE, change in FDE vs the correct prompt, rotation,
+    G-end and Combined@5/10, one row per condition."""
+    pc = summary["per_condition"]
+    base = pc.get("correct", {}).get("metrics", {}).get("fde_cm")
+    rows = []
+    for cond, s in pc.items():
+        m = s["metrics"]
+        delta = "--" if base is None or cond == "correct" else f"{100 * (m['fde_cm'] - base) / base:+.2f}"
+        rows.append([cond, f"{m['fde_cm']:.4f}", delta, f"{m['rot_geo_deg']:.2f}", f"{m['g_end_pct']:.2f}",
+                     f"{m['combined5_pct']:.2f} / {m['combined10_pct']:.2f}"])
+    return render(rows, ["condition", "FDE cm", "dFDE %", "Rot.geo deg", "G-end %", "Combined@5/10 %"])

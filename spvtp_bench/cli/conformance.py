@@ -1,0 +1,44 @@
+"""``spvtp-bench conformance --predictor P``."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import click
+
+from ..harness.conformance import run_conformance
+from ..harness.registry import load_predictor, parse_args
+from ..harness.runner import RunSpec
+from ..protocol import load_manifest, synthetic_manifest
+
+
+@click.command("conformance")
+@click.option("--predictor", "predictor_spec", required=True)
+@click.option("--predictor-arg", "predictor_args", multiple=True)
+@click.option("--data-root", type=click.Path(), default=None, help="Default: a fresh tiny synthetic dataset.")
+@click.option("--manifest", type=click.Path(), default=None)
+@click.option("--variant", default="vision_bbox_and_bbox", show_default=True)
+@click.option("--samples", default=24, show_default=True)
+def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str | None, manifest: str | None,
+            variant: str, samples: int) -> None:
+    """Check a predictor: shape, finiteness, determinism, batch/order invariance, leakage."""
+    from ..synth import generate
+
+    predictor = load_predictor(predictor_spec, parse_args(predictor_args))
+    with tempfile.TemporaryDirectory(prefix="spvtp-conf-") as tmp:
+        if data_root is None:
+            data_root = str(generate(Path(tmp) / "tiny", scale="tiny", seed=0))
+            m = synthetic_manifest("tiny")
+        else:
+            if manifest is None:
+                raise click.UsageError("--manifest is required with --data-root")
+            m = load_manifest(manifest)
+        spec = RunSpec(data_root=data_root, manifest=m, variant=variant, cache_dir=str(Path(tmp) / "cache"))
+        results = run_conformance(predictor, spec, n_samples=samples)
+    for r in results:
+        click.echo(r.line())
+    failed = [r for r in results if not r.ok]
+    click.echo("conformant" if not failed else f"{len(failed)} check(s) failed")
+    if failed:
+        raise click.exceptions.Exit(1)

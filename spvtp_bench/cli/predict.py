@@ -1,0 +1,80 @@
+"""``spvtp-bench predict``, ``interventions`` and ``merge``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from ..harness.prompts import CONDITIONS, VARIANTS
+from ..harness.registry import load_predictor, model_name, parse_args
+from ..harness.runner import RunSpec, merge_predictions, open_validation, parse_shard, run_predictor
+from ..protocol import load_manifest
+from .options import config_from, sample_options
+
+
+def _common(f):  # type: ignore[no-untyped-def]
+    for opt in reversed([
+        click.option("--predictor", "predictor_spec", required=True,
+                     help="Registered name, package.module:Class or path/to/file.py:Class."),
+        click.option("--predictor-arg", "predictor_args", multiple=True, help="Constructor option key=value (repeatable)."),
+        click.option("--data-root", required=True, type=click.Path()),
+        click.option("--manifest", required=True, type=click.Path()),
+        click.option("--variant", default="vision_bbox_and_bbox", show_default=True, type=click.Choice(list(VARIANTS))),
+        click.option("--seed", default=0, show_default=True),
+        click.option("--batch-size", default=32, show_default=True),
+        click.option("--limit", type=int, default=None, help="Only the first N samples."),
+        click.option("--cache-dir", type=click.Path(), default=None, help="Frame cache (default $SPVTP_CACHE_DIR)."),
+        click.option("--quiet", is_flag=True, help="No progress bar."),
+    ]):
+        f = opt(f)
+    return sample_options(f)
+
+
+def _spec(kw: dict, condition: str, shard: str = "0/1") -> RunSpec:  # type: ignore[type-arg]
+    from ..data.frames import default_cache_dir
+
+    return RunSpec(data_root=kw["data_root"], manifest=load_manifest(kw["manifest"]), variant=kw["variant"],
+                   condition=condition, seed=kw["seed"], batch_size=kw["batch_size"], limit=kw["limit"],
+                   shard=parse_shard(shard), cache_dir=kw["cache_dir"] or str(default_cache_dir()), config=config_from(kw))
+
+
+@click.command("predict")
+@_common
+@click.option("--condition", default="correct", show_default=True, type=click.Choice(list(CONDITIONS)))
+@click.option("--shard", default="0/1", show_default=True, help="Run slice i of n (merge shards with `merge`).")
+@click.option("--out", required=True, type=click.Path(dir_okay=False))
+def predict_command(out: str, condition: str, shard: str, **kw: object) -> None:
+    """Run a predictor over the validation samples and write predictions.parquet."""
+    predictor = load_predictor(str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))  # type: ignore[arg-type]
+    spec = _spec(kw, condition, shard)
+    run_predictor(predictor, spec, out, model_name(predictor, str(kw["predictor_spec"])), progress=not kw["quiet"])
+    click.echo(f"wrote {out}")
+
+
+@click.command("interventions")
+@_common
+@click.option("--conditions", default=",".join(CONDITIONS), show_default=True, help="Comma-separated conditions.")
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder: one <condition>.parquet each.")
+def interventions_command(out: str, conditions: str, **kw: object) -> None:
+    """Run the correct prompt and every prompt intervention, one predictions file per condition."""
+    predictor = load_predictor(str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))  # type: ignore[arg-type]
+    names = [c.strip() for c in conditions.split(",") if c.strip()]
+    prepared = None
+    for c in names:
+        spec = _spec(kw, c)
+        prepared = prepared or open_validation(spec)
+        path = Path(out) / f"{c}.parquet"
+        run_predictor(predictor, spec, path, model_name(predictor, str(kw["predictor_spec"])),
+                      progress=not kw["quiet"], prepared=prepared)
+        click.echo(f"wrote {path}")
+    click.echo(f"score them together: spvtp-bench score {out} --out {out}/eval")
+
+
+@click.command("merge")
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", required=True, type=click.Path(dir_okay=False))
+def merge_command(inputs: tuple[str, ...], out: str) -> None:
+    """Join the shard files of one run into one predictions file."""
+    merge_predictions(list(inputs), out)
+    click.echo(f"wrote {out}")

@@ -1,0 +1,82 @@
+"""The main job on the embedded default: synthetic EgoSPT end to end, with a leaderboard at the end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+
+from .harness.registry import PREDICTORS
+
+DEMO_BASELINES = ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour")
+
+
+def _reusable(root: Path, scale: str, seed: int) -> bool:
+    try:
+        meta = json.loads((root / "synth_truth.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return meta.get("scale") == scale and meta.get("seed") == seed
+
+
+def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0, variant: str = "vision_bbox_and_bbox",
+             baselines: tuple[str, ...] = DEMO_BASELINES, echo: Any = click.echo) -> dict[str, dict[str, Any]]:
+    """Synthesise (or reuse) a dataset, check it, freeze its split, build the ground truth, run the simple
+    baselines under the correct prompt, score them and return their overall summaries."""
+    from .data.check import check_data_root
+    from .data.stats import compute_stats
+    from .errors import DataError
+    from .harness.registry import load_predictor, model_name
+    from .harness.runner import RunSpec, open_validation, run_predictor
+    from .protocol import synthetic_manifest, write_manifest
+    from .reporting.tables import leaderboard_table
+    from .scoring import score
+    from .submission import build_gt
+    from .synth import generate
+
+    out = Path(out)
+    root = out / f"egospt-{scale}"
+    if _reusable(root, scale, seed):
+        echo(f"[1/6] reusing synthetic EgoSPT ({scale}, seed {seed}) at {root}")
+    else:
+        from tqdm import tqdm
+
+        from .synth import plan_episodes
+
+        echo(f"[1/6] synthesising EgoSPT ({scale}, seed {seed}) into {root}")
+        with tqdm(total=len(plan_episodes(scale, seed)), desc="synth", unit="ep") as bar:
+            generate(root, scale=scale, seed=seed, force=True, progress=lambda i, n: bar.update(1))
+    report = check_data_root(root)
+    if not report.ok:
+        raise DataError(f"synthetic data failed its checks: {report.problems[0].line()}", where=str(root))
+    echo(f"[2/6] check: {report.n_usable}/{report.n_found} episodes clean")
+    manifest = synthetic_manifest(scale, data_seed=seed)
+    frozen = Path(__file__).resolve().parents[1] / "protocols" / f"synthetic-{scale}" / "split_manifest.json"
+    if seed == 0 and frozen.is_file():
+        from .protocol import load_manifest
+
+        if load_manifest(frozen).content != manifest.content:
+            raise DataError("split differs from the frozen protocol manifest", where=str(frozen),
+                            fix="regenerate protocols/ (see CONTRIBUTING.md)")
+    write_manifest(manifest, out / "split_manifest.json")
+    n = manifest.content["n_episodes"]
+    echo(f"[3/6] split: {n['train']} train / {n['val']} val episodes, manifest sha256 {manifest.sha256[:16]}")
+    compute_stats(root, manifest, out / "stats", image_stats=False)
+    protocol = build_gt(root, manifest, out / "gt")
+    echo(f"[4/6] ground truth: {protocol['n_samples']} validation samples, protocol {protocol['protocol_id'][:16]}")
+    spec = RunSpec(data_root=str(root), manifest=manifest, variant=variant, cache_dir=str(out / "cache"))
+    prepared = open_validation(spec)
+    summaries: dict[str, dict[str, Any]] = {}
+    for name in baselines:
+        if name not in PREDICTORS:
+            raise DataError(f"unknown baseline {name!r}", fix=f"use {', '.join(PREDICTORS)}")
+        p = load_predictor(name)
+        echo(f"[5/6] predict {name}")
+        path = run_predictor(p, spec, out / "predictions" / f"{name}.parquet", model_name(p, name), prepared=prepared)
+        summaries[name] = score([path], gt_dir=out / "gt", out=out / "eval" / name)["all"]
+    echo("[6/6] leaderboard (validation, correct prompt, " + variant + ")")
+    echo(leaderboard_table(summaries))
+    echo(f"outputs in {out}/ (eval/<baseline>/all/summary.json, stats/, gt/)")
+    return summaries

@@ -1,0 +1,200 @@
+"""Prompt variants (Appendix B "Prompt forms") and prompt interventions (Section 5, Appendix E).
+
+Variants decide what a predictor receives: coordinate prompts (boxes, or box centres as points) and/or the
+boxes rendered on the first frame. Interventions change only the prompts, before the variant is applied, so
+the rendered boxes and the coordinates always agree; observation, history and ground truth stay fixed.
+
+Rendering style (fixed by the protocol): rectangle outlines drawn on the source-resolution first frame,
+object in red (255, 48, 48), target in green (48, 220, 48), line width ``max(1, round(min(H, W) / 270))``
+pixels (4 px at 1080p), then the frame is resized to the model size like every other frame.
+
+Interventions (randomness from ``stable_int(protocol_id, sample_id, condition, seed, role)``, never call order):
+
+- ``shuffle-object`` / ``shuffle-target``: that role's box is taken from another validation episode. The
+  episodes (sorted by key) are permuted by a derangement drawn from ``(protocol_id, condition, seed)`` by
+  rejection sampling, so no episode keeps its own prompt;
+- ``swap``: object and target exchanged;
+- ``jitter-F`` (F in 0.02, 0.05, 0.10, 0.20): each box centre moves by exactly F in normalised image
+  coordinates (F of the image width/height) in a uniformly random direction, size kept, then the box is
+  clipped to the image;
+- ``scale-F`` (F in 0.8, 0.9, 1.1, 1.2): width and height multiplied by F about the centre, then clipped;
+- ``missing-object`` / ``missing-target``: that role is absent (not rendered, no coordinates).
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..io import stable_int
+
+VARIANTS: dict[str, tuple[bool, bool, bool, bool, str]] = {
+    # name: (render object, render target, object coords, target coords, coordinate kind)
+    "bbox": (False, False, True, True, "box"),
+    "point": (False, False, True, True, "point"),
+    "none": (False, False, False, False, "none"),
+    "vision_bbox": (True, True, False, False, "none"),
+    "vision_bbox_and_bbox": (True, True, True, True, "box"),
+    "object_only": (True, False, True, False, "box"),
+    "target_only": (False, True, False, True, "box"),
+}
+JITTERS = ("0.02", "0.05", "0.10", "0.20")
+SCALES = ("0.8", "0.9", "1.1", "1.2")
+CONDITIONS = (
+    "correct", "shuffle-object", "shuffle-target", "swap",
+    *(f"jitter-{j}" for j in JITTERS), *(f"scale-{s}" for s in SCALES), "missing-object", "missing-target",
+)
+OBJECT_COLOR = (255, 48, 48)
+TARGET_COLOR = (48, 220, 48)
+
+Box = tuple[float, float, float, float]
+
+
+def _did_you_mean(name: str, options: list[str] | tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(name, list(options), n=1)
+    return f"did you mean {close[0]!r}? " if close else ""
+
+
+def check_variant(name: str) -> str:
+    if name not in VARIANTS:
+        raise ConfigError(f"unknown prompt variant {name!r}", fix=f"{_did_you_mean(name, list(VARIANTS))}use one of {', '.join(VARIANTS)}")
+    return name
+
+
+def check_condition(name: str) -> str:
+    if name not in CONDITIONS:
+        raise ConfigError(f"unknown prompt condition {name!r}", fix=f"{_did_you_mean(name, CONDITIONS)}use one of {', '.join(CONDITIONS)}")
+    return name
+
+
+def derangement(n: int, rng: np.random.Generator) -> np.ndarray:
+    """A uniformly random permutation of range(n) with no fixed point (n >= 2), by rejection."""
+    if n < 2:
+        raise ConfigError("shuffling prompts needs at least two validation episodes", fix="use a larger validation split")
+    while True:
+        p = rng.permutation(n)
+        if not np.any(p == np.arange(n)):
+            return p
+
+
+def clip_box(b: np.ndarray) -> Box:
+    x1, y1, x2, y2 = np.clip(b, 0.0, 1.0)
+    return (float(x1), float(y1), float(x2), float(y2))
+
+
+@dataclass(frozen=True)
+class Prompts:
+    """Normalised object and target boxes after a condition; None means the role is absent."""
+
+    object_box: Box | None
+    target_box: Box | None
+
+
+class PromptConditioner:
+    """Applies prompt conditions to the validation episodes' boxes.
+
+    Args:
+        episode_boxes: episode key -> (object box, target box), normalised xyxy.
+        protocol_id: the protocol's id (seeds the randomness).
+        seed: the run seed.
+    """
+
+    def __init__(self, episode_boxes: dict[str, tuple[Box, Box]], protocol_id: str, seed: int) -> None:
+        self.boxes = episode_boxes
+        self.keys = sorted(episode_boxes)
+        self.protocol_id = protocol_id
+        self.seed = seed
+        self._perm: dict[str, dict[str, str]] = {}
+
+    def shuffle_source(self, condition: str) -> dict[str, str]:
+        """Episode key -> the episode whose prompt it receives under ``condition``."""
+        if condition not in self._perm:
+            rng = np.random.default_rng(stable_int(self.protocol_id, condition, self.seed))
+            p = derangement(len(self.keys), rng)
+            self._perm[condition] = {k: self.keys[int(j)] for k, j in zip(self.keys, p)}
+        return self._perm[condition]
+
+    def _rng(self, sample_id: str, condition: str, role: str) -> np.random.Generator:
+        return np.random.default_rng(stable_int(self.protocol_id, sample_id, condition, self.seed, role))
+
+    def prompts(self, condition: str, sample_id: str, episode_key: str) -> Prompts:
+        obj, tgt = self.boxes[episode_key]
+        if condition == "correct":
+            return Prompts(obj, tgt)
+        if condition == "swap":
+            return Prompts(tgt, obj)
+        if condition == "shuffle-object":
+            return Prompts(self.boxes[self.shuffle_source(condition)[episode_key]][0], tgt)
+        if condition == "shuffle-target":
+            return Prompts(obj, self.boxes[self.shuffle_source(condition)[episode_key]][1])
+        if condition == "missing-object":
+            return Prompts(None, tgt)
+        if condition == "missing-target":
+            return Prompts(obj, None)
+        kind, _, amount = condition.partition("-")
+        f = float(amount)
+        out = []
+        for role, box in (("object", obj), ("target", tgt)):
+            b = np.asarray(box, dtype=np.float64)
+            c = (b[:2] + b[2:]) / 2
+            half = (b[2:] - b[:2]) / 2
+            if kind == "jitter":
+                theta = self._rng(sample_id, condition, role).uniform(0.0, 2 * np.pi)
+                c = c + f * np.array([np.cos(theta), np.sin(theta)])
+            elif kind == "scale":
+                half = half * f
+            else:  # pragma: no cover - check_condition guards
+                raise ConfigError(f"unknown condition {condition!r}")
+            out.append(clip_box(np.concatenate([c - half, c + half])))
+        return Prompts(out[0], out[1])
+
+
+def render_boxes(frame: np.ndarray, object_box: Box | None, target_box: Box | None) -> np.ndarray:
+    """Draw the boxes (normalised xyxy) as outlines on a copy of an (H, W, 3) uint8 frame."""
+    img = frame.copy()
+    H, W = img.shape[:2]
+    lw = max(1, round(min(H, W) / 270))
+    for box, color in ((object_box, OBJECT_COLOR), (target_box, TARGET_COLOR)):
+        if box is None:
+            continue
+        x1, x2 = (int(round(v * W)) for v in (box[0], box[2]))
+        y1, y2 = (int(round(v * H)) for v in (box[1], box[3]))
+        x1, x2 = max(0, min(x1, W - 1)), max(0, min(max(x2, x1 + 1), W))
+        y1, y2 = max(0, min(y1, H - 1)), max(0, min(max(y2, y1 + 1), H))
+        c = np.asarray(color, dtype=np.uint8)
+        img[y1 : min(y1 + lw, y2), x1:x2] = c
+        img[max(y2 - lw, y1) : y2, x1:x2] = c
+        img[y1:y2, x1 : min(x1 + lw, x2)] = c
+        img[y1:y2, max(x2 - lw, x1) : x2] = c
+    return img
+
+
+def coordinate_prompts(variant: str, prompts: list[Prompts]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(prompt_object, prompt_target, prompt_mask) arrays of a batch under ``variant``."""
+    _, _, use_obj, use_tgt, kind = VARIANTS[variant]
+    B = len(prompts)
+    width = {"box": 4, "point": 2, "none": 0}[kind]
+    po = np.zeros((B, width), np.float32)
+    pt = np.zeros((B, width), np.float32)
+    mask = np.zeros((B, 2), bool)
+    if kind == "none":
+        return po, pt, mask
+    for i, p in enumerate(prompts):
+        for j, (use, box, arr) in enumerate(((use_obj, p.object_box, po), (use_tgt, p.target_box, pt))):
+            if not use or box is None:
+                continue
+            mask[i, j] = True
+            b = np.asarray(box, np.float32)
+            arr[i] = b if kind == "box" else (b[:2] + b[2:]) / 2
+    return po, pt, mask
+
+
+def rendered_roles(variant: str, p: Prompts) -> tuple[Box | None, Box | None] | None:
+    """The boxes to draw on the first frame under ``variant``, or None when nothing is rendered."""
+    r_obj, r_tgt, *_ = VARIANTS[variant]
+    if not (r_obj or r_tgt):
+        return None
+    return (p.object_box if r_obj else None, p.target_box if r_tgt else None)

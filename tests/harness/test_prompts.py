@@ -1,0 +1,158 @@
+"""Prompt variants and interventions do what they claim."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spvtp_bench.errors import ConfigError
+from spvtp_bench.harness.prompts import (
+    CONDITIONS,
+    OBJECT_COLOR,
+    TARGET_COLOR,
+    VARIANTS,
+    PromptConditioner,
+    Prompts,
+    check_condition,
+    coordinate_prompts,
+    derangement,
+    render_boxes,
+    rendered_roles,
+)
+
+PID = "a" * 64
+
+
+def boxes(n: int = 6) -> dict[str, tuple]:
+    rng = np.random.default_rng(0)
+    out = {}
+    for i in range(n):
+        c = rng.uniform(0.3, 0.7, 4)
+        out[f"s/t{i}/e"] = ((c[0] - 0.05, c[1] - 0.05, c[0] + 0.05, c[1] + 0.05), (c[2] - 0.08, c[3] - 0.04, c[2] + 0.08, c[3] + 0.04))
+    return out
+
+
+def test_swap_exchanges_roles() -> None:
+    b = boxes()
+    pc = PromptConditioner(b, PID, 0)
+    for k, (o, t) in b.items():
+        p = pc.prompts("swap", k + "@4", k)
+        assert p.object_box == t and p.target_box == o
+
+
+@pytest.mark.parametrize("role", ["object", "target"])
+def test_shuffle_is_a_derangement_and_deterministic(role: str) -> None:
+    b = boxes(7)
+    pc = PromptConditioner(b, PID, 0)
+    j = 0 if role == "object" else 1
+    src = pc.shuffle_source(f"shuffle-{role}")
+    assert sorted(src.values()) == sorted(b)  # a permutation of the episodes
+    for k in b:
+        p = pc.prompts(f"shuffle-{role}", k + "@4", k)
+        got = (p.object_box, p.target_box)
+        assert got[j] != b[k][j] and got[j] == b[src[k]][j]  # never its own prompt
+        assert got[1 - j] == b[k][1 - j]  # the other role is untouched
+    assert PromptConditioner(b, PID, 0).shuffle_source(f"shuffle-{role}") == src
+    assert any(PromptConditioner(b, PID, s).shuffle_source(f"shuffle-{role}") != src for s in range(1, 5))
+
+
+def test_derangement_has_no_fixed_point() -> None:
+    rng = np.random.default_rng(0)
+    for n in (2, 3, 10):
+        for _ in range(20):
+            assert not np.any(derangement(n, rng) == np.arange(n))
+    with pytest.raises(ConfigError):
+        derangement(1, rng)
+
+
+@pytest.mark.parametrize("f", [0.02, 0.05, 0.10, 0.20])
+def test_jitter_moves_centres_by_exactly_f(f: float) -> None:
+    b = {"s/t/e": ((0.4, 0.4, 0.5, 0.5), (0.45, 0.3, 0.55, 0.42))}
+    pc = PromptConditioner(b, PID, 3)
+    dists = []
+    for t in range(20):
+        p = pc.prompts(f"jitter-{f:.2f}", f"s/t/e@{t}", "s/t/e")
+        for new, old in ((p.object_box, b["s/t/e"][0]), (p.target_box, b["s/t/e"][1])):
+            n, o = np.array(new), np.array(old)
+            np.testing.assert_allclose(n[2:] - n[:2], o[2:] - o[:2], atol=1e-12)  # size kept (no clipping here)
+            dists.append(np.linalg.norm((n[:2] + n[2:]) / 2 - (o[:2] + o[2:]) / 2))
+    np.testing.assert_allclose(dists, f, atol=1e-12)
+    p1 = pc.prompts(f"jitter-{f:.2f}", "s/t/e@1", "s/t/e")
+    p2 = PromptConditioner(b, PID, 3).prompts(f"jitter-{f:.2f}", "s/t/e@1", "s/t/e")  # no call-order state
+    assert p1 == p2
+    assert p1 != PromptConditioner(b, PID, 4).prompts(f"jitter-{f:.2f}", "s/t/e@1", "s/t/e")
+
+
+def test_jitter_clips_to_image() -> None:
+    b = {"s/t/e": ((0.0, 0.0, 0.05, 0.05), (0.9, 0.9, 1.0, 1.0))}
+    pc = PromptConditioner(b, PID, 0)
+    for t in range(30):
+        p = pc.prompts("jitter-0.20", f"s/t/e@{t}", "s/t/e")
+        for box in (p.object_box, p.target_box):
+            assert all(0.0 <= v <= 1.0 for v in box)
+
+
+@pytest.mark.parametrize("s", [0.8, 0.9, 1.1, 1.2])
+def test_scale_about_centre(s: float) -> None:
+    b = {"s/t/e": ((0.4, 0.4, 0.5, 0.6), (0.2, 0.3, 0.3, 0.35))}
+    p = PromptConditioner(b, PID, 0).prompts(f"scale-{s}", "s/t/e@4", "s/t/e")
+    for new, old in ((p.object_box, b["s/t/e"][0]), (p.target_box, b["s/t/e"][1])):
+        n, o = np.array(new), np.array(old)
+        np.testing.assert_allclose(n[2:] - n[:2], s * (o[2:] - o[:2]), atol=1e-12)
+        np.testing.assert_allclose(n[:2] + n[2:], o[:2] + o[2:], atol=1e-12)
+
+
+@pytest.mark.parametrize("role", ["object", "target"])
+def test_missing_roles_are_absent(role: str) -> None:
+    b = boxes(2)
+    k = sorted(b)[0]
+    p = PromptConditioner(b, PID, 0).prompts(f"missing-{role}", k + "@4", k)
+    assert (p.object_box is None) == (role == "object") and (p.target_box is None) == (role == "target")
+    po, pt, mask = coordinate_prompts("vision_bbox_and_bbox", [p])
+    j = 0 if role == "object" else 1
+    assert not mask[0, j] and mask[0, 1 - j]
+    assert np.all((po if role == "object" else pt)[0] == 0)
+    roles = rendered_roles("vision_bbox_and_bbox", p)
+    assert roles is not None and roles[j] is None
+
+
+def test_variants_coordinates_and_rendering() -> None:
+    p = Prompts((0.1, 0.2, 0.3, 0.4), (0.5, 0.5, 0.7, 0.9))
+    expect = {
+        "bbox": (4, (True, True), None),
+        "point": (2, (True, True), None),
+        "none": (0, (False, False), None),
+        "vision_bbox": (0, (False, False), (True, True)),
+        "vision_bbox_and_bbox": (4, (True, True), (True, True)),
+        "object_only": (4, (True, False), (True, False)),
+        "target_only": (4, (False, True), (False, True)),
+    }
+    assert set(expect) == set(VARIANTS)
+    for v, (width, mask, render) in expect.items():
+        po, pt, m = coordinate_prompts(v, [p])
+        assert po.shape == pt.shape == (1, width), v
+        assert tuple(m[0]) == mask, v
+        roles = rendered_roles(v, p)
+        assert (roles is None) == (render is None), v
+        if roles is not None:
+            assert tuple(r is not None for r in roles) == render, v
+    po, pt, _ = coordinate_prompts("point", [p])
+    np.testing.assert_allclose(po[0], [0.2, 0.3])
+    np.testing.assert_allclose(pt[0], [0.6, 0.7])
+
+
+def test_render_draws_both_colours_with_relative_width() -> None:
+    frame = np.zeros((1080, 1920, 3), np.uint8)
+    img = render_boxes(frame, (0.1, 0.1, 0.2, 0.2), (0.5, 0.5, 0.6, 0.7))
+    assert tuple(img[108, 250]) == OBJECT_COLOR  # top edge of the object box
+    assert tuple(img[540, 1000]) == TARGET_COLOR
+    assert (img[108:112, 250] == OBJECT_COLOR).all() and not (img[113, 250] == OBJECT_COLOR).all()  # 4 px at 1080p
+    assert (frame == 0).all()  # the input is not modified
+    only_target = render_boxes(frame, None, (0.5, 0.5, 0.6, 0.7))
+    assert not (only_target == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1).any()
+
+
+def test_unknown_condition_suggests() -> None:
+    with pytest.raises(ConfigError, match="did you mean 'shuffle-target'"):
+        check_condition("shufle-target")
+    assert len(CONDITIONS) == 14

@@ -1,0 +1,149 @@
+"""predict, resume, shards and merge, interventions, predictor loading: end to end on the tiny protocol."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from spvtp_bench.cli import main
+from spvtp_bench.data.dataset import EgoSPTDataset
+from spvtp_bench.errors import ConfigError
+from spvtp_bench.harness.api import SampleBatch
+from spvtp_bench.harness.registry import load_predictor
+from spvtp_bench.harness.runner import RunSpec, run_predictor
+from spvtp_bench.protocol import load_manifest
+from spvtp_bench.submission import load_gt, validate_predictions
+
+
+class Recorder:
+    """Remembers every batch it sees and predicts zero motion."""
+
+    name = "recorder"
+
+    def __init__(self) -> None:
+        self.batches: list[SampleBatch] = []
+        self.seeds: list[int] = []
+
+    def reset(self, seed: int) -> None:
+        self.seeds.append(seed)
+
+    def predict(self, batch: SampleBatch) -> np.ndarray:
+        self.batches.append(batch)
+        out = np.zeros((len(batch), 16, 10), np.float32)
+        out[..., 3] = out[..., 7] = 1
+        return out
+
+
+class Exploding(Recorder):
+    def __init__(self, after: int) -> None:
+        super().__init__()
+        self.after = after
+
+    def predict(self, batch: SampleBatch) -> np.ndarray:
+        if len(self.batches) >= self.after:
+            raise KeyboardInterrupt
+        return super().predict(batch)
+
+
+@pytest.fixture()
+def spec(tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path) -> RunSpec:
+    return RunSpec(data_root=str(tiny_root), manifest=load_manifest(tiny_manifest_path), cache_dir=str(tmp_path / "cache"),
+                   batch_size=8)
+
+
+def test_batches_hold_exactly_what_the_protocol_allows(spec: RunSpec, tiny_root: Path, tiny_gt: Path, tmp_path: Path) -> None:
+    rec = Recorder()
+    out = run_predictor(rec, spec, tmp_path / "p.parquet", "recorder", progress=False)
+    assert rec.seeds == [0]
+    ds = EgoSPTDataset(tiny_root, manifest=spec.manifest, split="val")
+    seen = {sid: (b, i) for b in rec.batches for i, sid in enumerate(b.sample_ids)}
+    assert len(seen) == len(ds)
+    for k in (0, len(ds) // 2, len(ds) - 1):
+        s = ds[k]
+        b, i = seen[s.sample_id]
+        np.testing.assert_array_equal(b.current_frame[i], s.current_frame)
+        np.testing.assert_array_equal(b.history[i], s.history)
+        np.testing.assert_allclose(b.prompt_object[i], s.prompt_object)
+        assert b.prompt_mask[i].all() and b.variant == "vision_bbox_and_bbox"
+        assert not np.array_equal(b.first_frame[i], s.first_frame)  # boxes are rendered on it
+    fields = set(SampleBatch.__dataclass_fields__)
+    assert not {f for f in fields if "future" in f or "target_action" in f}  # never the future
+    assert validate_predictions([out], load_gt(tiny_gt)).ok
+
+
+def test_same_seed_same_bytes_resume_and_shards(spec: RunSpec, tmp_path: Path) -> None:
+    a = run_predictor(load_predictor("constant-velocity"), spec, tmp_path / "a.parquet", "cv", progress=False)
+    b = run_predictor(load_predictor("constant-velocity"), spec, tmp_path / "b.parquet", "cv", progress=False)
+    assert a.read_bytes() == b.read_bytes()
+
+    import spvtp_bench.harness.runner as runner
+
+    old = runner.PART_SIZE
+    runner.PART_SIZE = 16
+    try:
+        straight = run_predictor(Recorder(), spec, tmp_path / "s.parquet", "rec", progress=False)
+        with pytest.raises(KeyboardInterrupt):
+            run_predictor(Exploding(after=3), spec, tmp_path / "r.parquet", "rec", progress=False)
+        assert (tmp_path / "r.parquet.partial").is_dir() and not (tmp_path / "r.parquet").exists()
+        resumed_rec = Recorder()
+        resumed = run_predictor(resumed_rec, spec, tmp_path / "r.parquet", "rec", progress=False)
+        assert resumed.read_bytes() == straight.read_bytes()
+        assert sum(len(x) for x in resumed_rec.batches) < 69  # finished parts were not redone
+        shards = []
+        for i in range(3):
+            s = RunSpec(**{**spec.__dict__, "shard": (i, 3)})
+            shards.append(run_predictor(Recorder(), s, tmp_path / f"shard{i}.parquet", "rec", progress=False))
+        r = CliRunner().invoke(main, ["merge", *map(str, shards), "--out", str(tmp_path / "m.parquet")])
+        assert r.exit_code == 0, r.output
+        assert (tmp_path / "m.parquet").read_bytes() == straight.read_bytes()
+        r = CliRunner().invoke(main, ["merge", str(shards[0]), str(shards[0]), "--out", str(tmp_path / "m2.parquet")])
+        assert r.exit_code == 2 and "more than one file" in r.output
+    finally:
+        runner.PART_SIZE = old
+
+
+def test_predict_cli_forms_and_errors(tiny_root: Path, tiny_manifest_path: Path, tiny_gt: Path, tmp_path: Path) -> None:
+    user = tmp_path / "mine.py"
+    user.write_text(
+        "import numpy as np\n"
+        "class Still:\n"
+        "    def __init__(self, width=0.05):\n"
+        "        self.width = width\n"
+        "    def predict(self, batch):\n"
+        "        out = np.zeros((len(batch), 16, 10)); out[..., 3] = out[..., 7] = 1; out[..., 9] = self.width\n"
+        "        return out\n"
+    )
+    base = ["predict", "--data-root", str(tiny_root), "--manifest", str(tiny_manifest_path), "--quiet", "--cache-dir", str(tmp_path / "c")]
+    runner = CliRunner()
+    forms = [["zero-motion"], ["spvtp_baselines.zero_motion:ZeroMotion"], [f"{user}:Still", "--predictor-arg", "width=0.02"]]
+    for i, form in enumerate(forms):
+        r = runner.invoke(main, [*base, "--predictor", *form, "--out", str(tmp_path / f"p{i}.parquet")])
+        assert r.exit_code == 0, r.output
+    assert validate_predictions([tmp_path / "p2.parquet"], load_gt(tiny_gt)).ok
+    r = runner.invoke(main, [*base, "--predictor", "zero-moton", "--out", str(tmp_path / "x.parquet")])
+    assert r.exit_code == 2 and "did you mean 'zero-motion'" in r.output
+    r = runner.invoke(main, [*base, "--predictor", f"{user}:Stil", "--out", str(tmp_path / "x.parquet")])
+    assert r.exit_code == 2 and "did you mean 'Still'" in r.output
+    from spvtp_bench.harness.registry import parse_args
+
+    assert parse_args(["k=0.5", "name=abc", "flag=true"]) == {"k": 0.5, "name": "abc", "flag": True}
+    with pytest.raises(ConfigError, match="key=value"):
+        parse_args(["oops"])
+
+
+def test_interventions_end_to_end(tiny_root: Path, tiny_manifest_path: Path, tiny_gt: Path, tmp_path: Path) -> None:
+    out = tmp_path / "iv"
+    r = CliRunner().invoke(main, ["interventions", "--predictor", "nearest-neighbour", "--data-root", str(tiny_root),
+                                  "--manifest", str(tiny_manifest_path), "--quiet", "--cache-dir", str(tmp_path / "c"),
+                                  "--conditions", "correct,swap,jitter-0.10,missing-target", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.glob("*.parquet")) == ["correct.parquet", "jitter-0.10.parquet", "missing-target.parquet", "swap.parquet"]
+    r = CliRunner().invoke(main, ["score", str(out), "--out", str(tmp_path / "eval")])
+    assert r.exit_code == 0, r.output
+    assert "dFDE %" in r.output and "swap" in r.output
+    s = json.loads((tmp_path / "eval/all/summary.json").read_text())
+    assert s["conditions"] == ["correct", "jitter-0.10", "missing-target", "swap"]
