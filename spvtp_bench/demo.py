@@ -22,7 +22,8 @@ def _reusable(root: Path, scale: str, seed: int) -> bool:
 
 
 def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0, variant: str = "vision_bbox_and_bbox",
-             baselines: tuple[str, ...] = DEMO_BASELINES, echo: Any = click.echo) -> dict[str, dict[str, Any]]:
+             baselines: tuple[str, ...] = DEMO_BASELINES, echo: Any = click.echo,
+             reference_dir: str | Path | None = None) -> dict[str, dict[str, Any]]:
     """Synthesise (or reuse) a dataset, check it, freeze its split, build the ground truth, run the simple
     baselines under the correct prompt, score them and return their overall summaries."""
     from .data.check import check_data_root
@@ -79,4 +80,10 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
     echo("[6/6] leaderboard (validation, correct prompt, " + variant + ")")
     echo(leaderboard_table(summaries))
     echo(f"outputs in {out}/ (eval/<baseline>/all/summary.json, stats/, gt/)")
+    if reference_dir is not None:
+        from .io import atomic_write_json
+
+        for name, s in summaries.items():
+            atomic_write_json(Path(reference_dir) / f"{name}.json", s)
+        echo(f"wrote reference summaries to {reference_dir}")
     return summaries

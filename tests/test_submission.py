@@ -30,7 +30,7 @@ def test_bundle_content_matches_the_dataset(tiny_root: Path, tiny_manifest_path:
     assert protocol["horizon"] == 16 and protocol["thresholds"]["gripper_open_mm"] == 30.0
     ep = gt.episodes[gt.episode_keys[0]]
     assert ep["positions"].shape == (len(ep["frame_index"]), 3) and ep["rotations"].shape[1:] == (3, 3)
-    assert lookup_gt(gt.protocol_id) == tiny_gt.resolve()
+    assert load_gt(lookup_gt(gt.protocol_id)).protocol_id == gt.protocol_id  # the latest bundle of this protocol
 
 
 def test_bundle_is_reproducible_and_tamper_evident(tiny_root: Path, tiny_manifest_path: Path, tiny_gt: Path, tmp_path: Path) -> None:

@@ -13,7 +13,7 @@ import collections
 import json
 import shutil
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -118,10 +118,11 @@ class BatchBuilder:
         po, pt, mask = coordinate_prompts(self.variant, prompts)
         source = None
         if self.source_first_frame:
-            h = max(s.shape[0] for s in sources)
-            w = max(s.shape[1] for s in sources)
-            source = np.zeros((len(sources), h, w, 3), np.uint8)
-            for j, s in enumerate(sources):
+            srcs = [s for s in sources if s is not None]
+            h = max(s.shape[0] for s in srcs)
+            w = max(s.shape[1] for s in srcs)
+            source = np.zeros((len(srcs), h, w, 3), np.uint8)
+            for j, s in enumerate(srcs):
                 source[j, : s.shape[0], : s.shape[1]] = s
         return SampleBatch(
             sample_ids=ids, variant=self.variant, first_frame=np.stack(firsts), current_frame=np.stack(currents),
@@ -203,7 +204,7 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
     return out
 
 
-def merge_predictions(inputs: list[str | Path] | list[Path], out: str | Path) -> Path:
+def merge_predictions(inputs: Sequence[str | Path], out: str | Path) -> Path:
     """Join predictions files of one model and protocol (shards or parts) into ``out``, sorted by id."""
     import pyarrow as pa
     import pyarrow.compute as pc

@@ -132,9 +132,12 @@ def aggregate(values: FloatArray, weights: FloatArray | None = None) -> FloatArr
         return (w @ values) / total
 
 
-def summarize(values: FloatArray, weights: FloatArray | None = None) -> dict[str, float]:
-    """Metric dict with exactly ``METRIC_KEYS`` (``n_samples`` counts samples with non-zero weight)."""
+def summarize(values: FloatArray, weights: FloatArray | None = None) -> dict[str, float | None]:
+    """Metric dict with exactly ``METRIC_KEYS`` (``n_samples`` counts samples with non-zero weight).
+
+    With no samples (all weights zero) every metric but ``n_samples`` is None.
+    """
     agg = aggregate(values, weights)
-    out = {k: float(v) for k, v in zip(VALUE_KEYS, agg)}
+    out: dict[str, float | None] = {k: (None if np.isnan(v) else float(v)) for k, v in zip(VALUE_KEYS, agg)}
     out["n_samples"] = int(len(values) if weights is None else np.count_nonzero(weights))
     return out

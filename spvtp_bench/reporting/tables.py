@@ -26,7 +26,9 @@ def render(rows: list[list[str]], header: list[str]) -> str:
     return "\n".join([line(header), "  ".join("-" * w for w in widths), *map(line, rows)])
 
 
-def _cell(mean: float, std: float | None, dec: int) -> str:
+def _cell(mean: float | None, std: float | None, dec: int) -> str:
+    if mean is None:
+        return "--"
     return f"{mean:.{dec}f}" if std is None else f"{mean:.{dec}f}±{std:.{dec}f}"
 
 
@@ -60,7 +62,7 @@ def compare_table(result: dict[str, Any]) -> str:
 def leaderboard_table(summaries: dict[str, dict[str, Any]]) -> str:
     """Models sorted by FDE: the paper's main metrics, mean ± std over seeds."""
     rows = []
-    for name, s in sorted(summaries.items(), key=lambda kv: kv[1]["metrics"]["fde_cm"]):
+    for name, s in sorted(summaries.items(), key=lambda kv: (kv[1]["metrics"]["fde_cm"] is None, kv[1]["metrics"]["fde_cm"] or 0.0)):
         m, sd = s["metrics"], s["metrics_std"]
         rows.append([name, str(m["n_samples"]), *[_cell(m[k], sd[k], d) for k, _, d in MAIN_COLUMNS]])
     return render(rows, ["model", "N", *[h for _, h, _ in MAIN_COLUMNS]])
@@ -74,7 +76,10 @@ def intervention_table(summary: dict[str, Any]) -> str:
     rows = []
     for cond, s in pc.items():
         m = s["metrics"]
-        delta = "--" if base is None or cond == "correct" else f"{100 * (m['fde_cm'] - base) / base:+.2f}"
+        if m["fde_cm"] is None:
+            rows.append([cond, "--", "--", "--", "--", "--"])
+            continue
+        delta = "--" if not base or cond == "correct" else f"{100 * (m['fde_cm'] - base) / base:+.2f}"
         rows.append([cond, f"{m['fde_cm']:.4f}", delta, f"{m['rot_geo_deg']:.2f}", f"{m['g_end_pct']:.2f}",
                      f"{m['combined5_pct']:.2f} / {m['combined10_pct']:.2f}"])
     return render(rows, ["condition", "FDE cm", "dFDE %", "Rot.geo deg", "G-end %", "Combined@5/10 %"])
