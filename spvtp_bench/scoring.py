@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -145,10 +146,13 @@ def metrics_rows(summary: dict[str, Any]) -> list[dict[str, Any]]:
     """Rows of metrics.csv: per condition, one row per seed, then mean and std."""
     rows = []
     for cond, s in summary["per_condition"].items():
+        cov = f"{s['coverage']['n_scored']}/{s['coverage']['n_total']}"
         for ps in s["per_seed"]:
-            rows.append({"condition": cond, "seed": "" if ps["seed"] is None else ps["seed"], "stat": "value", **ps["metrics"]})
-        rows.append({"condition": cond, "seed": "", "stat": "mean", **s["metrics"]})
-        rows.append({"condition": cond, "seed": "", "stat": "std", **{k: ("" if v is None else v) for k, v in s["metrics_std"].items()}})
+            seed = "" if ps["seed"] is None else ps["seed"]
+            rows.append({"condition": cond, "seed": seed, "stat": "value", "coverage": cov, **ps["metrics"]})
+        rows.append({"condition": cond, "seed": "", "stat": "mean", "coverage": cov, **s["metrics"]})
+        std = {k: ("" if v is None else v) for k, v in s["metrics_std"].items()}
+        rows.append({"condition": cond, "seed": "", "stat": "std", "coverage": cov, **std})
     return rows
 
 
@@ -162,7 +166,7 @@ def write_outputs(out: Path, summaries: dict[str, dict[str, Any]], conds: list[C
         d = out / scope
         d.mkdir(parents=True, exist_ok=True)
         atomic_write_json(d / "summary.json", summary)
-        df = pd.DataFrame(metrics_rows(summary), columns=["condition", "seed", "stat", *METRIC_KEYS])
+        df = pd.DataFrame(metrics_rows(summary), columns=["condition", "seed", "stat", "coverage", *METRIC_KEYS])
         with atomic_path(d / "metrics.csv", suffix=".csv") as tmp:
             df.to_csv(tmp, index=False, float_format="%.6f")
     tables = []
@@ -188,6 +192,7 @@ def write_outputs(out: Path, summaries: dict[str, dict[str, Any]], conds: list[C
             tables.append(pa.table(cols))
     table = pa.concat_tables(tables).replace_schema_metadata(
         {"spvtp.protocol_id": gt.protocol_id, "spvtp.tool_version": __version__,
-         "spvtp.model": str(summaries["all"]["model"])})
+         "spvtp.model": str(summaries["all"]["model"]),
+         "spvtp.coverage": json.dumps({c: s["coverage"] for c, s in summaries["all"]["per_condition"].items()}, sort_keys=True)})
     with atomic_path(out / "per_sample.parquet", suffix=".parquet") as tmp:
         pq.write_table(table, tmp)

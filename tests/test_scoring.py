@@ -67,7 +67,8 @@ def test_outputs_schema_and_per_scene(tiny_gt: Path, tmp_path: Path) -> None:
         for k in METRIC_KEYS:
             assert s["metrics"][k] == pytest.approx(ref[k], rel=1e-9), (scope, k)
         csv = pd.read_csv(tmp_path / "eval" / scope / "metrics.csv")
-        assert list(csv.columns[3:]) == list(METRIC_KEYS)
+        assert list(csv.columns[4:]) == list(METRIC_KEYS)
+        assert (csv.coverage == f"{int(mask.sum())}/{int(mask.sum())}").all()
     per = pq.read_table(tmp_path / "eval" / "per_sample.parquet").to_pandas()
     assert len(per) == len(gt.sample_ids)
     np.testing.assert_allclose(per.fde_cm.mean(), json.loads((tmp_path / "eval/all/summary.json").read_text())["metrics"]["fde_cm"])
@@ -114,6 +115,10 @@ def test_conditions_partial_and_bit_identical_reruns(tiny_gt: Path, tmp_path: Pa
     assert s["conditions"] == ["correct", "swap"] and s["condition"] == "correct"
     assert s["per_condition"]["swap"]["coverage"] == {"n_scored": keep, "n_total": n, "fraction": keep / n}
     assert s["per_condition"]["swap"]["metrics"]["fde_cm"] > s["metrics"]["fde_cm"]
+    csv = pd.read_csv(tmp_path / "e/all/metrics.csv")
+    assert set(csv[csv.condition == "swap"].coverage) == {f"{keep}/{n}"}
+    meta = pq.read_schema(tmp_path / "e/per_sample.parquet").metadata
+    assert json.loads(meta[b"spvtp.coverage"])["swap"]["n_scored"] == keep
     run("score", str(p), "--gt", str(tiny_gt), "--out", str(tmp_path / "e2"), "--allow-partial")
     for f in sorted((tmp_path / "e").rglob("*.*")):
         assert f.read_bytes() == (tmp_path / "e2" / f.relative_to(tmp_path / "e")).read_bytes(), f

@@ -20,7 +20,7 @@ README = Path(__file__).resolve().parents[2] / "README.md"
 def readme_predictor(tmp_path: Path) -> Path:
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
     code = next(b for b in blocks if "class TowardTarget" in b)
-    assert len(code.strip().splitlines()) <= 16
+    assert len([line for line in code.strip().splitlines() if line.strip()]) <= 11
     path = tmp_path / "my_model.py"
     path.write_text(code)
     return path
