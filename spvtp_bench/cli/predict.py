@@ -42,7 +42,7 @@ def _spec(kw: dict, condition: str, shard: str = "0/1") -> RunSpec:  # type: ign
 @click.command("predict")
 @_common
 @click.option("--condition", default="correct", show_default=True, type=click.Choice(list(CONDITIONS)))
-@click.option("--shard", default="0/1", show_default=True, help="Run slice i of n (merge shards with `merge`).")
+@click.option("--shard", default="0/1", show_default=True, help="Run slice i of n, or 'auto' (RANK/WORLD_SIZE, e.g. under accelerate launch); join with `merge`.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False))
 def predict_command(out: str, condition: str, shard: str, **kw: object) -> None:
     """Run a predictor over the validation samples and write predictions.parquet."""

@@ -30,7 +30,12 @@ PART_SIZE = 512
 
 
 def parse_shard(text: str) -> tuple[int, int]:
-    """``"i/n"`` -> (i, n) with 0 <= i < n."""
+    """``"i/n"`` -> (i, n) with 0 <= i < n; ``"auto"`` reads ``RANK``/``WORLD_SIZE`` (as set by
+    ``accelerate launch`` or ``torchrun``), defaulting to 0/1."""
+    if text == "auto":
+        import os
+
+        text = f"{os.environ.get('RANK', '0')}/{os.environ.get('WORLD_SIZE', '1')}"
     try:
         i, n = (int(x) for x in text.split("/"))
     except ValueError:

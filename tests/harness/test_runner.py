@@ -147,3 +147,15 @@ def test_interventions_end_to_end(tiny_root: Path, tiny_manifest_path: Path, tin
     assert "dFDE %" in r.output and "swap" in r.output
     s = json.loads((tmp_path / "eval/all/summary.json").read_text())
     assert s["conditions"] == ["correct", "jitter-0.10", "missing-target", "swap"]
+
+
+def test_parse_shard(monkeypatch: pytest.MonkeyPatch) -> None:
+    from spvtp_bench.harness.runner import parse_shard
+
+    assert parse_shard("1/4") == (1, 4)
+    monkeypatch.setenv("RANK", "2")
+    monkeypatch.setenv("WORLD_SIZE", "3")
+    assert parse_shard("auto") == (2, 3)
+    for bad in ("4/4", "x", "1/0"):
+        with pytest.raises(ConfigError):
+            parse_shard(bad)
