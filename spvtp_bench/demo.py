@@ -10,7 +10,7 @@ import click
 
 from .harness.registry import PREDICTORS
 
-DEMO_BASELINES = ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour")
+DEMO_BASELINES = ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval")
 
 
 def _reusable(root: Path, scale: str, seed: int) -> bool:

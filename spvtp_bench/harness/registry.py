@@ -16,6 +16,7 @@ PREDICTORS: dict[str, str] = {
     "constant-velocity": "spvtp_baselines.constant_velocity:ConstantVelocity",
     "mean-chunk": "spvtp_baselines.mean_chunk:MeanChunk",
     "nearest-neighbour": "spvtp_baselines.nearest_neighbour:NearestNeighbour",
+    "prompt-retrieval": "spvtp_baselines.prompt_retrieval:PromptRetrieval",
 }
 
 

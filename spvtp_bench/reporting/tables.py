@@ -71,10 +71,14 @@ def leaderboard_table(summaries: dict[str, dict[str, Any]]) -> str:
 def intervention_table(summary: dict[str, Any]) -> str:
     """The paper's intervention / prompt-noise table: FDE, change in FDE vs the correct prompt, rotation,
     G-end and Combined@5/10, one row per condition."""
+    from ..harness.prompts import CONDITIONS
+
     pc = summary["per_condition"]
     base = pc.get("correct", {}).get("metrics", {}).get("fde_cm")
     rows = []
-    for cond, s in pc.items():
+    order = sorted(pc, key=lambda c: (CONDITIONS.index(c) if c in CONDITIONS else len(CONDITIONS), c))
+    for cond in order:
+        s = pc[cond]
         m = s["metrics"]
         if m["fde_cm"] is None:
             rows.append([cond, "--", "--", "--", "--", "--"])

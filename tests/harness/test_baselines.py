@@ -139,3 +139,40 @@ def test_conformance_cli_exit_codes(tmp_path: Path) -> None:
     assert r.exit_code == 1 and "[FAIL] shape and dtype" in r.output
     r = CliRunner().invoke(main, ["conformance", "--predictor", "zero-motion", "--samples", "4"])
     assert r.exit_code == 0 and "conformant" in r.output
+
+
+def test_prompt_retrieval_uses_the_prompt(context: PredictorContext) -> None:
+    p = load_predictor("prompt-retrieval")
+    p.setup(context)
+    ds = context.train_dataset()
+    s = ds[5]
+    hist = np.stack([s.history, s.history])
+    z = np.zeros((2, 8, 8, 3), np.uint8)
+    obj = np.stack([s.prompt_object, s.prompt_object])
+    tgt = np.stack([s.prompt_target, 1.0 - s.prompt_target[[2, 3, 0, 1]]])  # second row: target moved away
+    b = SampleBatch(["a@1", "b@1"], "bbox", z, z, hist, obj, tgt, np.ones((2, 2), bool))
+    out = p.predict(b)
+    np.testing.assert_allclose(out[0], s.future, atol=1e-6)  # its own training sample
+    masked = SampleBatch(["a@1", "b@1"], "bbox", z, z, hist, obj, tgt, np.array([[True, False], [True, False]]))
+    out2 = p.predict(masked)
+    np.testing.assert_array_equal(out2[0], out2[1])  # an absent role does not count
+
+
+def test_synthetic_prompts_matter(tiny_root: Path, tiny_manifest_path: Path, tiny_gt: Path, tmp_path: Path) -> None:
+    """Identical-looking receptacles make the target ambiguous: ignoring or corrupting the prompt costs FDE."""
+    from spvtp_bench.harness.runner import open_validation, run_predictor
+    from spvtp_bench.scoring import score
+
+    spec = RunSpec(data_root=str(tiny_root), manifest=load_manifest(tiny_manifest_path), variant="bbox",
+                   cache_dir=str(tmp_path / "c"))
+    prepared = open_validation(spec)
+    fde = {}
+    for name, cond in (("prompt-retrieval", "correct"), ("prompt-retrieval", "swap"),
+                       ("prompt-retrieval", "shuffle-target"), ("nearest-neighbour", "correct")):
+        s = RunSpec(**{**spec.__dict__, "condition": cond})
+        path = run_predictor(load_predictor(name), s, tmp_path / f"{name}-{cond}.parquet", name, progress=False, prepared=prepared)
+        fde[(name, cond)] = score([path], gt_dir=tiny_gt)["all"]["metrics"]["fde_cm"]
+    correct = fde[("prompt-retrieval", "correct")]
+    assert correct < 0.8 * fde[("nearest-neighbour", "correct")]
+    assert correct < 0.8 * fde[("prompt-retrieval", "swap")]
+    assert correct < 0.8 * fde[("prompt-retrieval", "shuffle-target")]

@@ -1,0 +1,62 @@
+"""Nearest-neighbour retrieval by action history *and* prompt positions: the simplest prompt-aware baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from spvtp_bench.errors import ConfigError
+from spvtp_bench.harness.api import PredictorContext, SampleBatch
+
+
+def _centres(prompt: np.ndarray) -> np.ndarray:
+    """(B, 2) centres of (B, 4) boxes or (B, 2) points."""
+    return (prompt[:, :2] + prompt[:, 2:]) / 2 if prompt.shape[1] == 4 else prompt[:, :2]
+
+
+class PromptRetrieval:
+    """Returns the future chunk of the training sample closest in standardised history plus prompt centres.
+
+    Distance: ``|h - h'|^2 + (w / 0.1)^2 * sum over present roles |c - c'|^2``, with ``h`` the standardised
+    flattened history and ``c`` the normalised object/target box centres, so a prompt offset of 0.1 of the image
+    counts like ``w`` standard deviations of history. Roles absent from the batch (variant or intervention)
+    are left out of the distance; with no coordinate prompt it is history retrieval. Ties go to the lower
+    training index.
+    """
+
+    name = "prompt-retrieval"
+
+    def __init__(self, weight: float = 3.0) -> None:
+        self.weight = float(weight)
+        self.keys: np.ndarray | None = None
+
+    def setup(self, context: PredictorContext) -> None:
+        ds = context.train_dataset()
+        hist, fut, cen = [], [], []
+        for i, ep in enumerate(ds.episodes):
+            _, f, h = ds.actions(i)
+            o, t = ep.annotation.normalised()
+            c = [(o[0] + o[2]) / 2, (o[1] + o[3]) / 2, (t[0] + t[2]) / 2, (t[1] + t[3]) / 2]
+            hist.append(h.reshape(len(h), -1).astype(np.float64))
+            fut.append(f.astype(np.float64))
+            cen.append(np.tile(c, (len(h), 1)))
+        if not hist:
+            raise ConfigError("the training split has no usable episodes", fix="check the manifest and data root")
+        keys = np.concatenate(hist)
+        self.mu = keys.mean(axis=0)
+        self.sd = np.maximum(keys.std(axis=0), 1e-6)
+        self.keys = (keys - self.mu) / self.sd
+        self.centres = np.concatenate(cen) * (self.weight / 0.1)
+        self.values = np.concatenate(fut)
+
+    def predict(self, batch: SampleBatch) -> np.ndarray:
+        if self.keys is None:
+            raise ConfigError("PromptRetrieval.predict called before setup", fix="run it through spvtp-bench predict")
+        q = (batch.history.reshape(len(batch), -1).astype(np.float64) - self.mu) / self.sd
+        d = (self.keys**2).sum(1)[None, :] - 2.0 * q @ self.keys.T
+        if batch.prompt_object.shape[1]:
+            for j, prompt in enumerate((batch.prompt_object, batch.prompt_target)):
+                m = batch.prompt_mask[:, j].astype(np.float64)[:, None]
+                c = _centres(prompt.astype(np.float64)) * (self.weight / 0.1)
+                k = self.centres[:, 2 * j : 2 * j + 2]
+                d = d + m * ((k**2).sum(1)[None, :] - 2.0 * c @ k.T)
+        return self.values[np.argmin(d, axis=1)]
