@@ -382,6 +382,12 @@ def _metadata_validator() -> Any:
     return jsonschema.Draft202012Validator(load_schema("predictions-metadata.schema.json"))
 
 
+def _factorize(values: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Integer codes and sorted unique names of a string array."""
+    names, codes = np.unique(values.astype(str), return_inverse=True)
+    return codes, [str(n) for n in names]
+
+
 def _examples(ids: np.ndarray | list[str], k: int = 5) -> list[str]:
     return [str(x) for x in list(ids)[:k]]
 
@@ -492,9 +498,15 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
             issues.append(Issue("gripper_out_of_range", f"gripper width outside [0, {GRIPPER_MAX_M}] m",
                                 f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]", f,
                                 int(out_of_range.sum()), _examples(sids[out_of_range])))
-        for key in sorted({(str(c), None if s is None else int(s)) for c, s in zip(conds, seeds)}, key=str):
-            sel = (conds == key[0]) & np.asarray([(s is None and key[1] is None) or (s is not None and int(s) == key[1]) for s in seeds])
-            collected.setdefault(key, []).append((sids[sel], acts[sel], np.full(int(sel.sum()), f, dtype=object)))
+        has_seed = "seed" in names
+        seed_vals = np.asarray(seeds, dtype=np.int64) if has_seed else np.zeros(len(sids), np.int64)
+        cond_codes, cond_names = _factorize(conds)
+        for ci, cname in enumerate(cond_names):
+            in_cond = cond_codes == ci
+            for sv in np.unique(seed_vals[in_cond]):
+                sel = in_cond & (seed_vals == sv)
+                key = (str(cname), int(sv) if has_seed else None)
+                collected.setdefault(key, []).append((sids[sel], acts[sel], np.full(int(sel.sum()), f, dtype=object)))
 
     groups: dict[tuple[str, int | None], tuple[np.ndarray, np.ndarray]] = {}
     coverage: dict[str, dict[str, Any]] = {}
