@@ -73,6 +73,51 @@ def too_short(root: Path) -> None:
         write_zarr_array(d / n, a)
 
 
+def rewrite_array(root: Path, name: str, fn: Callable[[np.ndarray], np.ndarray]) -> None:
+    import zarr
+
+    d = ep_dir(root)
+    a = np.asarray(zarr.open_array(str(d / name), mode="r")[...])
+    shutil.rmtree(d / name)
+    write_zarr_array(d / name, fn(a.copy()))
+
+
+def non_finite_pose(root: Path) -> None:
+    def f(a: np.ndarray) -> np.ndarray:
+        a[5, 0, 3] = np.nan
+        return a
+
+    rewrite_array(root, "pose_interp", f)
+
+
+def pose_not_rigid(root: Path) -> None:
+    def f(a: np.ndarray) -> np.ndarray:
+        a[7, :3, :3] *= 1.5
+        return a
+
+    rewrite_array(root, "pose_interp", f)
+
+
+def gripper_negative(root: Path) -> None:
+    def f(a: np.ndarray) -> np.ndarray:
+        a[3] = -0.01
+        return a
+
+    rewrite_array(root, "gripper_widths", f)
+
+
+def valid_indices_unordered(root: Path) -> None:
+    def f(a: np.ndarray) -> np.ndarray:
+        a[4], a[5] = a[5], a[4]
+        return a
+
+    rewrite_array(root, "valid_indices", f)
+
+
+def valid_indices_beyond_video(root: Path) -> None:
+    rewrite_array(root, "valid_indices", lambda a: a + 1000)
+
+
 def box_outside(root: Path) -> None:
     def f(data: dict) -> None:
         e = data[first_key(root)]
@@ -123,6 +168,11 @@ DEFECTS = [
     (missing_array, "array_missing"),
     (length_mismatch, "length_mismatch"),
     (too_short, "too_short"),
+    (non_finite_pose, "non_finite"),
+    (pose_not_rigid, "pose_not_rigid"),
+    (gripper_negative, "gripper_negative"),
+    (valid_indices_unordered, "valid_indices_order"),
+    (valid_indices_beyond_video, "valid_indices_range"),
     (box_outside, "box_invalid"),
     (box_inverted, "box_invalid"),
     (image_size_mismatch, "image_size_mismatch"),
