@@ -7,6 +7,8 @@ import numpy as np
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import PredictorContext, SampleBatch
 
+from .common import Standardiser, training_histories
+
 
 def _centres(prompt: np.ndarray) -> np.ndarray:
     """(B, 2) centres of (B, 4) boxes or (B, 2) points."""
@@ -30,28 +32,20 @@ class PromptRetrieval:
         self.keys: np.ndarray | None = None
 
     def setup(self, context: PredictorContext) -> None:
-        ds = context.train_dataset()
-        hist, fut, cen = [], [], []
-        for i, ep in enumerate(ds.episodes):
-            _, f, h = ds.actions(i)
-            o, t = ep.annotation.normalised()
-            c = [(o[0] + o[2]) / 2, (o[1] + o[3]) / 2, (t[0] + t[2]) / 2, (t[1] + t[3]) / 2]
-            hist.append(h.reshape(len(h), -1).astype(np.float64))
-            fut.append(f.astype(np.float64))
-            cen.append(np.tile(c, (len(h), 1)))
-        if not hist:
-            raise ConfigError("the training split has no usable episodes", fix="check the manifest and data root")
-        keys = np.concatenate(hist)
-        self.mu = keys.mean(axis=0)
-        self.sd = np.maximum(keys.std(axis=0), 1e-6)
-        self.keys = (keys - self.mu) / self.sd
-        self.centres = np.concatenate(cen) * (self.weight / 0.1)
-        self.values = np.concatenate(fut)
+        eps, hist, self.values = training_histories(context)
+        self.standardise = Standardiser(hist)
+        self.keys = self.standardise(hist)
+        centres = {}
+        for ep in eps:
+            if ep.key not in centres:
+                o, t = ep.annotation.normalised()
+                centres[ep.key] = [(o[0] + o[2]) / 2, (o[1] + o[3]) / 2, (t[0] + t[2]) / 2, (t[1] + t[3]) / 2]
+        self.centres = np.array([centres[ep.key] for ep in eps]) * (self.weight / 0.1)
 
     def predict(self, batch: SampleBatch) -> np.ndarray:
         if self.keys is None:
             raise ConfigError("PromptRetrieval.predict called before setup", fix="run it through spvtp-bench predict")
-        q = (batch.history.reshape(len(batch), -1).astype(np.float64) - self.mu) / self.sd
+        q = self.standardise(batch.history.reshape(len(batch), -1))
         d = (self.keys**2).sum(1)[None, :] - 2.0 * q @ self.keys.T
         if batch.prompt_object.shape[1]:
             for j, prompt in enumerate((batch.prompt_object, batch.prompt_target)):

@@ -12,7 +12,6 @@ from __future__ import annotations
 import collections
 import json
 import shutil
-import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -189,7 +188,6 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
         builder = BatchBuilder(ds, pid, spec.variant, spec.condition, spec.seed,
                                bool(getattr(predictor, "wants_source_first_frame", False)))
         total = sum(len(parts[k]) for k in todo)
-        t0 = time.perf_counter()
         with tqdm(total=total, desc=f"predict {spec.condition}", unit="sample", disable=not progress) as bar:
             for k in todo:
                 ids, chunks = [], []
@@ -202,7 +200,6 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
                         on_batch(len(idx))
                 write_predictions(partial / f"part-{k:05d}.parquet", ids, np.concatenate(chunks), pid, model,
                                   seed=spec.seed, condition=spec.condition, notes=notes)
-        _ = time.perf_counter() - t0
     files = [partial / f"part-{k:05d}.parquet" for k in mine]
     merge_predictions(files, out)
     shutil.rmtree(partial)
