@@ -232,8 +232,14 @@ def load_gt(gt_dir: str | Path, verify: bool = True) -> GroundTruth:
         if not (d / name).is_file():
             raise SubmissionError(f"ground-truth bundle lacks {name}", where=str(d),
                                   fix="build it with `spvtp-bench gt DATA_ROOT --manifest M --out GT_DIR`")
-    protocol = json.loads((d / "protocol.json").read_text())
-    if protocol.get("format") != GT_FORMAT:
+    try:
+        protocol = json.loads((d / "protocol.json").read_text())
+        s = pq.read_table(d / "samples.parquet")
+        e = pq.read_table(d / "episodes.parquet")
+    except Exception as exc:
+        raise SubmissionError(f"ground-truth bundle cannot be read ({type(exc).__name__}: {exc})", where=str(d),
+                              fix="rebuild it with `spvtp-bench gt`") from None
+    if not isinstance(protocol, dict) or protocol.get("format") != GT_FORMAT:
         raise SubmissionError("protocol.json is not a spvtp ground-truth bundle", where=str(d / "protocol.json"),
                               fix="point --gt at the folder written by `spvtp-bench gt`")
     s = pq.read_table(d / "samples.parquet")

@@ -152,3 +152,26 @@ def test_missing_gt_and_files_are_clear_errors(tiny_gt: Path, tmp_path: Path) ->
     p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, "f" * 64, "m")
     code, out = run("score", str(p))
     assert code == 2 and "no ground-truth bundle is registered" in out and "--gt" in out
+
+
+def test_damaged_bundle_and_foreign_manifest(tiny_gt: Path, tiny_root: Path, tmp_path: Path) -> None:
+    import shutil
+
+    bad = tmp_path / "gt"
+    shutil.copytree(tiny_gt, bad)
+    (bad / "samples.parquet").write_bytes(b"garbage")
+    gt = load_gt(tiny_gt)
+    p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m")
+    code, out = run("score", str(p), "--gt", str(bad))
+    assert code == 2 and "cannot be read" in out and "Traceback" not in out
+    from spvtp_bench.data.layout import EpisodeKey
+    from spvtp_bench.protocol import build_manifest, write_manifest
+
+    foreign = build_manifest([EpisodeKey("x", f"t{i}", "e") for i in range(4)])
+    write_manifest(foreign, tmp_path / "m.json")
+    for cmd in (["stats", str(tiny_root), "--manifest", str(tmp_path / "m.json"), "--out", str(tmp_path / "s")],
+                ["gt", str(tiny_root), "--manifest", str(tmp_path / "m.json"), "--out", str(tmp_path / "g")],
+                ["predict", "--predictor", "zero-motion", "--data-root", str(tiny_root), "--manifest", str(tmp_path / "m.json"),
+                 "--out", str(tmp_path / "p2.parquet"), "--quiet"]):
+        code, out = run(*cmd)
+        assert code == 2 and "Traceback" not in out, (cmd[0], out)

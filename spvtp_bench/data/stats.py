@@ -55,6 +55,11 @@ def compute_stats(root: str | Path, manifest: Any, out: str | Path, cfg: SampleC
     out = Path(out)
     split_of = manifest.split_of()
     index = scan_data_root(root, cfg, keys=sorted(split_of))
+    if not index.episodes:
+        from ..errors import DataError
+
+        raise DataError("none of the manifest's episodes is usable in this data root", where=str(root),
+                        fix="use the data root the manifest was made from, or run `spvtp-bench check`")
     ep_rows, prompt_rows, image_rows, sample_rows = [], [], [], []
     trans_sum = {"train": 0.0, "val": 0.0}
     trans_n = {"train": 0, "val": 0}
