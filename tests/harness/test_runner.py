@@ -159,3 +159,24 @@ def test_parse_shard(monkeypatch: pytest.MonkeyPatch) -> None:
     for bad in ("4/4", "x", "1/0"):
         with pytest.raises(ConfigError):
             parse_shard(bad)
+
+
+class WantsSource(Recorder):
+    wants_source_first_frame = True
+
+
+def test_source_resolution_first_frame_on_request(spec: RunSpec, tmp_path: Path) -> None:
+    from spvtp_bench.data.video import probe_video
+
+    rec = WantsSource()
+    s = RunSpec(**{**spec.__dict__, "variant": "vision_bbox", "limit": 8})
+    run_predictor(rec, s, tmp_path / "p.parquet", "w", progress=False)
+    b = rec.batches[0]
+    ds = EgoSPTDataset(spec.data_root, manifest=spec.manifest, split="val", frames=False)
+    info = probe_video(ds.episodes[0].video_path)
+    assert b.first_frame_source is not None and b.first_frame_source.shape == (len(b), info.height, info.width, 3)
+    assert (b.first_frame_source[0] == np.array([255, 48, 48], np.uint8)).all(axis=-1).any()  # rendered object box
+    assert (b.prompt_object.shape, b.prompt_mask.any()) == ((len(b), 0), False)  # vision_bbox: no coordinates
+    plain = Recorder()
+    run_predictor(plain, s, tmp_path / "q.parquet", "w", progress=False)
+    assert plain.batches[0].first_frame_source is None

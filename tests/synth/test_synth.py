@@ -108,3 +108,39 @@ def test_cli_refuses_existing_and_bad_resolution(tmp_path: Path) -> None:
     r = CliRunner().invoke(main, ["synth", str(tmp_path / "y"), "--width", "33"])
     assert r.exit_code == 2 and "even" in r.output
     assert not (tmp_path / "y").exists()
+
+
+def test_fingers_open_with_the_gripper() -> None:
+    from spvtp_bench.synth.render import Renderer
+    from spvtp_bench.synth.trajectory import rotation_ypr
+
+    r = Renderer(160, 90)
+    R = rotation_ypr(np.array(0.0), np.radians(np.array(50.0)), np.array(0.0))
+    c = np.array([0.0, 0.3, -0.3])
+    dark = lambda img: (img.max(axis=-1) < 90) & (np.ptp(img.astype(int), axis=-1) < 12)  # noqa: E731
+    open_, closed = dark(r.render(R, c, [], 0.08)), dark(r.render(R, c, [], 0.01))
+    cols_open = np.flatnonzero(open_[-5])  # a row near the bottom of the image
+    cols_closed = np.flatnonzero(closed[-5])
+    gap = lambda cols: np.diff(cols).max()  # noqa: E731
+    assert len(cols_open) and len(cols_closed)
+    assert gap(cols_open) > gap(cols_closed) + 3  # the fingers part when the gripper opens
+
+
+def test_fork_travels_with_the_gripper(tiny_root: Path) -> None:
+    from spvtp_bench.data.video import decode_frames
+    from spvtp_bench.synth.render import FisheyeCamera
+    from spvtp_bench.synth.trajectory import TIP_C
+
+    truth = read_truth(tiny_root)
+    key, t = sorted(truth["episodes"].items())[0]
+    d = tiny_root / key.split("/")[0] / key.split("/")[1] / "recording_output_processed" / key.split("/")[2]
+    cam = FisheyeCamera(truth["width"], truth["height"])
+    u, v = cam.project_camera(TIP_C[None])[0].astype(int)
+    pf = t["phase_frames"]
+    carrying = np.arange(pf["transport_start"], pf["placement_start"])
+    frames = decode_frames(d / "camera_1.mp4", np.concatenate([[0], carrying]), None)
+    patch = frames[:, v - 3 : v + 4, u - 3 : u + 4].astype(int)
+    silver = (patch.min(axis=-1) > 140) & (np.ptp(patch, axis=-1) < 30)
+    held = silver[1:].mean(axis=(1, 2))
+    assert np.mean(held > 0.1) > 0.8  # the fork sits between the finger tips while carried
+    assert silver[0].mean() < held.mean()
