@@ -13,6 +13,7 @@ import collections
 import json
 import shutil
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -188,18 +189,27 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
         builder = BatchBuilder(ds, pid, spec.variant, spec.condition, spec.seed,
                                bool(getattr(predictor, "wants_source_first_frame", False)))
         total = sum(len(parts[k]) for k in todo)
-        with tqdm(total=total, desc=f"predict {spec.condition}", unit="sample", disable=not progress) as bar:
-            for k in todo:
-                ids, chunks = [], []
-                for idx in iter_batches(parts[k], spec.batch_size):
-                    batch = builder.batch(idx)
-                    chunks.append(check_output(predictor.predict(batch), batch, ds.config.horizon))
-                    ids += batch.sample_ids
-                    bar.update(len(idx))
-                    if on_batch:
-                        on_batch(len(idx))
-                write_predictions(partial / f"part-{k:05d}.parquet", ids, np.concatenate(chunks), pid, model,
-                                  seed=spec.seed, condition=spec.condition, notes=notes)
+        # Batches are built one ahead in a worker thread, so building overlaps predict() (which usually
+        # releases the GIL: GPU work, I/O). Only the worker touches the builder and the frame source.
+        plan = [(k, idx) for k in todo for idx in iter_batches(parts[k], spec.batch_size)]
+        with tqdm(total=total, desc=f"predict {spec.condition}", unit="sample", disable=not progress) as bar, \
+                ThreadPoolExecutor(max_workers=1) as pool:
+            pending = pool.submit(builder.batch, plan[0][1])
+            ids: list[str] = []
+            chunks: list[np.ndarray] = []
+            for j, (k, idx) in enumerate(plan):
+                batch = pending.result()
+                if j + 1 < len(plan):
+                    pending = pool.submit(builder.batch, plan[j + 1][1])
+                chunks.append(check_output(predictor.predict(batch), batch, ds.config.horizon))
+                ids += batch.sample_ids
+                bar.update(len(idx))
+                if on_batch:
+                    on_batch(len(idx))
+                if j + 1 == len(plan) or plan[j + 1][0] != k:  # part finished: write it
+                    write_predictions(partial / f"part-{k:05d}.parquet", ids, np.concatenate(chunks), pid, model,
+                                      seed=spec.seed, condition=spec.condition, notes=notes)
+                    ids, chunks = [], []
     files = [partial / f"part-{k:05d}.parquet" for k in mine]
     merge_predictions(files, out)
     shutil.rmtree(partial)
