@@ -94,3 +94,12 @@ def test_split_cli(tiny_root: Path, tmp_path: Path) -> None:
     assert load_manifest(out).content["n_episodes"] == {"train": 12, "val": 6}
     r = CliRunner().invoke(main, ["split", str(tiny_root), "--val-ratio", "1.5", "--out", str(out)])
     assert r.exit_code == 2 and "val ratio" in r.output
+
+
+def test_protocol_schemas_match_the_packaged_ones() -> None:
+    """protocols/*.schema.json are the published copies of spvtp_bench/schemas/ (cp spvtp_bench/schemas/*.json protocols/)."""
+    packaged = Path(__file__).resolve().parents[1] / "spvtp_bench" / "schemas"
+    names = sorted(p.name for p in packaged.glob("*.schema.json"))
+    assert names == ["annotations.schema.json", "predictions-metadata.schema.json", "summary.schema.json"]
+    for name in names:
+        assert (PROTOCOLS / name).read_bytes() == (packaged / name).read_bytes(), name
