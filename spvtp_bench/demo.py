@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +49,8 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
 
         echo(f"[1/6] synthesising EgoSPT ({scale}, seed {seed}) into {root}")
         with tqdm(total=len(plan_episodes(scale, seed)), desc="synth", unit="ep") as bar:
-            generate(root, scale=scale, seed=seed, force=True, progress=lambda i, n: bar.update(1))
+            generate(root, scale=scale, seed=seed, force=True, progress=lambda i, n: bar.update(1),
+                     workers=os.cpu_count() or 1)
     report = check_data_root(root)
     if not report.ok:
         raise DataError(f"synthetic data failed its checks: {report.problems[0].line()}", where=str(root))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import click
 
 from ..synth import SCALES, generate, plan_episodes
@@ -14,12 +16,14 @@ from ..synth import SCALES, generate, plan_episodes
 @click.option("--width", type=int, default=None, help="Override the scale's video width (even).")
 @click.option("--height", type=int, default=None, help="Override the scale's video height (even).")
 @click.option("--force", is_flag=True, help="Replace OUT if it exists.")
-def command(out: str, scale: str, seed: int, width: int | None, height: int | None, force: bool) -> None:
+@click.option("--workers", type=int, default=None, help="Render processes (default: the CPU count); same bytes.")
+def command(out: str, scale: str, seed: int, width: int | None, height: int | None, force: bool,
+            workers: int | None) -> None:
     """Generate a synthetic EgoSPT dataset in the real processed layout."""
     from tqdm import tqdm
 
     n = len(plan_episodes(scale, seed))
     with tqdm(total=n, desc=f"synth {scale}", unit="ep") as bar:
         generate(out, scale=scale, seed=seed, force=force, width=width, height=height,
-                 progress=lambda i, _n: bar.update(1))
+                 progress=lambda i, _n: bar.update(1), workers=workers or os.cpu_count() or 1)
     click.echo(f"wrote {n} episodes to {out}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -23,15 +24,26 @@ def write_zarr_array(path: str | Path, arr: np.ndarray) -> None:
 
 
 def encode_video(path: str | Path, frames: UInt8Array, fps: int = 30, crf: int = 18) -> None:
-    """Encode (F, H, W, 3) uint8 RGB frames as H.264 mp4, bit-exact for the same input and PyAV build."""
+    """Encode (F, H, W, 3) uint8 RGB frames as H.264 mp4 (one encoder thread).
+
+    The bytes are reproducible for the same input and PyAV build when the width is a multiple of 128: with
+    other widths x264 reads past the end of the chroma lines into uninitialised memory, so the bitstream (not
+    the decoded frames) can differ from run to run. ``spvtp-bench synth`` only writes such widths.
+    """
     import av
 
     h, w = frames.shape[1:3]
     with av.open(str(path), "w", format="mp4", options={"fflags": "+bitexact"}) as c:
-        s = c.add_stream("libx264", rate=fps, options={"crf": str(crf), "preset": "veryfast", "threads": "1"})
+        # One encoder thread, on the codec context and inside x264 (lookahead included).
+        params = "threads=1:lookahead-threads=1:sliced-threads=0"
+        s = c.add_stream("libx264", rate=fps, options={"crf": str(crf), "preset": "veryfast", "x264-params": params})
         s.width, s.height, s.pix_fmt = w, h, "yuv420p"
-        for f in frames:
-            for p in s.encode(av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="rgb24")):
+        s.time_base = Fraction(1, fps)
+        s.codec_context.thread_count = 1
+        for i, f in enumerate(frames):
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(f), format="rgb24")
+            frame.pts = i  # explicit timestamps (stream time base 1/fps)
+            for p in s.encode(frame):
                 c.mux(p)
         for p in s.encode():
             c.mux(p)

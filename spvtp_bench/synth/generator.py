@@ -24,7 +24,7 @@ from ..data.layout import EpisodeKey
 from ..data.writer import write_episode
 from ..errors import ConfigError
 from ..io import dumps_pretty, stable_int
-from .render import Primitive, Renderer
+from .render import Primitive, Renderer, vecmat
 from .scene import (
     FORK_HEIGHT_M,
     FORKS,
@@ -43,7 +43,7 @@ from .trajectory import TrajectoryPlan, plan_trajectory
 
 FPS = 30
 TRUTH_FILE = "synth_truth.json"
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 #: the paper's per-scene episode counts (full EgoSPT)
 FULL_EPISODES = {"scene1": 931, "scene2": 919, "scene3": 991}
 
@@ -62,8 +62,8 @@ class Scale:
 
 SCALES = {
     "tiny": Scale("tiny", {"scene1": 6, "scene2": 6, "scene3": 6}, 3, 128, 72, 0.55),
-    "small": Scale("small", {s: math.ceil(n / 10) for s, n in FULL_EPISODES.items()}, None, 192, 108, 0.7),
-    "full": Scale("full", dict(FULL_EPISODES), None, 960, 540, 1.0),
+    "small": Scale("small", {s: math.ceil(n / 10) for s, n in FULL_EPISODES.items()}, None, 256, 144, 0.7),
+    "full": Scale("full", dict(FULL_EPISODES), None, 1024, 576, 1.0),
 }
 
 
@@ -148,15 +148,15 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
     fork0 = layout.objects[obj]
     static = _static_primitives(layout, skip=obj)
     i_att = min(int(round(attach_s * FPS)), n_video - 1)
-    offset_c = (np.array([fork0.x, FORK_HEIGHT_M, fork0.z]) - pos[i_att]) @ R[i_att]
-    dir_c = np.array([np.cos(fork0.yaw), 0.0, np.sin(fork0.yaw)]) @ R[i_att]
+    offset_c = vecmat(np.array([fork0.x, FORK_HEIGHT_M, fork0.z]) - pos[i_att], R[i_att])
+    dir_c = vecmat(np.array([np.cos(fork0.yaw), 0.0, np.sin(fork0.yaw)]), R[i_att])
     frames = np.empty((n_video, scale.height, scale.width, 3), dtype=np.uint8)
     for i in range(n_video):
         if i < i_att:
             fork = fork_primitives(fork0, index=FORKS.index(obj))
         elif times[i] < detach_s:
-            ctr = pos[i] + R[i] @ offset_c
-            d = R[i] @ dir_c
+            ctr = pos[i] + vecmat(offset_c, R[i].T)
+            d = vecmat(dir_c, R[i].T)
             fork = fork_primitives(Placed(obj, ctr[0], ctr[2], float(np.arctan2(d[2], d[0]))), height_m=float(ctr[1]),
                                    index=FORKS.index(obj))
         else:
@@ -194,6 +194,19 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
     }
 
 
+_RENDERERS: dict[tuple[int, int], Renderer] = {}
+
+
+def _write_one(job: tuple[EpisodePlan, int, Scale, str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Render and write one episode (runs in a worker process); returns its annotation and truth."""
+    plan, seed, sc, tmp = job
+    renderer = _RENDERERS.setdefault((sc.width, sc.height), Renderer(sc.width, sc.height))
+    ep = render_episode(plan, seed, sc, renderer)
+    key = EpisodeKey(plan.scene, plan.task, plan.episode)
+    write_episode(tmp, key, ep["frames"], ep["valid_indices"], ep["pose_interp"], ep["gripper_widths"], FPS)
+    return ep["annotation"], ep["truth"]
+
+
 def generate(
     out: str | Path,
     scale: str = "tiny",
@@ -202,20 +215,27 @@ def generate(
     width: int | None = None,
     height: int | None = None,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> Path:
-    """Generate a synthetic EgoSPT root at ``out``; written in a temporary folder and renamed into place."""
+    """Generate a synthetic EgoSPT root at ``out``; written in a temporary folder and renamed into place.
+
+    Episodes are independent, so ``workers`` processes render them in parallel; the bytes written do not
+    depend on the number of workers.
+    """
     out = Path(out)
     if out.exists():
         if not force:
             raise ConfigError(f"{out} already exists", where=str(out), fix="pass --force to replace it, or choose another folder")
+    if workers < 1:
+        raise ConfigError(f"workers must be >= 1, got {workers}", fix="pass --workers 1 or more")
     plans = plan_episodes(scale, seed)
     sc = SCALES[scale]
     if width or height:
         w, h = width or sc.width, height or sc.height
-        if w % 2 or h % 2 or w < 32 or h < 32:
-            raise ConfigError(f"resolution {w}x{h} must be even and at least 32x32", fix="e.g. --width 1920 --height 1080")
+        if w % 128 or h % 2 or h < 32:
+            raise ConfigError(f"resolution {w}x{h}: the width must be a multiple of 128 and the height even (>= 32)",
+                              fix="e.g. --width 1920 --height 1080 (other widths break byte-reproducible encoding)")
         sc = Scale(sc.name, sc.episodes_per_scene, sc.n_tasks, w, h, sc.time_scale)
-    renderer = Renderer(sc.width, sc.height)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -223,15 +243,25 @@ def generate(
     try:
         annotations: dict[str, Any] = {}
         truth: dict[str, Any] = {}
-        for n, plan in enumerate(plans):
-            ep = render_episode(plan, seed, sc, renderer)
-            key = EpisodeKey(plan.scene, plan.task, plan.episode)
-            write_episode(tmp, key, ep["frames"], ep["valid_indices"], ep["pose_interp"], ep["gripper_widths"], FPS)
-            # keyed by the relative video path, as the real annotation tool writes it
-            annotations[key.rel_video] = {**ep["annotation"], "video": key.rel_video}
-            truth[plan.key] = ep["truth"]
-            if progress:
-                progress(n + 1, len(plans))
+        jobs = [(plan, seed, sc, str(tmp)) for plan in plans]
+        if workers == 1:
+            results: Any = map(_write_one, jobs)
+        else:
+            from concurrent.futures import ProcessPoolExecutor
+
+            pool = ProcessPoolExecutor(max_workers=workers)
+            results = pool.map(_write_one, jobs, chunksize=2)
+        try:
+            for n, (plan, (annotation, ep_truth)) in enumerate(zip(plans, results)):
+                key = EpisodeKey(plan.scene, plan.task, plan.episode)
+                # keyed by the relative video path, as the real annotation tool writes it
+                annotations[key.rel_video] = {**annotation, "video": key.rel_video}
+                truth[plan.key] = ep_truth
+                if progress:
+                    progress(n + 1, len(plans))
+        finally:
+            if workers > 1:
+                pool.shutdown(cancel_futures=True)
         (tmp / "annotations_merged.json").write_text(dumps_pretty(annotations))
         meta = {"generator": "spvtp-bench synth", "generator_version": GENERATOR_VERSION, "tool_version": __version__,
                 "scale": scale, "seed": seed, "width": sc.width, "height": sc.height, "fps": FPS, "episodes": truth}

@@ -16,6 +16,21 @@ import numpy as np
 
 from ..types import Float64Array, UInt8Array
 
+
+def vecmat(x: Float64Array, M: Float64Array) -> Float64Array:
+    """``x @ M`` for (..., 3) vectors and a (3, 3) matrix, as explicit elementwise sums.
+
+    BLAS may round differently with another thread count or CPU; the generator promises the same bytes for
+    the same seed, so its geometry avoids it.
+    """
+    return x[..., 0:1] * M[0] + x[..., 1:2] * M[1] + x[..., 2:3] * M[2]
+
+
+def matmul3(A: Float64Array, B: Float64Array) -> Float64Array:
+    """``A @ B`` for stacks of 3x3 matrices, without BLAS (see ``vecmat``)."""
+    return (A[..., :, :, None] * B[..., None, :, :]).sum(axis=-2)
+
+
 TABLE_HALF_X_M = 0.65
 TABLE_NEAR_Z_M = -0.7
 TABLE_FAR_Z_M = 0.75
@@ -88,7 +103,7 @@ class FisheyeCamera:
 
     def project_world(self, pts_w: Float64Array, R: Float64Array, c: Float64Array) -> Float64Array:
         """(n, 3) world points -> (n, 2) pixels for a camera at ``c`` with rotation ``R``."""
-        return self.project_camera((pts_w - c) @ R)
+        return self.project_camera(vecmat(pts_w - c, R))
 
 
 def _table_colors(x: Float64Array, z: Float64Array) -> Float64Array:
@@ -111,7 +126,7 @@ class Renderer:
     ) -> UInt8Array:
         """One (H, W, 3) uint8 frame."""
         cam = self.cam
-        d = cam.rays_c @ R.T  # world ray directions, (H, W, 3)
+        d = vecmat(cam.rays_c, R.T)  # world ray directions, (H, W, 3)
         dy = d[..., 1]
         down = dy < -1e-9
         s_hit = -c[1] / np.where(down, dy, -1.0)
@@ -154,7 +169,7 @@ class Renderer:
         if not prims:
             return []
         cam = self.cam
-        pts_c = (np.stack([p.outline12 for p in prims]) - c) @ R  # (P, 12, 3)
+        pts_c = vecmat(np.stack([p.outline12 for p in prims]) - c, R)  # (P, 12, 3)
         uv = cam.project_camera(pts_c.reshape(-1, 3)).reshape(len(prims), -1, 2)
         m = 3
         lo = np.floor(uv.min(1)) - m

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..types import Float64Array
+from .render import matmul3, vecmat
 from .scene import FORK_HEIGHT_M, RECEPTACLE_DIMS, Layout
 
 #: Point between the finger tips, in the camera/EE frame (x right, y down, z forward), meters.
@@ -41,7 +42,7 @@ def rotation_ypr(yaw: Float64Array, pitch: Float64Array, roll: Float64Array) -> 
     Rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cp, -sp], -1), np.stack([zero, sp, cp], -1)], -2)
     cr, sr = np.cos(roll), np.sin(roll)
     Rz = np.stack([np.stack([cr, -sr, zero], -1), np.stack([sr, cr, zero], -1), np.stack([zero, zero, one], -1)], -2)
-    return Ry @ _R0 @ Rx @ Rz
+    return matmul3(matmul3(matmul3(Ry, np.broadcast_to(_R0, Ry.shape)), Rx), Rz)
 
 
 def _min_jerk(tau: Float64Array) -> Float64Array:
@@ -132,7 +133,7 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
     ypr_start = np.array([0.5 * yaw_g + rng.normal(0, 0.05), np.radians(rng.normal(38, 4)), rng.normal(0, 0.04)])
     ypr_g = np.array([yaw_g + rng.normal(0, 0.05), np.radians(rng.normal(58, 5)), rng.normal(0, 0.05)])
     R_g = rotation_ypr(ypr_g[0], ypr_g[1], ypr_g[2])
-    grasp = fork_pt - R_g @ TIP_C
+    grasp = fork_pt - vecmat(TIP_C, R_g.T)
     fwd_g = np.array([np.sin(yaw_g), 0.0, np.cos(yaw_g)])
     pregrasp = grasp + np.array([0.0, rng.normal(0.07, 0.015), 0.0]) - 0.05 * fwd_g
     lift = grasp + np.array([0.0, rng.normal(0.12, 0.02), 0.0])
@@ -140,7 +141,7 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
     yaw_p = _heading(lift, tgt_pt)
     ypr_p = np.array([yaw_p + rng.normal(0, 0.05), np.radians(rng.normal(58, 5)), rng.normal(0, 0.05)])
     R_p = rotation_ypr(ypr_p[0], ypr_p[1], ypr_p[2])
-    place = tgt_pt - R_p @ TIP_C
+    place = tgt_pt - vecmat(TIP_C, R_p.T)
     fwd_p = np.array([np.sin(yaw_p), 0.0, np.cos(yaw_p)])
     above = place + np.array([0.0, rng.normal(0.09, 0.02), 0.0]) - 0.04 * fwd_p
     retreat = place + np.array([0.0, 0.06, 0.0]) - 0.06 * fwd_p

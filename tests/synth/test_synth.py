@@ -25,7 +25,7 @@ def tree_digest(root: Path) -> dict[str, str]:
 
 
 def test_same_seed_same_bytes(tiny_root: Path, tmp_path: Path) -> None:
-    again = generate(tmp_path / "again", scale="tiny", seed=0)
+    again = generate(tmp_path / "again", scale="tiny", seed=0, workers=2)  # any number of workers
     assert tree_digest(again) == tree_digest(tiny_root)
 
 
@@ -106,7 +106,7 @@ def test_cli_refuses_existing_and_bad_resolution(tmp_path: Path) -> None:
     r = CliRunner().invoke(main, ["synth", str(tmp_path / "x")])
     assert r.exit_code == 2 and "already exists" in r.output and "--force" in r.output
     r = CliRunner().invoke(main, ["synth", str(tmp_path / "y"), "--width", "33"])
-    assert r.exit_code == 2 and "even" in r.output
+    assert r.exit_code == 2 and "multiple of 128" in r.output
     assert not (tmp_path / "y").exists()
 
 
