@@ -83,9 +83,6 @@ class FrameCache:
             return self.get(video, frame_indices, size, mode)
         return arr
 
-    def has(self, video: Path, frame_indices: IntArray, size: int, mode: str) -> bool:
-        return self.entry_path(video, frame_indices, size, mode).exists()
-
 
 class FrameSource:
     """Strided frames per episode, from a ``FrameCache`` or by direct decoding with a small LRU.

@@ -12,7 +12,7 @@ from __future__ import annotations
 import collections
 import json
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -76,12 +76,11 @@ class BatchBuilder:
         self._rendered: collections.OrderedDict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
 
     def _source_frame(self, ep_i: int) -> np.ndarray:
-        from ..data.video import decode_frames
+        from ..data.dataset import EpisodeReader
 
         hit = self._source.get(ep_i)
         if hit is None:
-            ep = self.ds.episodes[ep_i]
-            hit = decode_frames(ep.video_path, np.array([ep.first_frame_index]), None)[0]
+            hit = EpisodeReader(self.ds.episodes[ep_i], self.ds.config).first_frame_source_resolution()
             self._source[ep_i] = hit
             while len(self._source) > 8:
                 self._source.popitem(last=False)
@@ -155,7 +154,7 @@ def _notes(spec: RunSpec) -> str:
 
 
 def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, progress: bool = True,
-                  on_batch: Callable[[int], None] | None = None, prepared: tuple[Any, dict[str, Any]] | None = None) -> Path:
+                  prepared: tuple[Any, dict[str, Any]] | None = None) -> Path:
     """Run ``predictor`` and write ``out`` (or, for a shard, ``out`` holding that shard's rows)."""
     from tqdm import tqdm
 
@@ -204,8 +203,6 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
                 chunks.append(check_output(predictor.predict(batch), batch, ds.config.horizon))
                 ids += batch.sample_ids
                 bar.update(len(idx))
-                if on_batch:
-                    on_batch(len(idx))
                 if j + 1 == len(plan) or plan[j + 1][0] != k:  # part finished: write it
                     write_predictions(partial / f"part-{k:05d}.parquet", ids, np.concatenate(chunks), pid, model,
                                       seed=spec.seed, condition=spec.condition, notes=notes)

@@ -116,9 +116,10 @@ def _static_primitives(layout: Layout, skip: str | None) -> list[Primitive]:
     return prims
 
 
-def _box_px(prims: list[Primitive], R: np.ndarray, c: np.ndarray, renderer: Renderer, extra_h: float = 0.0) -> list[float]:
+def _box_px(prims: list[Primitive], R: np.ndarray, c: np.ndarray, renderer: Renderer) -> list[float]:
+    """Pixel box of the primitives' outlines at their heights and at the table (height 0), clipped."""
     pts = [p.outline(24) for p in prims]
-    pts += [np.concatenate([q[:, :1], np.zeros_like(q[:, :1]) + extra_h, q[:, 2:]], 1) for q in pts]
+    pts += [np.concatenate([q[:, :1], np.zeros_like(q[:, :1]), q[:, 2:]], 1) for q in pts]
     uv = renderer.cam.project_world(np.concatenate(pts), R, c)
     W, H = renderer.cam.width, renderer.cam.height
     x1, y1 = np.clip(uv.min(0), 0, [W, H])
