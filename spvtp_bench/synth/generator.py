@@ -2,8 +2,10 @@
 
 ``<out>/annotations_merged.json``, ``<out>/<scene>/<task>/recording_output_processed/<episode>/`` with
 ``camera_1.mp4`` and the zarr arrays ``valid_indices``, ``pose_interp``, ``gripper_widths``, plus a sidecar
-``<out>/synth_truth.json`` with per-episode truth (object and target ids, subscene, true phase boundaries)
-that the loader ignores. Same seed and scale give the same bytes.
+``<out>/synth_truth.json`` with per-episode truth (object and target ids, subscene, recording defect and
+hesitations, true phase boundaries, contacts and transport apex in seconds, raw frames and strided steps) that
+the loader ignores. Same seed and scale give the same bytes. ``simulate_episode`` gives an episode's arrays
+and truth without rendering (what the phase benchmarks use).
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from .trajectory import TrajectoryPlan, plan_trajectory
 
 FPS = 30
 TRUTH_FILE = "synth_truth.json"
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 #: the paper's per-scene episode counts (full EgoSPT)
 FULL_EPISODES = {"scene1": 931, "scene2": 919, "scene3": 991}
 
@@ -61,8 +63,8 @@ class Scale:
 
 
 SCALES = {
-    "tiny": Scale("tiny", {"scene1": 6, "scene2": 6, "scene3": 6}, 3, 128, 72, 0.55),
-    "small": Scale("small", {s: math.ceil(n / 10) for s, n in FULL_EPISODES.items()}, None, 256, 144, 0.7),
+    "tiny": Scale("tiny", {"scene1": 6, "scene2": 6, "scene3": 6}, 3, 128, 72, 0.6),
+    "small": Scale("small", {s: math.ceil(n / 10) for s, n in FULL_EPISODES.items()}, None, 256, 144, 0.64),
     "full": Scale("full", dict(FULL_EPISODES), None, 1024, 576, 1.0),
 }
 
@@ -127,17 +129,20 @@ def _box_px(prims: list[Primitive], R: np.ndarray, c: np.ndarray, renderer: Rend
     return [round(float(v), 1) for v in (x1, y1, x2, y2)]
 
 
-def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Renderer) -> dict[str, Any]:
-    """Simulate and render one episode; returns frames, arrays, annotation and truth."""
+def simulate_episode(plan: EpisodePlan, seed: int, scale: Scale, defect: str | None | bool = True) -> dict[str, Any]:
+    """Everything of one episode but its frames: layout, trajectory, recorded arrays and truth (cheap).
+
+    ``defect`` forces a recording defect (see ``trajectory.DEFECT_P``) for tests; the default draws one.
+    """
     rng = np.random.default_rng(np.random.SeedSequence([seed, stable_int("episode", plan.key) % 2**63]))
     layout = scene_layout(plan.scene, plan.subscene, seed, rng)
     obj, tgt = parse_task(plan.task)
-    traj: TrajectoryPlan = plan_trajectory(layout, obj, tgt, rng, scale.time_scale)
+    traj: TrajectoryPlan = plan_trajectory(layout, obj, tgt, rng, scale.time_scale, defect=defect)
     n_track = int(math.floor(traj.duration_s * FPS))
     n_video = n_track + int(rng.integers(2, 7))
     times = np.arange(n_video) / FPS
     pos, R, g = traj.at(times)
-    g = np.clip(g + rng.normal(0, 0.0004, size=g.shape), 0.0, None)
+    recorded = traj.sensor.record(times, g, rng)
     start = int(rng.integers(1, 5))
     cand = np.arange(start, n_track)
     keep = rng.random(len(cand)) > 0.02
@@ -145,6 +150,40 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
     valid = cand[keep].astype(np.int64)
 
     ph = traj.phase_times_s()
+    i_pick = min(int(round(ph["pick_contact"] * FPS)), n_video - 1)
+    i_place = min(int(round(ph["place_contact"] * FPS)), n_video - 1)
+    apex = i_pick + int(np.argmax(pos[i_pick : i_place + 1, 1]))
+    to_frame = {k: int(round(v * FPS)) for k, v in ph.items()}
+    to_frame["transport_apex"] = apex
+    strided = valid[::3]
+    poses = np.tile(np.eye(4), (len(valid), 1, 1))
+    poses[:, :3, :3] = R[valid]
+    poses[:, :3, 3] = pos[valid]
+    return {
+        "layout": layout, "traj": traj, "times": times, "pos": pos, "R": R, "g": g, "phase_times_s": ph,
+        "valid_indices": valid, "pose_interp": poses, "gripper_widths": recorded[valid].astype(np.float64),
+        "truth": {
+            "object_id": obj,
+            "target_id": tgt,
+            "subscene": plan.subscene,
+            "defect": traj.defect,
+            "hesitations": list(traj.hesitations),
+            "phase_times_s": {**{k: round(v, 6) for k, v in ph.items()}, "transport_apex": round(apex / FPS, 6)},
+            "phase_frames": to_frame,
+            "phase_steps": {k: int(np.searchsorted(strided, v)) for k, v in to_frame.items()},
+            "n_video_frames": n_video,
+            "n_strided_steps": len(strided),
+        },
+    }
+
+
+def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Renderer) -> dict[str, Any]:
+    """Simulate and render one episode; returns frames, arrays, annotation and truth."""
+    sim = simulate_episode(plan, seed, scale)
+    layout, traj, times, pos, R, g = sim["layout"], sim["traj"], sim["times"], sim["pos"], sim["R"], sim["g"]
+    obj, tgt = sim["truth"]["object_id"], sim["truth"]["target_id"]
+    n_video = len(times)
+    ph = sim["phase_times_s"]
     attach_s, detach_s = ph["pick_contact"], ph["place_contact"]
     fork0 = layout.objects[obj]
     static = _static_primitives(layout, skip=obj)
@@ -166,32 +205,19 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
                                    index=FORKS.index(obj))
         frames[i] = renderer.render(R[i], pos[i], static + fork, float(g[i]))
 
-    f0 = int(valid[0])
+    f0 = int(sim["valid_indices"][0])
     obj_prims = fork_primitives(fork0, index=FORKS.index(obj))
     tgt_prims = receptacle_primitives(layout.objects[tgt])
     obj_box = _box_px(obj_prims, R[f0], pos[f0], renderer)
     tgt_box = _box_px(tgt_prims, R[f0], pos[f0], renderer)
-    poses = np.tile(np.eye(4), (len(valid), 1, 1))
-    poses[:, :3, :3] = R[valid]
-    poses[:, :3, 3] = pos[valid]
-    to_frame = {k: int(round(v * FPS)) for k, v in ph.items()}
-    strided = valid[::3]
     return {
         "frames": frames,
-        "valid_indices": valid,
-        "pose_interp": poses,
-        "gripper_widths": g[valid].astype(np.float64),
+        "valid_indices": sim["valid_indices"],
+        "pose_interp": sim["pose_interp"],
+        "gripper_widths": sim["gripper_widths"],
         "annotation": {"object": obj_box, "target": tgt_box, "boxes": [obj_box, tgt_box],
                        "image_size": {"width": scale.width, "height": scale.height}},
-        "truth": {
-            "object_id": obj,
-            "target_id": tgt,
-            "subscene": plan.subscene,
-            "phase_times_s": {k: round(v, 6) for k, v in ph.items()},
-            "phase_frames": to_frame,
-            "phase_steps": {k: int(np.searchsorted(strided, v)) for k, v in to_frame.items()},
-            "n_video_frames": n_video,
-        },
+        "truth": sim["truth"],
     }
 
 

@@ -65,7 +65,7 @@ def test_target_ambiguous_without_prompt() -> None:
 def test_pick_and_place_geometry(scene: str) -> None:
     rng = np.random.default_rng(3)
     lay = scene_layout(scene, 5, 0, rng)
-    traj = plan_trajectory(lay, "fork2", "bowl1", rng, 1.0)
+    traj = plan_trajectory(lay, "fork2", "bowl1", rng, 1.0, defect=None)
     ph = traj.phase_times_s()
     order = ["approach_start", "pregrasp_start", "grasp_onset", "closure_complete", "transport_start",
              "placement_start", "release_onset", "release_complete", "end"]
@@ -76,7 +76,7 @@ def test_pick_and_place_geometry(scene: str) -> None:
     bowl = lay.objects["bowl1"]
     assert np.hypot(tips[0, 0] - fork.x, tips[0, 2] - fork.z) < 0.02  # fingers at the fork when closing
     assert np.hypot(tips[2, 0] - bowl.x, tips[2, 2] - bowl.z) < 0.02  # and above the target when releasing
-    assert g[1] < 0.02 < 0.06 < g[0] and g[3] > 0.05  # closes on the fork, reopens on release
+    assert g[1] < 0.02 < 0.06 < g[0] and g[3] > 0.04  # closes on the fork, reopens on release
     path = np.linalg.norm(np.diff(traj.at(np.linspace(0, ph["end"], 200))[0], axis=0), axis=1).sum()
     assert 0.4 < path < 2.0  # meters, roughly EgoSPT's scale
 
@@ -144,3 +144,66 @@ def test_fork_travels_with_the_gripper(tiny_root: Path) -> None:
     held = silver[1:].mean(axis=(1, 2))
     assert np.mean(held > 0.1) > 0.8  # the fork sits between the finger tips while carried
     assert silver[0].mean() < held.mean()
+
+
+def test_truth_has_defects_hesitations_and_contacts(tiny_root: Path) -> None:
+    from spvtp_bench.synth.generator import GENERATOR_VERSION
+    from spvtp_bench.synth.trajectory import DEFECT_P, HESITATION_P
+
+    truth = read_truth(tiny_root)
+    assert truth["generator_version"] == GENERATOR_VERSION == 3
+    for t in truth["episodes"].values():
+        assert t["defect"] in (None, *DEFECT_P) and set(t["hesitations"]) <= set(HESITATION_P)
+        f = t["phase_frames"]
+        assert f["grasp_onset"] <= f["pick_contact"] <= f["closure_complete"]
+        assert f["pick_contact"] < f["transport_apex"] < f["place_contact"]
+        assert f["release_onset"] <= f["place_contact"] <= f["release_complete"]
+        assert t["n_strided_steps"] >= 21  # every episode still yields samples
+
+
+def test_small_scale_statistics_and_defect_rate() -> None:
+    """Synthetic-small stays near EgoSPT's statistics (paper: 21.59 cm, 35.29 cm, 30.3 mm) with the realistic
+    gripper; about 16% of its episodes carry a recording defect, and the short ones are the only short ones."""
+    from spvtp_bench.geometry import actions_from_relative, relative_pose
+    from spvtp_bench.synth.generator import SCALES, simulate_episode
+
+    steps, trans, final, grip, defects = [], [], [], [], Counter()
+    for plan in plan_episodes("small", 0):
+        sim = simulate_episode(plan, 0, SCALES["small"])
+        P, g = sim["pose_interp"][::3], sim["gripper_widths"][::3]
+        t = np.arange(4, len(P) - 16)
+        idx = t[:, None] + np.arange(1, 17)[None]
+        a = actions_from_relative(relative_pose(P[t][:, None], P[idx]), g[idx])
+        d = np.linalg.norm(a[..., :3], axis=-1)
+        trans.append(d.ravel())
+        final.append(d[:, -1])
+        grip.append(a[..., 9].ravel())
+        steps.append(len(P))
+        defects[sim["truth"]["defect"]] += 1
+        assert (len(P) < 28) == (sim["truth"]["defect"] == "short")
+    assert 20.0 < 100 * np.concatenate(trans).mean() < 23.0
+    assert 33.0 < 100 * np.concatenate(final).mean() < 37.5
+    assert 28.0 < 1000 * np.concatenate(grip).mean() < 33.5
+    assert 38.0 < np.mean(steps) < 41.5
+    assert 0.10 < 1 - defects[None] / len(steps) < 0.20 and len(defects) == 5
+
+
+@pytest.mark.parametrize("defect", ["short", "gripper_flat", "end_squeeze", "release_lost"])
+def test_forced_defect_changes_only_the_defect(defect: str) -> None:
+    from spvtp_bench.synth.generator import SCALES, simulate_episode
+
+    plan = plan_episodes("tiny", 0)[0]
+    clean = simulate_episode(plan, 0, SCALES["tiny"], defect=None)
+    bad = simulate_episode(plan, 0, SCALES["tiny"], defect=defect)
+    assert clean["truth"]["defect"] is None and bad["truth"]["defect"] == defect
+    assert clean["truth"]["hesitations"] == bad["truth"]["hesitations"]
+    g, gb = clean["gripper_widths"], bad["gripper_widths"]
+    if defect == "gripper_flat":
+        assert np.ptp(gb) < 0.3 * np.ptp(g) and np.array_equal(clean["pose_interp"], bad["pose_interp"])
+    elif defect == "release_lost":
+        tail = bad["valid_indices"] >= bad["truth"]["phase_frames"]["release_onset"] + 2
+        assert np.ptp(gb[tail]) < 0.02 and np.ptp(g[tail]) > 0.03  # the reading froze; the gripper opened
+    elif defect == "short":
+        assert bad["truth"]["n_strided_steps"] < 28 <= clean["truth"]["n_strided_steps"]
+    else:  # end_squeeze: shut at the end, below the fork-holding width
+        assert np.median(gb[-5:]) < 0.004 < 0.026 < np.median(gb[len(gb) // 2 : len(gb) // 2 + 5])

@@ -1,0 +1,245 @@
+"""The paper's five-phase segmenter (Appendix "Five-Stage Phase Segmentation"), rule by rule.
+
+One episode's strided ground-truth gripper widths and EE positions in, four boundaries out:
+
+    Approach [0, b1)  Pre-grasp [b1, b2)  Grasp/occlusion [b2, b3)  Transport [b3, b4)  Placement [b4, M)
+
+Rules (t is a strided step, M the episode's steps, progress t / (M - 1), shares of M rounded half up; every constant
+is in ``FivePhaseParams``):
+
+1. gripper ``w``: running median over 5 steps (edges padded); open level = median of the first 12% of the
+   steps (at least 5); closed level = 10th percentile of the episode; openness ``q = (w - closed) / (open - closed)``;
+2. closure completion ``c``: the first step that starts a sustained run of ``q <= 0.25`` inside 8%..78% progress;
+   sustained = ``clip(round(0.05 M), 2, 5)`` consecutive steps (the paper's "two to five steps");
+3. grasp onset ``b2``: one step after the last ``q >= 0.75`` in the 20% of the episode before ``c`` (the window
+   start when there is none);
+4. pre-grasp ``b1``: ``b2 - round(0.10 M)``, moved to the minimum EE speed within +-5 steps (never later than
+   ``b2 - 2``); speed = central-difference translation per step, running mean over 3 steps; "minimum" = the
+   slowest local minimum of the speed in the window (a window edge on a slope is no minimum), else the
+   window's slowest step;
+5. transport ``b3``: ``c + max(2, round(0.05 M))`` (the initial lift);
+6. release completion ``r``: the first two-step run of ``q >= 0.40`` at or after 55% progress and after ``c``
+   (a release follows its grasp, also when a long still start pushes the grasp past 55%); release onset
+   ``o``: one step after the last ``q <= 0.20`` in the 20% before ``r`` (the window start when there is none);
+   with no such run, ``o`` is the step of the strongest positive ``dq/dt`` (``numpy.gradient``) in the same
+   range, if that is at least 0.05
+   per step (a weak but real reopening), else there is no reliable release;
+7. placement ``b4``: ``o - round(0.18 M)``, moved to the strongest EE deceleration (largest local maximum of
+   ``-dv/dt``, as in rule 4) within +-7 steps (never earlier than ``b3 + 2``, never later than ``o``);
+8. fallback to fixed progress boundaries 28/38/52/78% (``p (M - 1)`` rounded half up) when the episode has fewer than 28
+   steps (``too_short``), less than 15 mm between the open and closed levels (``gripper_flat``), no closure
+   (``no_closure``) or no reliable release (``no_release``), checked in that order;
+9. order: every phase keeps at least 2 steps (``b1 >= 2``, ``b_{k+1} >= b_k + 2``, ``b4 <= M - 2``), enforced
+   left to right and then right to left; ``adjusted`` says whether this moved a boundary.
+
+The output records which path decided the boundaries and why, so "detector 217 of 257, fallback 40" is one line
+of ``spvtp-bench phases``. Changing any rule or constant changes ``FIVE_PHASE_VERSION``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..types import FloatArray, IntArray
+from .signals import extremum_in_window, first_run_start, last_true, median, median_filter, percentile, speed_per_step
+
+FIVE_PHASE_VERSION = 1
+PHASES = ("approach", "pre_grasp", "grasp", "transport", "placement")
+PHASE_LABELS = ("Approach", "Pre-grasp", "Grasp/occl.", "Transport", "Placement")
+FALLBACK_REASONS = ("too_short", "gripper_flat", "no_closure", "no_release")
+
+
+@dataclass(frozen=True)
+class FivePhaseParams:
+    """Every constant of the five-phase rules (part of the protocol: changing one changes the version)."""
+
+    median_width: int = 5
+    open_share: float = 0.12
+    open_min_steps: int = 5
+    closed_percentile: float = 10.0
+    closure_q: float = 0.25
+    closure_window: tuple[float, float] = (0.08, 0.78)
+    sustain_share: float = 0.05
+    sustain_steps: tuple[int, int] = (2, 5)
+    onset_q: float = 0.75
+    onset_lookback: float = 0.20
+    pregrasp_lead: float = 0.10
+    pregrasp_radius: int = 5
+    speed_smooth: int = 3
+    lift_share: float = 0.05
+    lift_min_steps: int = 2
+    release_q: float = 0.40
+    release_after: float = 0.55
+    release_run: int = 2
+    release_onset_q: float = 0.20
+    release_lookback: float = 0.20
+    derivative_min: float = 0.05
+    placement_lead: float = 0.18
+    placement_radius: int = 7
+    min_steps: int = 28
+    min_motion_m: float = 0.015
+    fallback: tuple[float, float, float, float] = (0.28, 0.38, 0.52, 0.78)
+    min_phase_steps: int = 2
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+
+DEFAULT_FIVE_PHASE = FivePhaseParams()
+
+
+@dataclass(frozen=True)
+class FivePhaseResult:
+    """One episode's segmentation.
+
+    Attributes:
+        n_steps: M, strided steps.
+        boundaries: (b1, b2, b3, b4) strided steps where Pre-grasp, Grasp, Transport and Placement begin.
+        path: ``"detector"`` or ``"fallback"``.
+        reason: why the fallback was used (one of ``FALLBACK_REASONS``), ``""`` for the detector.
+        release_rule: ``"reopening"``, ``"derivative"`` or ``""`` (none found).
+        events: detector events in strided steps (-1 where not found): ``closure_complete``, ``release_onset``,
+            ``release_complete``.
+        open_m, closed_m: calibrated gripper levels (m).
+        adjusted: the order rule moved a boundary.
+    """
+
+    n_steps: int
+    boundaries: tuple[int, int, int, int]
+    path: str
+    reason: str = ""
+    release_rule: str = ""
+    events: dict[str, int] = field(default_factory=dict)
+    open_m: float = float("nan")
+    closed_m: float = float("nan")
+    adjusted: bool = False
+
+    @property
+    def motion_m(self) -> float:
+        return self.open_m - self.closed_m
+
+    def phases(self) -> IntArray:
+        """(M,) phase index (0..4, see ``PHASES``) of every step."""
+        return np.searchsorted(np.asarray(self.boundaries), np.arange(self.n_steps), side="right").astype(np.int8)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"n_steps": self.n_steps, "boundaries": list(self.boundaries), "path": self.path,
+                "reason": self.reason, "release_rule": self.release_rule, "events": dict(self.events),
+                "open_m": _finite(self.open_m), "closed_m": _finite(self.closed_m), "adjusted": self.adjusted}
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else round(float(x), 6)
+
+
+def fallback_boundaries(n_steps: int, params: FivePhaseParams = DEFAULT_FIVE_PHASE) -> tuple[int, int, int, int]:
+    """The fixed progress boundaries (28/38/52/78% by default) of an episode of ``n_steps`` steps."""
+    b = [int(math.floor(p * (n_steps - 1) + 0.5)) for p in params.fallback]
+    return (b[0], b[1], b[2], b[3])
+
+
+def enforce_order(b: list[int], n_steps: int, min_steps: int = 2) -> tuple[tuple[int, int, int, int], bool]:
+    """Boundaries with at least ``min_steps`` steps in every phase (left to right, then right to left)."""
+    out = list(b)
+    out[0] = max(out[0], min_steps)
+    for k in range(1, 4):
+        out[k] = max(out[k], out[k - 1] + min_steps)
+    out[3] = min(out[3], n_steps - min_steps)
+    for k in range(2, -1, -1):
+        out[k] = min(out[k], out[k + 1] - min_steps)
+    return (out[0], out[1], out[2], out[3]), out != list(b)
+
+
+def _step(share: float, n: int) -> int:
+    """``share`` of ``n`` steps, rounded half up."""
+    return int(math.floor(share * n + 0.5))
+
+
+def segment_five_phase(gripper_m: FloatArray, positions_m: FloatArray,
+                       params: FivePhaseParams = DEFAULT_FIVE_PHASE) -> FivePhaseResult:
+    """Segment one episode into the paper's five phases.
+
+    Args:
+        gripper_m: (M,) ground-truth gripper widths (m) at the strided steps.
+        positions_m: (M, 3) ground-truth EE positions (m, world frame) at the strided steps.
+
+    Returns:
+        The boundaries, the path that decided them and the detector's intermediate events.
+    """
+    g = np.asarray(gripper_m, dtype=np.float64)
+    p = np.asarray(positions_m, dtype=np.float64)
+    M = len(g)
+    if p.shape != (M, 3):
+        raise ValueError(f"positions must be ({M}, 3) like the gripper widths, got {p.shape}")
+    if M < 5 * params.min_phase_steps:
+        raise ValueError(f"an episode needs at least {5 * params.min_phase_steps} steps for five phases, got {M}")
+    if M < params.min_steps:
+        b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
+        return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
+    prog = np.arange(M) / (M - 1)
+    w = median_filter(g, params.median_width)
+    n_open = max(params.open_min_steps, int(math.ceil(params.open_share * M)))
+    w_open = median(w[:n_open])
+    w_closed = percentile(w, params.closed_percentile)
+    events = {"closure_complete": -1, "release_onset": -1, "release_complete": -1}
+
+    def fallback(reason: str, rule: str = "") -> FivePhaseResult:
+        b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
+        return FivePhaseResult(M, b, "fallback", reason, rule, events, w_open, w_closed, adj)
+
+    if w_open - w_closed < params.min_motion_m:
+        return fallback("gripper_flat")
+    q = (w - w_closed) / (w_open - w_closed)
+
+    # closure completion, grasp onset
+    lo, hi = params.closure_window
+    in_window = (prog >= lo) & (prog <= hi)
+    sustain = int(np.clip(_step(params.sustain_share, M), *params.sustain_steps))
+    c = first_run_start((q <= params.closure_q) & in_window, sustain)
+    if c < 0:
+        return fallback("no_closure")
+    events["closure_complete"] = c
+    w0 = max(0, c - _step(params.onset_lookback, M))
+    j = last_true(q[w0:c] >= params.onset_q)
+    b2 = w0 + j + 1 if j >= 0 else w0
+
+    # pre-grasp: minimum speed near b2 - 10%
+    v = speed_per_step(p, params.speed_smooth)
+    centre = b2 - _step(params.pregrasp_lead, M)
+    s0 = max(1, centre - params.pregrasp_radius)
+    s1 = min(centre + params.pregrasp_radius, b2 - params.min_phase_steps)
+    b1 = extremum_in_window(v, s0, s1) if s1 >= s0 else max(centre, 0)
+
+    b3 = c + max(params.lift_min_steps, _step(params.lift_share, M))
+
+    # release completion and onset, else the strongest late opening
+    after = (prog >= params.release_after) & (np.arange(M) > c)
+    r = first_run_start((q >= params.release_q) & after, params.release_run)
+    rule = ""
+    if r >= 0:
+        rule = "reopening"
+        events["release_complete"] = r
+        r0 = max(0, r - _step(params.release_lookback, M))
+        j = last_true(q[r0:r] <= params.release_onset_q)
+        o = r0 + j + 1 if j >= 0 else r0
+    else:
+        dq = np.where(after, np.gradient(q), -np.inf)
+        o = int(np.argmax(dq))
+        if not dq[o] >= params.derivative_min:
+            return fallback("no_release")
+        rule = "derivative"
+    events["release_onset"] = o
+
+    # placement: strongest deceleration near o - 18%
+    decel = -np.gradient(v)
+    centre = o - _step(params.placement_lead, M)
+    s0 = max(b3 + params.min_phase_steps, centre - params.placement_radius)
+    s1 = min(centre + params.placement_radius, o, M - 2)
+    b4 = extremum_in_window(decel, s0, s1, largest=True) if s1 >= s0 else centre
+
+    b, adj = enforce_order([b1, b2, b3, b4], M, params.min_phase_steps)
+    return FivePhaseResult(M, b, "detector", "", rule, events, w_open, w_closed, adj)
