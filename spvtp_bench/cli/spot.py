@@ -1,0 +1,114 @@
+"""``spvtp-bench spot train|features|presets``: the SPOT reference model (extra ``[spot]``).
+
+Thin: each command parses options and calls one function of ``spvtp_baselines.spot``; torch is imported only
+when a command runs, so ``import spvtp_bench`` and scoring stay light.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import click
+
+from ..errors import ConfigError
+from ..harness.prompts import VARIANTS
+from .options import config_from, sample_options
+
+
+def _spot() -> Any:
+    try:
+        import spvtp_baselines.spot.training as training
+    except ImportError as exc:
+        raise ConfigError(f"SPOT needs the [spot] extra ({exc})", fix="pip install -e '.[spot]'") from None
+    return training
+
+
+def _configs(preset: str, variant: str, settings: tuple[str, ...]) -> Any:
+    from spvtp_baselines.spot.configuration import parse_overrides
+    from spvtp_baselines.spot.configuration import preset as make
+
+    return make(preset, variant, parse_overrides(settings))
+
+
+def _model_options(f: Any) -> Any:
+    for opt in reversed([
+        click.option("--data-root", required=True, type=click.Path()),
+        click.option("--manifest", required=True, type=click.Path()),
+        click.option("--variant", default="vision_bbox_and_bbox", show_default=True, type=click.Choice(list(VARIANTS))),
+        click.option("--preset", default="paper", show_default=True, help="paper or cpu (see `spot presets`)."),
+        click.option("--set", "settings", multiple=True,
+                     help="Override a config field, e.g. --set head=diffusion --set history=0 (repeatable)."),
+        click.option("--backbone-weights", type=click.Path(), default=None,
+                     help="Local weights file of the timm backbone (nothing is downloaded; default: random init)."),
+        click.option("--feature-cache", type=click.Path(), default=None,
+                     help="Feature-cache folder (default: $SPVTP_CACHE_DIR/spot-features/<backbone identity>)."),
+        click.option("--cache-dir", type=click.Path(), default=None, help="Frame cache (default $SPVTP_CACHE_DIR)."),
+        click.option("--cpu", is_flag=True, help="Stay on the CPU even if a GPU is present."),
+        click.option("--threads", type=int, default=None,
+                     help="Torch CPU threads (default: all cores; 1 is faster on a machine busy with other jobs)."),
+        click.option("--quiet", is_flag=True, help="No progress bars."),
+    ]):
+        f = opt(f)
+    return sample_options(f)
+
+
+@click.group("spot")
+def command() -> None:
+    """SPOT, the reference model: train it, build its feature cache, list presets."""
+
+
+@command.command("train")
+@_model_options
+@click.option("--seed", default=42, show_default=True)
+@click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
+@click.option("--resume", is_flag=True, help="Continue the run in --out from its newest checkpoint.")
+@click.option("--no-feature-cache", is_flag=True, help="Run the frozen backbone online every step.")
+@click.option("--stop-after-steps", type=int, default=None, help="Stop with a checkpoint after N steps (resume later).")
+def train_command(seed: int, out: str, resume: bool, no_feature_cache: bool, stop_after_steps: int | None,
+                  **kw: Any) -> None:
+    """Train SPOT on the training split (one process, or under `accelerate launch` / `torchrun`)."""
+    training = _spot()
+    model, train = _configs(kw["preset"], kw["variant"], kw["settings"])
+    job = training.TrainJob(
+        data_root=kw["data_root"], manifest=kw["manifest"], out=out, model=model, train=train, seed=seed,
+        sample_config=config_from(kw), backbone_weights=kw["backbone_weights"], feature_cache=kw["feature_cache"],
+        use_feature_cache=not no_feature_cache, frame_cache_dir=kw["cache_dir"], resume=resume,
+        stop_after_steps=stop_after_steps, device="cpu" if kw["cpu"] else None, threads=kw["threads"],
+        progress=not kw["quiet"])
+    result = training.train(job)
+    state = "finished" if result.finished else "stopped (resume with --resume)"
+    click.echo(f"{state} at step {result.global_step}, loss {result.last_loss:.4f}: {out}")
+
+
+@command.command("features")
+@_model_options
+@click.option("--split", "splits", multiple=True, type=click.Choice(["train", "val"]), default=("train", "val"),
+              show_default=True)
+@click.option("--shard", default="0/1", show_default=True, help="Build chunk slice i of n, or 'auto' (RANK/WORLD_SIZE).")
+def features_command(splits: tuple[str, ...], shard: str, **kw: Any) -> None:
+    """Compute frozen-backbone tokens once per unique frame (resumable; split across processes with --shard)."""
+    from ..harness.runner import parse_shard
+
+    training = _spot()
+    if kw["threads"]:
+        import torch
+
+        torch.set_num_threads(kw["threads"])
+    model, _ = _configs(kw["preset"], kw["variant"], kw["settings"])
+    folder, n = training.build_feature_cache(
+        kw["data_root"], kw["manifest"], model, config_from(kw), tuple(splits), parse_shard(shard),
+        kw["backbone_weights"], kw["feature_cache"], kw["cache_dir"], "cpu" if kw["cpu"] else None, not kw["quiet"])
+    click.echo(f"encoded {n} new frame(s) into {folder}")
+
+
+@command.command("presets")
+def presets_command() -> None:
+    """Print the presets' model and training configs as JSON."""
+    from spvtp_baselines.spot.configuration import PRESETS, preset
+
+    out = {}
+    for name in PRESETS:
+        m, t = preset(name)
+        out[name] = {"model": m.to_dict(), "train": t.to_dict()}
+    click.echo(json.dumps(out, indent=2, sort_keys=True))
