@@ -1,0 +1,49 @@
+"""``spvtp-bench claims (--paper | --results [NAME=]PATH ...) [--claim ID ...] [--format F] [--out FILE]``."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+
+@click.command("claims")
+@click.option("--paper", is_flag=True, help="Recompute every claim from the paper's own table data.")
+@click.option("--results", "results", multiple=True, metavar="[NAME=]PATH",
+              help="Results to check the claims on: a score output folder, a folder of predictions, or a compare "
+                   "report, named after the table row it stands for (e.g. 'No prompt=eval_none/') or found by its "
+                   "prompt variant. Repeatable.")
+@click.option("--claim", "ids", multiple=True, metavar="ID", help="Only these claims (repeatable).")
+@click.option("--gt", "gt_dir", type=click.Path(), default=None, help="Ground truth for predictions folders.")
+@click.option("--resamples", default=10_000, show_default=True, help="Bootstrap resamples for the intervals.")
+@click.option("--seed", default=0, show_default=True, help="Bootstrap seed.")
+@click.option("--mix-protocols", is_flag=True, help="Allow results from different protocol ids.")
+@click.option("--format", "fmt_name", type=click.Choice(["text", "markdown", "json"]), default="text",
+              show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Also write the report to this file.")
+def command(paper: bool, results: tuple[str, ...], ids: tuple[str, ...], gt_dir: str | None, resamples: int,
+            seed: int, mix_protocols: bool, fmt_name: str, out: str | None) -> None:
+    """The paper's quantitative claims: recomputed from its tables (--paper), or checked on your results."""
+    from ..errors import ConfigError
+    from ..io import atomic_write_text, check_output_path
+    from ..reporting import claims as cl
+    from ..reporting.results import load_results
+
+    if paper == bool(results):
+        raise ConfigError("pass exactly one of --paper and --results", fix="e.g. `spvtp-bench claims --paper`")
+    if out is not None:
+        check_output_path(out, folder=False)
+    if paper:
+        rows = cl.check_paper(ids or None)
+        text = (json.dumps(rows, indent=2) + "\n" if fmt_name == "json" else
+                cl.paper_report(rows, markdown=fmt_name == "markdown"))
+    else:
+        loaded = [load_results(spec, gt_dir=gt_dir) for spec in results]
+        rows, notes = cl.check_results(loaded, ids or None, resamples=resamples, seed=seed,
+                                       allow_mixed_protocols=mix_protocols)
+        text = (json.dumps({"claims": rows, "notes": notes}, indent=2) + "\n" if fmt_name == "json" else
+                cl.results_report(rows, notes, markdown=fmt_name == "markdown"))
+    click.echo(text, nl=not text.endswith("\n"))
+    if out is not None:
+        atomic_write_text(out, text if text.endswith("\n") else text + "\n")
+        click.echo(f"wrote {out}", err=True)

@@ -1,0 +1,412 @@
+"""Results to put into the paper's tables: score outputs, folders of predictions, compare reports, reference rows.
+
+``load_results("mine=eval/")`` reads what ``spvtp-bench score`` wrote (``all/summary.json``, one
+``<scene>/summary.json`` per scene, ``phases/summary.json`` and ``pick_place/summary.json`` when present,
+``per_sample.parquet``), scores a folder of per-seed predictions first, or reads a ``compare --out`` report.
+``reference_results("small")`` gives the committed synthetic reference rows. ``rows_for`` builds the rows one
+``Results`` contributes to a table, exactly as the table's own rows are built; ``cell_for`` one cell of them.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import tempfile
+from dataclasses import dataclass, field, replace
+from functools import cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from ..errors import ConfigError, SubmissionError
+from .reference import REFERENCE_ROOT
+
+if TYPE_CHECKING:
+    from .paper_tables import Cell, Column, Group, PaperTable, Part, Row
+
+SUMMARY_SCHEMA = "spvtp-summary"
+PHASE_SCHEMA = "spvtp-phase-summary"
+PICK_PLACE_SCHEMA = "spvtp-pick-place-summary"
+#: folders a score output holds that are not scenes
+NOT_SCENES = ("all", "phases", "pick_place")
+_TEMP_DIRS: list[tempfile.TemporaryDirectory[str]] = []  # scored prediction folders live as long as the process
+
+
+def natural_key(text: str) -> list[Any]:
+    """Sort key that orders ``scene2`` before ``scene10``."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
+
+
+@dataclass(frozen=True)
+class Results:
+    """One set of results to show as rows: ``summaries`` by scope (``all`` and each scene, in ``scenes`` order),
+    the phase and pick/place summaries when ``score`` wrote them, or a ``compare`` report.
+
+    ``origin`` names where it comes from (``results`` for the user's, ``reference synthetic-<scale>``).
+    """
+
+    name: str
+    path: str
+    kind: str  # "score" or "compare"
+    summaries: dict[str, dict[str, Any]] = field(default_factory=dict)
+    scenes: tuple[str, ...] = ()
+    phases: dict[str, Any] | None = None
+    pick_place: dict[str, Any] | None = None
+    compare: dict[str, Any] | None = None
+    per_sample: Path | None = None
+    origin: str = "results"
+    scored_from: str | None = None
+
+    @property
+    def head(self) -> dict[str, Any]:
+        if self.compare is not None:
+            return self.compare
+        return self.summaries["all"]
+
+    @property
+    def protocol_id(self) -> str | None:
+        pid = self.head.get("protocol_id")
+        return str(pid) if pid else None
+
+    @property
+    def model(self) -> str:
+        h = self.head
+        return str(h.get("model") or f"{h.get('model_a')} - {h.get('model_b')}")
+
+    @property
+    def variant(self) -> str | None:
+        v = self.head.get("variant")
+        return str(v) if v else None
+
+    @property
+    def seeds(self) -> list[Any]:
+        return list(self.head.get("seeds") or [])
+
+    @property
+    def conditions(self) -> list[str]:
+        if self.compare is not None:
+            return [str(self.compare.get("condition", "correct"))]
+        return list(self.summaries["all"].get("per_condition", {}))
+
+    def summary(self, scope: str) -> dict[str, Any] | None:
+        """The summary of ``all`` or ``scene:k`` (the k-th scene, 1-based, in natural order)."""
+        if scope == "all":
+            return self.summaries.get("all")
+        k = int(scope.split(":")[1])
+        if k < 1 or k > len(self.scenes):
+            return None
+        return self.summaries.get(self.scenes[k - 1])
+
+    def describe(self) -> str:
+        """Where the rows come from: name, path, model, variant, seeds and protocol id."""
+        pid = (self.protocol_id or "?")[:12]
+        if self.kind == "compare":
+            c = self.compare or {}
+            what = (f"compare report {self.path} ({c.get('label_a', c.get('model_a'))} minus "
+                    f"{c.get('label_b', c.get('model_b'))}, seeds {c.get('seeds')}, {c.get('resamples')} resamples)")
+        else:
+            what = f"{'reference summary' if self.origin != 'results' else 'score output'} {self.path}"
+            if self.scored_from:
+                what = f"predictions {self.scored_from} (scored here)"
+            what += f" (model {self.model}, variant {self.variant or 'not recorded'}, seeds {self.seeds})"
+        return f"{self.name}: {self.origin}: {what}, protocol {pid}"
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise SubmissionError(f"not valid JSON ({exc.msg}, line {exc.lineno})", where=str(path),
+                              fix="point at a file spvtp-bench wrote") from None
+    if not isinstance(doc, dict):
+        raise SubmissionError("not a JSON object", where=str(path), fix="point at a file spvtp-bench wrote")
+    return doc
+
+
+def _summary(path: Path) -> dict[str, Any]:
+    doc = _read_json(path)
+    if doc.get("schema") != SUMMARY_SCHEMA:
+        raise SubmissionError(f"not a score summary (schema {doc.get('schema')!r}, expected {SUMMARY_SCHEMA!r})",
+                              where=str(path), fix="point at a folder written by `spvtp-bench score`")
+    return doc
+
+
+def _optional(path: Path, schema: str) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    doc = _read_json(path)
+    return doc if doc.get("schema") == schema else None
+
+
+def load_score_folder(folder: Path, name: str, shown: str | None = None, origin: str = "results") -> Results:
+    """A ``score`` output folder: ``all/summary.json``, the scenes' summaries, phase outputs, per-sample values."""
+    summaries = {"all": _summary(folder / "all" / "summary.json")}
+    scenes = []
+    for sub in sorted((p for p in folder.iterdir() if p.is_dir() and p.name not in NOT_SCENES),
+                      key=lambda p: natural_key(p.name)):
+        f = sub / "summary.json"
+        if f.is_file():
+            s = _read_json(f)
+            if s.get("schema") == SUMMARY_SCHEMA:
+                summaries[sub.name] = s
+                scenes.append(sub.name)
+    per_sample = folder / "per_sample.parquet"
+    return Results(name=name, path=shown or str(folder), kind="score", summaries=summaries, scenes=tuple(scenes),
+                   phases=_optional(folder / "phases" / "summary.json", PHASE_SCHEMA),
+                   pick_place=_optional(folder / "pick_place" / "summary.json", PICK_PLACE_SCHEMA),
+                   per_sample=per_sample if per_sample.is_file() else None, origin=origin)
+
+
+def score_into(paths: list[Path], out: Path, gt_dir: str | Path | None) -> None:
+    """Score prediction files into ``out`` with every output ``spvtp-bench score`` writes."""
+    try:
+        from ..analysis.report import score_with_phases
+    except ImportError:  # a build without the phase analysis: the summaries only
+        from ..scoring import score
+
+        score(paths, gt_dir=gt_dir, out=out)
+        return
+    score_with_phases(paths, gt_dir=gt_dir, out=out)
+
+
+def split_spec(spec: str) -> tuple[str | None, str]:
+    """``NAME=PATH`` (split at the last ``=``) or a bare ``PATH``."""
+    if "=" in spec:
+        name, path = spec.rsplit("=", 1)
+        if not name or not path:
+            raise ConfigError(f"{spec!r} is not NAME=PATH", fix="write e.g. mine=eval_metrics/")
+        return name, path
+    return None, spec
+
+
+def load_results(spec: str, gt_dir: str | Path | None = None) -> Results:
+    """Results named by ``NAME=PATH`` (or ``PATH``, named after it).
+
+    PATH is a ``score`` output folder (or its ``all/summary.json``), a single summary JSON, a folder of per-seed
+    predictions files (scored here, against ``gt_dir`` or the registered bundle), or a ``compare --out`` report.
+    """
+    name, raw = split_spec(spec)
+    path = Path(raw).expanduser()
+    label = name or (path.name if path.name not in ("", "all", "summary.json") else path.resolve().name)
+    if not path.exists():
+        raise SubmissionError("results not found", where=raw, fix="point at a `spvtp-bench score` output folder")
+    if path.is_dir():
+        if (path / "all" / "summary.json").is_file():
+            return load_score_folder(path, label, raw)
+        if any(path.glob("*.parquet")):
+            return _scored(sorted(path.glob("*.parquet")), label, raw, gt_dir)
+        raise SubmissionError("neither a score output folder (no all/summary.json) nor a folder of predictions",
+                              where=raw, fix="run `spvtp-bench score PRED... --out DIR` and point at DIR")
+    if path.suffix == ".parquet":
+        return _scored([path], label, raw, gt_dir)
+    doc = _read_json(path)
+    if doc.get("difference") == "A - B" and "metrics" in doc:
+        return Results(name=name or path.stem, path=raw, kind="compare", compare=doc)
+    if doc.get("schema") == SUMMARY_SCHEMA:
+        folder = path.parent.parent
+        if path.name == "summary.json" and path.parent.name == "all":
+            return load_score_folder(folder, name or folder.resolve().name, str(folder))
+        return Results(name=name or path.stem, path=raw, kind="score", summaries={"all": doc})
+    raise SubmissionError("not a score summary nor a compare report", where=raw,
+                          fix="point at a `spvtp-bench score` output folder or a `compare --out` JSON")
+
+
+def _scored(files: list[Path], name: str, shown: str, gt_dir: str | Path | None) -> Results:
+    tmp = tempfile.TemporaryDirectory(prefix="spvtp-tables-")
+    _TEMP_DIRS.append(tmp)
+    out = Path(tmp.name) / "eval"
+    score_into(files, out, gt_dir)
+    return replace(load_score_folder(out, name, shown), scored_from=shown)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the committed reference rows
+
+
+def reference_dir(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> Path:
+    return Path(reference_root) / f"synthetic-{scale}"
+
+
+@cache
+def known_synthetic_protocols(reference_root: str = str(REFERENCE_ROOT)) -> frozenset[str]:
+    """Protocol ids of the committed synthetic reference results (so a row on one is known to be synthetic)."""
+    ids = set()
+    for f in Path(reference_root).glob("synthetic-*/**/*.json"):
+        try:
+            pid = json.loads(f.read_text(encoding="utf-8")).get("protocol_id")
+        except (json.JSONDecodeError, OSError, AttributeError):
+            continue
+        if isinstance(pid, str):
+            ids.add(pid)
+    return frozenset(ids)
+
+
+def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> tuple[list[Results], list[str]]:
+    """The synthetic reference rows of one scale (the simple baselines, and SPOT once its folder exists), and
+    notes on what is not there."""
+    from .reference import INTERVENTION_MODEL, TABLE_LABELS
+
+    folder = reference_dir(scale, reference_root)
+    if not folder.is_dir():
+        raise ConfigError(f"no reference results for scale {scale!r}", where=str(folder),
+                          fix="use a scale with a reference_results/synthetic-<scale>/ folder (tiny, small, full)")
+    origin = f"reference synthetic-{scale}"
+    out, notes = [], []
+    for base, label in TABLE_LABELS.items():
+        f = folder / f"{base}.json"
+        iv = folder / "interventions" / f"{base}.json"
+        src = iv if base == INTERVENTION_MODEL and iv.is_file() else f
+        if src.is_file():
+            out.append(Results(name=label, path=str(src.relative_to(Path(reference_root).parent)
+                                                    if src.is_relative_to(Path(reference_root).parent) else src),
+                               kind="score", summaries={"all": _summary(src)}, origin=origin))
+    spot = folder / "spot"
+    if not spot.is_dir():
+        notes.append(f"SPOT reference rows: not available yet (reference_results/synthetic-{scale}/spot/ does not "
+                     "exist)")
+    else:
+        for sub in sorted(spot.iterdir(), key=lambda p: natural_key(p.name)):
+            if sub.is_dir() and (sub / "all" / "summary.json").is_file():
+                out.append(load_score_folder(sub, f"SPOT ({sub.name})", str(sub), origin))
+            elif sub.suffix == ".json":
+                doc = _read_json(sub)
+                if doc.get("schema") == SUMMARY_SCHEMA:
+                    out.append(Results(name=f"SPOT ({sub.stem})", path=str(sub), kind="score",
+                                       summaries={"all": doc}, origin=origin))
+    notes.append(f"reference rows ({origin}) hold the all scope of one seed: no per-scene, phase, pick/place or "
+                 "bootstrap rows")
+    return out, notes
+
+
+# ----------------------------------------------------------------------------------------------------------
+# rows in a table's layout
+
+
+def _merged_where(table: PaperTable, group: Group | None, column: Column) -> dict[str, str]:
+    return {**table.where, **(group.where if group is not None else {}), **column.where}
+
+
+def metric_block(table: PaperTable, where: dict[str, str], res: Results, condition: str
+                 ) -> tuple[dict[str, Any] | None, str | None]:
+    """The ``{"metrics", "metrics_std"}`` block of one condition at ``where``, or None and why not."""
+    if table.inputs == "summary":
+        scope = where.get("scope", "all")
+        s = res.summary(scope)
+        if s is None:
+            if scope == "all":
+                return None, f"{res.name}: no all/summary.json in {res.path}"
+            if not res.scenes:
+                return None, f"{res.name}: no per-scene summaries in {res.path}"
+            return None, (f"{res.name}: no summary for scene {scope.split(':')[1]} in {res.path} (it has "
+                          f"{len(res.scenes)} scenes)")
+        block = s.get("per_condition", {}).get(condition)
+        if block is None:
+            return None, f"{res.name}: no {condition} condition in {res.path}"
+        return block, None
+    if table.inputs == "phases":
+        if res.phases is None:
+            return None, (f"{res.name}: no phases/summary.json in {res.path} (written by `spvtp-bench score` once "
+                          "the phase analysis is part of it)")
+        per_cond = res.phases.get("scopes", {}).get(where.get("scope", "all"), {})
+        if condition not in per_cond:
+            return None, f"{res.name}: no {condition} condition in {res.path}/phases"
+        block = per_cond[condition].get(where["phase"])
+        return (block, None) if block is not None else (None, f"{res.name}: no phase {where['phase']} in phases")
+    if table.inputs == "pick_place":
+        if res.pick_place is None:
+            return None, (f"{res.name}: no pick_place/summary.json in {res.path} (written by `spvtp-bench score` "
+                          "once the pick/place analysis is part of it)")
+        subsets = res.pick_place.get("subsets", {})
+        per_cond = subsets.get(where.get("subset", "all"), {}).get(where["split"], {})
+        if condition not in per_cond:
+            return None, f"{res.name}: no {condition} condition in {res.path}/pick_place"
+        return per_cond[condition].get(where["stage"]), None
+    raise AssertionError(table.inputs)
+
+
+def cell_for(table: PaperTable, column: Column, group: Group | None, res: Results, condition: str
+             ) -> tuple[Cell | None, str | None]:
+    """One cell of ``res`` in the layout of ``column`` (the paper's rounding, no bold), or None and why not."""
+    from .paper_tables import Num
+
+    where = _merged_where(table, group, column)
+    if table.inputs == "compare":
+        if res.compare is None:
+            return None, f"{res.name}: the bootstrap table needs a `spvtp-bench compare --out` report, not {res.path}"
+        nums: list[Num | None] = []
+        for m, d in zip(column.metrics, column.decimals):
+            r = res.compare["metrics"].get(m)
+            if r is None:
+                return None, f"{res.name}: no {m} in {res.path}"
+            nums.append(Num(r["delta"] * column.scale, d, bool(r["excludes_zero"]), ci_low=r["ci_low"] * column.scale,
+                            ci_high=r["ci_high"] * column.scale))
+        return tuple(nums), None
+    if res.compare is not None:
+        return None, f"{res.name}: a compare report fills only the bootstrap table"
+    block, why = metric_block(table, where, res, condition)
+    if block is None:
+        return None, why
+    nums = []
+    for m, d in zip(column.metrics, column.decimals):
+        v = block["metrics"].get(m)
+        if column.kind == "change_pct":
+            ref_cond = (column.reference or {}).get("condition", "correct")
+            if condition == ref_cond:
+                nums.append(None)
+                continue
+            ref, why = metric_block(table, where, res, ref_cond)
+            base = None if ref is None else ref["metrics"].get(m)
+            if base is None or v is None or base == 0:
+                return None, why or f"{res.name}: no {ref_cond} {m} to measure the change against"
+            nums.append(Num(100.0 * (v / base - 1.0), d))
+            continue
+        if v is None:
+            nums.append(None)
+            continue
+        sd = (block.get("metrics_std") or {}).get(m) if column.kind == "mean_std" else None
+        nums.append(Num(v * column.scale, d, std=None if sd is None else sd * column.scale))
+    return tuple(nums), None
+
+
+def row_label(table: PaperTable, res: Results, condition: str) -> str:
+    """``NAME``, or ``NAME, shuffled object`` where the table's rows are conditions (in a group of its own, the
+    condition alone)."""
+    from .paper_tables import CONDITION_LABELS
+
+    cond = CONDITION_LABELS.get(condition, condition)
+    if table.user_into == "new_group":
+        return cond
+    return res.name if condition == "correct" else f"{res.name}, {cond}"
+
+
+def rows_for(table: PaperTable, part: Part, group: Group | None, res: Results) -> tuple[list[Row], list[str]]:
+    """The rows ``res`` contributes to ``part`` (in ``group``): one per condition of the table's row template that
+    ``res`` has every cell of; and a note for each row it cannot build."""
+    from .paper_tables import Row, _latex_escape
+
+    conditions = ["correct"] if table.inputs == "compare" else list(table.user_conditions)
+    rows, notes = [], []
+    if table.inputs == "compare" and res.compare is not None:
+        notes += [f"{res.name}: {w}" for w in res.compare.get("warnings", [])]
+    missing: list[str] = []
+    for cond in conditions:
+        if table.inputs != "compare" and res.compare is None and cond not in res.conditions:
+            missing.append(cond)
+            continue
+        cells, why = [], None
+        for c in part.columns:
+            cell, why = cell_for(table, c, group, res, cond)
+            if cell is None:
+                break
+            cells.append(cell)
+        if why is not None:
+            notes.append(why)
+            continue
+        name = row_label(table, res, cond)
+        rows.append(Row(name, _latex_escape(name), {"results": res.name, "condition": cond}, tuple(cells),
+                        origin=res.origin if res.origin != "results" else res.name, protocol_id=res.protocol_id))
+    if missing and len(missing) < len(conditions):
+        notes.append(f"{res.name}: no rows for condition{'s' if len(missing) > 1 else ''} {', '.join(missing)} "
+                     f"(not in {res.path})")
+    elif missing:
+        notes.append(f"{res.name}: none of this table's conditions ({', '.join(missing)}) is in {res.path}")
+    return rows, notes
