@@ -1,0 +1,182 @@
+"""The leaderboard page in a real browser: headless Chromium driven by selenium.
+
+Needs the Debian packages ``chromium`` and ``chromium-driver`` and selenium (the ``dev`` extra); skipped with the
+reason when one is missing (``.ci/run`` installs them).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.reporting.fake_submissions import SPECIAL_NAME
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+DRIVER = shutil.which("chromedriver")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        pytest.skip("selenium is not installed (pip install -e '.[dev]')")
+    if CHROMIUM is None or DRIVER is None:
+        pytest.skip("headless Chromium is not installed (apt-get install chromium chromium-driver)")
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--no-first-run",
+                "--disable-dev-shm-usage", "--window-size=1400,1000"):
+        opts.add_argument(arg)
+    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
+    try:
+        driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    except Exception as exc:  # a browser that cannot start here is an environment problem, not a page bug
+        pytest.skip(f"headless Chromium did not start: {type(exc).__name__}: {str(exc).splitlines()[0]}")
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+@pytest.fixture(scope="module")
+def page(browser: Any, lb_built: tuple[Any, Path]) -> tuple[Any, dict[str, Any]]:
+    board, site = lb_built
+    browser.get((site / "index.html").resolve().as_uri())
+    return browser, board.data
+
+
+def _rows(driver: Any) -> list[Any]:
+    from selenium.webdriver.common.by import By
+
+    return driver.find_elements(By.CSS_SELECTOR, "#rows tr")
+
+
+def _cell(tr: Any, key: str) -> str:
+    from selenium.webdriver.common.by import By
+
+    return str(tr.find_element(By.CSS_SELECTOR, f'td[data-key="{key}"]').text)
+
+
+def _header(driver: Any, key: str) -> Any:
+    from selenium.webdriver.common.by import By
+
+    return driver.find_element(By.CSS_SELECTOR, f'#head th[data-key="{key}"]')
+
+
+def _select(driver: Any, element_id: str, value: str) -> None:
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select
+
+    Select(driver.find_element(By.ID, element_id)).select_by_value(value)
+
+
+def test_loads_from_file_without_errors_or_network(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, _ = page
+    assert driver.title == "SP-VTP leaderboard"
+    errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]  # a blocked fetch would be one too
+    assert errors == []
+    urls = []
+    for entry in driver.get_log("performance"):
+        msg = json.loads(entry["message"])["message"]
+        if msg["method"] == "Network.requestWillBeSent":
+            urls.append(msg["params"]["request"]["url"])
+    assert urls and all(u.startswith(("file://", "data:")) for u in urls), urls
+
+
+def test_one_row_per_valid_submission_in_ranked_order(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, data = page
+    _select(driver, "scope", "all")
+    _select(driver, "condition", "correct")
+    view = data["rankings"]["all|correct"]
+    rows = _rows(driver)
+    assert [r.get_attribute("data-id") for r in rows] == view["order"]
+    assert len(rows) == len(data["entries"]) == 4
+
+
+def test_ties_render_as_ties(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, data = page
+    ranks = [_cell(r, "rank") for r in _rows(driver)]
+    assert ranks == ["1", "2", "2", "4"]
+    tied = [r for r in _rows(driver) if "tie" in (r.find_element("css selector", "td.rank").get_attribute("class"))]
+    assert len(tied) == 2
+
+
+def test_html_special_model_name_is_text(page: tuple[Any, dict[str, Any]]) -> None:
+    from selenium.common.exceptions import NoAlertPresentException
+
+    driver, data = page
+    names = [_cell(r, "model") for r in _rows(driver)]
+    assert SPECIAL_NAME in names
+    with pytest.raises(NoAlertPresentException):
+        driver.switch_to.alert.text  # noqa: B018 - the access is the check
+    gamma = next(e for e in data["entries"] if e["model"] == SPECIAL_NAME)
+    heading = driver.find_element("css selector", f"#{gamma['id']} h3")
+    assert heading.text == SPECIAL_NAME
+
+
+def test_clicking_a_header_resorts(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, data = page
+    fde = {e["id"]: e["views"]["all|correct"]["metrics"]["fde_cm"] for e in data["entries"]}
+    _header(driver, "fde_cm").click()
+    ids = [r.get_attribute("data-id") for r in _rows(driver)]
+    assert [fde[i] for i in ids] == sorted(fde[i] for i in ids)
+    _header(driver, "fde_cm").click()
+    ids = [r.get_attribute("data-id") for r in _rows(driver)]
+    assert [fde[i] for i in ids] == sorted((fde[i] for i in ids), reverse=True)
+    _header(driver, "authors").click()
+    authors = [_cell(r, "authors") for r in _rows(driver)]
+    assert authors == sorted(authors) and len(set(authors)) == 4
+    _header(driver, "rank").click()
+    assert [r.get_attribute("data-id") for r in _rows(driver)] == data["rankings"]["all|correct"]["order"]
+
+
+def test_scene_and_condition_switch_change_the_numbers(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, data = page
+    shown_all = {r.get_attribute("data-id"): _cell(r, "fde_cm") for r in _rows(driver)}
+    _select(driver, "scope", "scene1")
+    rows = _rows(driver)
+    assert [r.get_attribute("data-id") for r in rows] == data["rankings"]["scene1|correct"]["order"]
+    by_id = {e["id"]: e for e in data["entries"]}
+    for r in rows:
+        v = by_id[r.get_attribute("data-id")]["views"]["scene1|correct"]
+        assert _cell(r, "fde_cm") == f"{v['metrics']['fde_cm']:.2f} ± {v['std']['fde_cm']:.2f}"
+    assert {r.get_attribute("data-id"): _cell(r, "fde_cm") for r in rows} != shown_all
+    _select(driver, "condition", "swap")
+    rows = _rows(driver)
+    assert len(rows) == 1 and _cell(rows[0], "model") == "alpha"
+    _select(driver, "scope", "all")
+    _select(driver, "condition", "correct")
+    assert len(_rows(driver)) == 4
+
+
+def test_phase_switch_shows_the_phase_numbers_without_ranks(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, data = page
+    _select(driver, "phase", "phase/transport")
+    rows = _rows(driver)
+    by_id = {e["id"]: e for e in data["entries"]}
+    assert len(rows) == 4 and all(_cell(r, "rank") == "\u2013" for r in rows)
+    fde = [by_id[r.get_attribute("data-id")]["phases"]["phase/transport"]["all|correct"]["metrics"]["fde_cm"]
+           for r in rows]
+    assert fde == sorted(fde)
+    for r, v in zip(rows, fde):
+        assert _cell(r, "fde_cm").startswith(f"{v:.2f} ± ")
+    assert "ordered by value only" in driver.find_element("id", "view-note").text
+    _select(driver, "phase", "")
+    assert [_cell(r, "rank") for r in _rows(driver)] == ["1", "2", "2", "4"]
+
+
+def test_row_links_to_its_detail_section(page: tuple[Any, dict[str, Any]]) -> None:
+    driver, data = page
+    first = _rows(driver)[0]
+    first.find_element("css selector", "td.model a").click()
+    target = data["rankings"]["all|correct"]["order"][0]
+    assert driver.execute_script("return location.hash") == f"#{target}"
+    section = driver.find_element("id", target)
+    assert "Per seed" in section.text and section.find_elements("css selector", "img")
