@@ -22,7 +22,7 @@ def hold_chunk(gripper_m: np.ndarray, horizon: int) -> np.ndarray:
 
 def training_histories(context: PredictorContext) -> tuple[list[Any], np.ndarray, np.ndarray]:
     """The training split's episodes, flattened histories (N, K*10) and future chunks (N, H, 10), float64."""
-    ds = context.train_dataset()
+    ds = context.train_dataset(frames=False)
     hist, fut, eps = [], [], []
     for i, ep in enumerate(ds.episodes):
         _, f, h = ds.actions(i)

@@ -17,7 +17,7 @@ class MeanChunk:
         self.mean: np.ndarray | None = None
 
     def setup(self, context: PredictorContext) -> None:
-        ds = context.train_dataset()
+        ds = context.train_dataset(frames=False)
         if not ds.episodes:
             raise ConfigError("the training split has no usable episodes", fix="check the manifest and data root")
         chunks = [ds.actions(i)[1].astype(np.float64) for i in range(len(ds.episodes))]

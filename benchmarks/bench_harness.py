@@ -61,6 +61,13 @@ def main() -> None:
                 run_predictor(load_predictor("zero-motion"), spec, work / f"z{rep}.parquet", "z", progress=False, prepared=prepared)
                 best = max(best, n / (time.perf_counter() - t0))
             print(f"zero-motion, {variant}: {best:,.0f} samples/s over {n} samples (goal >= 2,000)")
+        spec.variant = "bbox"
+        t0 = time.perf_counter()
+        for i in range(2):  # two ranks, one --out: each writes its shard, the second joins them
+            shard = RunSpec(**{**spec.__dict__, "shard": (i, 2)})
+            run_predictor(load_predictor("zero-motion"), shard, work / "sharded.parquet", "z", progress=False,
+                          prepared=prepared)
+        print(f"zero-motion, bbox, 2 shards joined into one --out: {n / (time.perf_counter() - t0):,.0f} samples/s")
         spec.variant = "vision_bbox_and_bbox"
         s = Sleepy()
         t0 = time.perf_counter()

@@ -1,6 +1,10 @@
 """Scoring and bootstrap benchmark against naive baselines measured in the same run.
 
-Usage: python benchmarks/bench_scoring.py
+Usage: python benchmarks/bench_scoring.py [--gt GT_DIR]
+
+With ``--gt`` the targets, episodes and scenes are those of a real ground-truth bundle (for example the
+paper-size synthetic protocol: ``spvtp-bench gt`` on ``synth --scale full``), and the predictions are the
+targets plus seeded noise; without it, a simulated protocol of the paper's size.
 
 - scoring 10,024 chunks (the paper's validation size), all metrics overall and per scene, against a
   straightforward per-sample Python loop (goal: >= 50x);
@@ -30,10 +34,24 @@ def make_data(n: int = 10_024, n_eps: int = 257, seed: int = 0):  # type: ignore
     return pred, gt, episode, scene
 
 
-def naive_score(pred: np.ndarray, gt: np.ndarray, scene: np.ndarray) -> dict:
+def data_from_gt(gt_dir: str, seed: int = 0):  # type: ignore[no-untyped-def]
+    """Targets, episode and scene indices of a real bundle; predictions = targets + seeded noise."""
+    from spvtp_bench.submission import load_gt
+
+    gt = load_gt(gt_dir)
+    target = gt.actions.astype(np.float64)
+    rng = np.random.default_rng(seed)
+    pred = target + rng.normal(0, 0.03, target.shape)
+    pred[..., 9] = np.clip(pred[..., 9], 0, 0.2)
+    _, episode = np.unique(gt.episode_keys.astype(str), return_inverse=True)
+    scenes, scene = np.unique(gt.scenes.astype(str), return_inverse=True)
+    return pred, target, episode, scene, list(range(len(scenes)))
+
+
+def naive_score(pred: np.ndarray, gt: np.ndarray, scene: np.ndarray, scenes: list[int] | None = None) -> dict:
     """Per-sample Python loop, the obvious way."""
     out = {}
-    for name in ["all", 0, 1, 2]:
+    for name in ["all", *(scenes if scenes is not None else [0, 1, 2])]:
         sums = [0.0] * 14
         cnt = 0
         for i in range(len(pred)):
@@ -82,23 +100,35 @@ def naive_bootstrap(va: np.ndarray, vb: np.ndarray, episode: np.ndarray, n_resam
 
 
 def main() -> None:
+    import argparse
+
     from spvtp_bench.metrics.core import per_sample_values, summarize
     from spvtp_bench.stats.bootstrap import paired_bootstrap
 
-    pred, gt, episode, scene = make_data()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--gt", default=None, help="a ground-truth bundle to take targets, episodes and scenes from")
+    args = ap.parse_args()
+    if args.gt:
+        pred, gt, episode, scene, scenes = data_from_gt(args.gt)
+        source = f"bundle {args.gt}"
+    else:
+        pred, gt, episode, scene = make_data()
+        scenes = [0, 1, 2]
+        source = "simulated protocol"
     n = len(pred)
+    n_eps = int(episode.max()) + 1
     t0 = time.perf_counter()
     v = per_sample_values(pred, gt)
     fast = {"all": summarize(v)}
-    for s in range(3):
+    for s in scenes:
         fast[s] = summarize(v, (scene == s).astype(float))
     t_fast = time.perf_counter() - t0
-    sub = 1000  # the naive loop is slow: time it on a slice and scale to the full size
+    sub = min(1000, n)  # the naive loop is slow: time it on a slice and scale to the full size
     t0 = time.perf_counter()
-    naive_score(pred[:sub], gt[:sub], scene[:sub])
+    naive_score(pred[:sub], gt[:sub], scene[:sub], [s for s in scenes if (scene[:sub] == s).any()])
     t_naive = (time.perf_counter() - t0) * n / sub
-    print(f"scoring {n:,} chunks, overall + 3 scenes: vectorized {t_fast * 1e3:.1f} ms, naive loop ~{t_naive:.1f} s "
-          f"(from {sub:,} chunks); speed-up {t_naive / t_fast:,.0f}x (goal >= 50x)")
+    print(f"{source}: scoring {n:,} chunks, overall + {len(scenes)} scenes: vectorized {t_fast * 1e3:.1f} ms, "
+          f"naive loop ~{t_naive:.1f} s (from {sub:,} chunks); speed-up {t_naive / t_fast:,.0f}x (goal >= 50x)")
 
     rng = np.random.default_rng(1)
     va = np.stack([v + rng.normal(0, 0.1, v.shape) for _ in range(3)])
@@ -110,7 +140,7 @@ def main() -> None:
     t0 = time.perf_counter()
     naive_bootstrap(va, vb, episode, nb, 0)
     t_nb = (time.perf_counter() - t0) * 10_000 / nb
-    print(f"bootstrap 10,000 resamples x 3 seeds x 257 episodes x 14 metrics: {t_boot:.3f} s (goal < 1 s); "
+    print(f"bootstrap 10,000 resamples x 3 seeds x {n_eps} episodes x 14 metrics: {t_boot:.3f} s (goal < 1 s); "
           f"naive loop ~{t_nb:.1f} s (from {nb} resamples); speed-up {t_nb / t_boot:,.0f}x (goal >= 100x)")
 
 

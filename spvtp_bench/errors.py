@@ -48,3 +48,11 @@ class ConfigError(SpvtpError):
 
 class SubmissionError(SpvtpError):
     """A predictions file or ground-truth bundle that breaks the contract."""
+
+
+class OutputError(SpvtpError):
+    """An output path that cannot be written: a read-only folder, or a folder path that runs through a file."""
+
+
+class PredictorError(SpvtpError):
+    """A predictor that raised, or broke the Predictor protocol, while the harness ran it."""

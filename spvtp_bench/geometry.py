@@ -25,6 +25,46 @@ from .types import BoolArray, FloatArray
 DEGENERATE_NORM_EPS = 1e-6
 
 
+#: Largest ``|R^T R - I|`` entry a rotation may have and still count as orthonormal (pose data in float64).
+RIGID_ROTATION_TOL = 1e-3
+#: Largest deviation of a pose's bottom row from ``[0, 0, 0, 1]``.
+RIGID_BOTTOM_TOL = 1e-6
+
+
+def orthonormality_error(R: FloatArray) -> FloatArray:
+    """Largest entry of ``|R^T R - I|``.
+
+    Args:
+        R: (..., 3, 3) matrices.
+
+    Returns:
+        (...,) errors (0 for an exact rotation or reflection).
+    """
+    R = np.asarray(R, dtype=np.float64)
+    return np.abs(np.einsum("...ji,...jk->...ik", R, R) - np.eye(3)).max(axis=(-2, -1))
+
+
+def is_rigid_transform(T: FloatArray, rotation_tol: float = RIGID_ROTATION_TOL,
+                       bottom_tol: float = RIGID_BOTTOM_TOL) -> BoolArray:
+    """Whether 4x4 matrices are rigid poses ``[[R, p], [0, 1]]``: ``R`` orthonormal within ``rotation_tol``,
+    ``det(R) > 0`` (a reflection is not a pose), bottom row ``[0, 0, 0, 1]`` within ``bottom_tol``, all finite.
+
+    Args:
+        T: (..., 4, 4) matrices.
+
+    Returns:
+        (...,) bool.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    R = T[..., :3, :3]
+    finite = np.isfinite(T).all(axis=(-2, -1))
+    with np.errstate(invalid="ignore"):
+        ortho = orthonormality_error(R) <= rotation_tol
+        proper = np.linalg.det(R) > 0
+        bottom = np.abs(T[..., 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=-1) <= bottom_tol
+    return np.asarray(finite & ortho & proper & bottom, dtype=bool)
+
+
 def se3_inverse(T: FloatArray) -> FloatArray:
     """Invert rigid transforms.
 

@@ -1,32 +1,145 @@
-"""Atomic writes, canonical JSON and content hashes.
+"""Atomic writes, output folders, canonical JSON and content hashes.
 
 Every file a user keeps is written to a temporary file in the same folder and renamed into place, so a
-crash never leaves half a file behind.
+crash never leaves half a file behind. The file gets the mode a plain ``open(path, "w")`` would give it
+(``0o666`` less the umask), not ``mkstemp``'s private ``0o600``. A folder that cannot be created or written
+(read-only, or a path that runs through a file) raises ``OutputError`` with the path and the fix, so every
+command that writes reports it as one line.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from .errors import OutputError
+
+_UMASK_LOCK = threading.Lock()
+
+
+def current_umask() -> int:
+    """The process umask, read without changing it where the OS allows (Linux ``/proc``)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    with _UMASK_LOCK:  # elsewhere the only way to read it is to set it and put it back
+        mask = os.umask(0o022)
+        os.umask(mask)
+    return mask
+
+
+def default_file_mode() -> int:
+    """The mode a newly created regular file gets: ``0o666 & ~umask``."""
+    return 0o666 & ~current_umask()
+
+
+def _blocking_file(path: Path) -> Path | None:
+    """The first existing ancestor of ``path`` (or ``path`` itself) that is not a folder."""
+    for p in [path, *path.parents]:
+        if p.exists():
+            return None if p.is_dir() else p
+    return None
+
+
+def output_error(exc: OSError, path: Path) -> OutputError:
+    """One clear ``OutputError`` for an ``OSError`` met while creating or writing ``path``."""
+    blocker = _blocking_file(path)
+    if blocker is not None or isinstance(exc, (FileExistsError, NotADirectoryError)):
+        what = f"{blocker} is a file, so no folder can be created under it" if blocker else "a folder on the path is a file"
+        return OutputError(f"cannot write here: {what}", where=str(path),
+                           fix="choose an output path whose folders are not files (or move that file away)")
+    if isinstance(exc, PermissionError) or exc.errno in (errno.EACCES, errno.EPERM):
+        return OutputError("cannot write here: permission denied", where=str(path),
+                           fix="choose a folder you can write to, or fix its permissions")
+    if exc.errno == errno.EROFS:
+        return OutputError("cannot write here: read-only file system", where=str(path), fix="choose another output folder")
+    if exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC)):
+        return OutputError("cannot write here: no space left on the device", where=str(path),
+                           fix="free some space or choose another output folder")
+    return OutputError(f"cannot write here ({exc.strerror or type(exc).__name__})", where=str(path),
+                       fix="choose another output folder")
+
+
+def ensure_dir(path: str | os.PathLike[str]) -> Path:
+    """Create folder ``path`` (and its parents) if needed and check that it can be written.
+
+    Raises:
+        OutputError: the path runs through a file, or the folder is not writable.
+    """
+    d = Path(path).expanduser()
+    if d.exists() and not d.is_dir():
+        raise OutputError("cannot write here: this is a file, not a folder", where=str(d),
+                          fix="choose a folder path for the output (or move that file away)")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(exc, d) from None
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise OutputError("cannot write here: permission denied", where=str(d),
+                          fix="choose a folder you can write to, or fix its permissions")
+    return d
+
+
+def check_output_path(path: str | os.PathLike[str], folder: bool) -> Path:
+    """Check, without creating anything, that ``path`` (a file, or a folder when ``folder``) can be written.
+
+    For outputs that are created later (a dataset folder, a manifest file), so a long job fails before it
+    starts rather than at its end.
+    """
+    p = Path(path).expanduser()
+    if p.exists() and p.is_dir() != folder:
+        kind = "a folder" if p.is_dir() else "a file"
+        raise OutputError(f"cannot write here: this is {kind}, expected {'a folder' if folder else 'a file'}",
+                          where=str(p), fix="choose another output path")
+    parent = next((q for q in p.parents if q.exists()), Path("."))
+    if not parent.is_dir():
+        raise OutputError(f"cannot write here: {parent} is a file, so no folder can be created under it",
+                          where=str(p), fix="choose an output path whose folders are not files (or move that file away)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"cannot write here: permission denied in {parent}", where=str(p),
+                          fix="choose a folder you can write to, or fix its permissions")
+    return p
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
-    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
-    os.close(fd)
+    """Yield a temporary path beside `path`; rename it onto `path` only if the block succeeds.
+
+    Raises:
+        OutputError: the folder of ``path`` cannot be created or written, or ``path`` is a folder.
+    """
+    target = Path(path).expanduser()
+    ensure_dir(target.parent)
+    if target.is_dir():
+        raise OutputError("cannot write here: this is a folder, expected a file", where=str(target),
+                          fix="choose a file path for the output")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
+    except OSError as exc:
+        raise output_error(exc, target) from None
     tmp_path = Path(tmp)
     try:
+        os.chmod(tmp_path, default_file_mode())
+    finally:
+        os.close(fd)
+    try:
         yield tmp_path
-        os.replace(tmp_path, target)
+        try:
+            os.replace(tmp_path, target)
+        except OSError as exc:
+            raise output_error(exc, target) from None
     finally:
         if tmp_path.exists():
             tmp_path.unlink()

@@ -2,8 +2,12 @@
 
 Episodes are grouped by scene and task. For each scene, its sorted task names are shuffled by a
 generator seeded from ``(seed, scene)`` (``numpy.random.SeedSequence([seed, stable_int(scene)])``), and the
-first ``n_val = clamp(floor(val_ratio * n_tasks + 0.5), 1, n_tasks - 1)`` tasks go to validation with all
-of their episodes, so every scene sits in both splits and no task straddles them.
+first ``n_val = clamp(floor(val_ratio * n_tasks), 1, n_tasks - 1)`` tasks go to validation with all of their
+episodes, so every scene sits in both splits and no task straddles them. This is the paper's rule: 45 tasks per
+scene at ratio 0.1 give 4 validation tasks per scene (12 tasks, its 257 validation episodes); a scene too small
+for ``floor`` to reach one task still keeps one. (Before spvtp-bench 0.2 the count was rounded half up, which gave
+5 tasks per scene and 317 episodes at full size; rule id ``scene-task, v1``. The current rule id is
+``scene-task, v2``.) The product is floored with a 1e-9 tolerance so that e.g. ``0.29 * 100`` gives 29, not 28.
 
 The manifest is JSON. Its ``sha256`` is taken over the canonical JSON (sorted keys, no whitespace) of every
 field except ``sha256`` and ``created_with``; loading verifies it and refuses any episode in both splits.
@@ -28,11 +32,13 @@ from .io import atomic_write_json, canonical_json, sha256_bytes, stable_int
 MANIFEST_FORMAT = "spvtp-split-manifest"
 MANIFEST_VERSION = 1
 UNHASHED_FIELDS = ("sha256", "created_with")
+#: recorded in every manifest; v1 rounded the validation task count half up
+SPLIT_RULE = "scene-task, v2"
 
 
 def n_val_tasks(n_tasks: int, val_ratio: float) -> int:
     """Validation tasks for a scene with ``n_tasks`` tasks."""
-    return min(max(math.floor(val_ratio * n_tasks + 0.5), 1), n_tasks - 1)
+    return min(max(math.floor(val_ratio * n_tasks + 1e-9), 1), n_tasks - 1)
 
 
 def split_tasks(keys: list[EpisodeKey], seed: int, val_ratio: float) -> dict[str, list[str]]:
@@ -109,7 +115,7 @@ def build_manifest(keys: list[EpisodeKey], seed: int = 42, val_ratio: float = 0.
     content: dict[str, Any] = {
         "format": MANIFEST_FORMAT,
         "version": MANIFEST_VERSION,
-        "params": {"seed": int(seed), "val_ratio": float(val_ratio), "rule": "scene-task, v1"},
+        "params": {"seed": int(seed), "val_ratio": float(val_ratio), "rule": SPLIT_RULE},
         "n_episodes": {"train": len(splits["train"]), "val": len(splits["val"])},
         "train": section(splits["train"]),
         "val": section(splits["val"]),

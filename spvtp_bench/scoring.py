@@ -1,11 +1,18 @@
-"""Score predictions files: every metric overall, per scene and per condition, over seeds.
+"""Score predictions files: every metric overall, per scene and per condition, over seeds; compare two sets.
 
-``score`` is what ``spvtp-bench score`` calls; ``load_scored_values`` is the shared path used by ``compare``.
+``score`` is what ``spvtp-bench score`` calls and ``compare`` what ``spvtp-bench compare`` calls (the paired
+bootstrap arithmetic itself is ``stats.bootstrap``). Both read files through ``expand_paths``, ``resolve_gt``
+and ``validated``, and score a condition through ``condition_values``.
+
+Outputs of ``score`` are groups written by ``write_outputs``: per scope (``all`` and each scene) a
+``summary.json`` and a ``metrics.csv``, and one ``per_sample.parquet``. A further group (per phase, say) is a
+function of the ``ScoreResult`` called from ``write_outputs``.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,9 +20,17 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import SubmissionError
-from .io import atomic_path, atomic_write_json
-from .metrics.core import METRIC_KEYS, VALUE_KEYS, per_sample_errors, summarize, values_from_errors
+from .errors import ConfigError, SubmissionError
+from .io import atomic_path, atomic_write_json, check_output_path, ensure_dir
+from .metrics.core import (
+    METRIC_KEYS,
+    VALUE_KEYS,
+    episode_balanced_weights,
+    per_sample_errors,
+    summarize,
+    values_from_errors,
+)
+from .stats.bootstrap import paired_bootstrap
 from .stats.seeds import mean_std_over_seeds
 from .submission import (
     DEFAULT_CONDITION,
@@ -28,10 +43,23 @@ from .submission import (
 )
 
 SUMMARY_SCHEMA = "spvtp-summary"
-SUMMARY_VERSION = 1
+SUMMARY_VERSION = 2
+#: what ``+-`` / ``±`` means wherever a mean over seeds is shown
+STD_NOTE = "a ± b: mean and sample standard deviation (ddof = 1) over seeds; no ± with one seed"
+#: ``compare`` refuses fewer resamples than this (the paper uses 10,000)
+MIN_RESAMPLES = 1000
+#: ``compare`` refuses (unless told to flag instead) an interval over fewer validation episodes than this:
+#: with a handful of episodes the percentile interval of an episode bootstrap is too narrow to trust
+MIN_EPISODES = 10
+#: the files ``score`` writes into its output folder, never read back as predictions
+OUTPUT_FILES = ("per_sample.parquet",)
 
 
-def resolve_gt(paths: list[str | Path], gt_dir: str | Path | None) -> GroundTruth:
+# ----------------------------------------------------------------------------------------------------------
+# reading predictions
+
+
+def resolve_gt(paths: Sequence[str | Path], gt_dir: str | Path | None) -> GroundTruth:
     """Load ``gt_dir``, or the bundle registered for the first file's protocol id."""
     if gt_dir is not None:
         return load_gt(gt_dir)
@@ -42,23 +70,43 @@ def resolve_gt(paths: list[str | Path], gt_dir: str | Path | None) -> GroundTrut
     return load_gt(lookup_gt(pid))
 
 
-def expand_paths(paths: list[str | Path]) -> list[Path]:
-    """Files as given; a directory stands for its ``*.parquet`` files, sorted."""
-    out: list[Path] = []
-    for p in map(Path, paths):
+def _is_score_output(p: Path, out: Path | None) -> bool:
+    """A file that ``score`` wrote: an ``OUTPUT_FILES`` name in ``out``, or one stamped as a score output."""
+    if p.name not in OUTPUT_FILES:
+        return False
+    if out is not None and p.parent.resolve() == out.resolve():
+        return True
+    import pyarrow.parquet as pq
+
+    try:
+        return b"spvtp.coverage" in (pq.read_schema(p).metadata or {})
+    except Exception:
+        return False
+
+
+def expand_paths(paths: Sequence[str | Path], out: str | Path | None = None) -> list[Path]:
+    """Files as given (``~`` expanded); a directory stands for its ``*.parquet`` files, sorted.
+
+    A directory's files that ``score`` wrote itself (``per_sample.parquet``) are left out, so
+    ``score DIR --out DIR`` never reads its own outputs back.
+    """
+    outp = Path(out).expanduser() if out is not None else None
+    files: list[Path] = []
+    for p in (Path(x).expanduser() for x in paths):
         if p.is_dir():
-            files = sorted(p.glob("*.parquet"))
-            if not files:
-                raise SubmissionError("folder holds no .parquet files", where=str(p), fix="point at predictions files")
-            out += files
+            found = [f for f in sorted(p.glob("*.parquet")) if not _is_score_output(f, outp)]
+            if not found:
+                raise SubmissionError("folder holds no predictions (.parquet) files", where=str(p),
+                                      fix="point at predictions files")
+            files += found
         elif not p.exists():
             raise SubmissionError("file not found", where=str(p), fix="check the path")
         else:
-            out.append(p)
-    return out
+            files.append(p)
+    return files
 
 
-def validated(paths: list[Path], gt: GroundTruth, allow_partial: bool) -> Predictions:
+def validated(paths: Sequence[Path], gt: GroundTruth, allow_partial: bool) -> Predictions:
     """Validate, raising one clear error (the first issue, and how many more) when not clean."""
     report = validate_predictions(paths, gt, allow_partial=allow_partial)
     if not report.ok:
@@ -81,97 +129,165 @@ class ConditionValues:
 
 
 def condition_values(preds: Predictions, gt: GroundTruth, condition: str) -> ConditionValues:
-    """Score every seed of one condition on the samples all its seeds cover."""
+    """Score every seed of one condition on the samples all its seeds cover (``rows``, sorted)."""
     seeds = preds.seeds(condition)
-    row_sets = [preds.groups[(condition, s)][0] for s in seeds]
-    rows = np.array(sorted(set.intersection(*(set(r.tolist()) for r in row_sets))), dtype=np.int64)
+    rows = preds.groups[(condition, seeds[0])][0]
+    for s in seeds[1:]:
+        rows = np.intersect1d(rows, preds.groups[(condition, s)][0])
+    rows = np.unique(rows).astype(np.int64)
     vals, errs = [], []
     for s in seeds:
         r, acts = preds.groups[(condition, s)]
-        pos = {int(x): i for i, x in enumerate(r)}
-        aligned = acts[[pos[int(x)] for x in rows]]
+        order = np.argsort(r, kind="stable")
+        aligned = acts[order[np.searchsorted(r, rows, sorter=order)]]
         err = per_sample_errors(aligned, gt.actions[rows])
         errs.append(err)
         vals.append(values_from_errors(err))
     return ConditionValues(condition, seeds, rows, np.stack(vals), errs)
 
 
-def _scope_summary(cv: ConditionValues, gt: GroundTruth, scope_mask: np.ndarray) -> dict[str, Any]:
-    w = scope_mask[cv.rows].astype(np.float64)
+def primary_condition(conditions: list[str]) -> str:
+    return DEFAULT_CONDITION if DEFAULT_CONDITION in conditions else conditions[0]
+
+
+def _coverage(n_scored: int, n_total: int) -> dict[str, Any]:
+    return {"n_scored": int(n_scored), "n_total": int(n_total), "fraction": float(n_scored / n_total) if n_total else 0.0}
+
+
+# ----------------------------------------------------------------------------------------------------------
+# score
+
+
+@dataclass
+class ScoreResult:
+    """Everything ``score`` computed: summaries per scope, per-condition values, the inputs."""
+
+    summaries: dict[str, dict[str, Any]]
+    conditions: list[ConditionValues]
+    predictions: Predictions
+    gt: GroundTruth
+
+
+def scope_masks(gt: GroundTruth) -> dict[str, np.ndarray]:
+    """(N,) bool masks over the GT rows: ``"all"`` and one per scene of the protocol."""
+    scopes = {"all": np.ones(len(gt.sample_ids), bool)}
+    for scene in gt.protocol["scenes"]:
+        scopes[str(scene)] = gt.scenes == scene
+    return scopes
+
+
+def _scope_summary(cv: ConditionValues, scope_mask: np.ndarray, gt: GroundTruth | None = None) -> dict[str, Any]:
+    """Metrics of one condition in one scope; with ``gt``, episode-balanced (every episode weighs one)."""
+    in_scope = scope_mask[cv.rows]
+    w = in_scope.astype(np.float64)
+    if gt is not None:
+        _, ep = np.unique(gt.episode_keys[cv.rows].astype(str), return_inverse=True)
+        w = episode_balanced_weights(ep, in_scope)
     per_seed = [summarize(v, w) for v in cv.values]
     mean, std = mean_std_over_seeds(per_seed)
-    n_total = int(scope_mask.sum())
     return {
         "seeds": cv.seeds,
-        "coverage": {"n_scored": int(w.sum()), "n_total": n_total, "fraction": float(w.sum() / n_total) if n_total else 0.0},
+        "coverage": _coverage(int(in_scope.sum()), int(scope_mask.sum())),
         "metrics": mean,
         "metrics_std": std,
         "per_seed": [{"seed": s, "metrics": m} for s, m in zip(cv.seeds, per_seed)],
     }
 
 
-def primary_condition(conditions: list[str]) -> str:
-    return DEFAULT_CONDITION if DEFAULT_CONDITION in conditions else conditions[0]
+def summaries_for(scopes: dict[str, np.ndarray], conds: list[ConditionValues], preds: Predictions, gt: GroundTruth,
+                  allow_partial: bool, episode_balanced: bool = False) -> dict[str, dict[str, Any]]:
+    """One ``summary.json`` (see ``summary.schema.json``) per named (N,) mask over the GT rows.
 
-
-def score(paths: list[str | Path], gt_dir: str | Path | None = None, out: str | Path | None = None,
-          allow_partial: bool = False) -> dict[str, dict[str, Any]]:
-    """Score predictions; returns the summary of every scope (``"all"`` and each scene) and writes outputs."""
-    files = expand_paths(paths)
-    gt = resolve_gt(list(files), gt_dir)
-    preds = validated(files, gt, allow_partial)
-    conds = [condition_values(preds, gt, c) for c in preds.conditions]
+    ``episode_balanced``: every metric is the mean over episodes of per-episode means (``aggregation`` says so).
+    """
     primary = primary_condition(preds.conditions)
-    scopes = {"all": np.ones(len(gt.sample_ids), bool)}
-    for scene in gt.protocol["scenes"]:
-        scopes[scene] = gt.scenes == scene
-    summaries: dict[str, dict[str, Any]] = {}
+    out: dict[str, dict[str, Any]] = {}
     for scope, mask in scopes.items():
-        per_cond = {cv.condition: _scope_summary(cv, gt, mask) for cv in conds}
+        per_cond = {cv.condition: _scope_summary(cv, mask, gt if episode_balanced else None) for cv in conds}
         main = per_cond[primary]
-        summaries[scope] = {
+        out[scope] = {
             "schema": SUMMARY_SCHEMA, "version": SUMMARY_VERSION, "tool_version": __version__,
-            "protocol_id": gt.protocol_id, "model": preds.model, "scope": scope, "condition": primary,
+            "protocol_id": gt.protocol_id, "model": preds.model, "variant": preds.variant,
+            "predictor_options": preds.predictor_options, "scope": scope, "condition": primary,
             "conditions": preds.conditions, "seeds": main["seeds"], "coverage": main["coverage"],
             "partial": bool(allow_partial and main["coverage"]["fraction"] < 1.0),
-            "metrics": main["metrics"], "metrics_std": main["metrics_std"], "per_seed": main["per_seed"],
-            "per_condition": per_cond,
+            "metrics": main["metrics"], "metrics_std": main["metrics_std"], "metrics_std_note": STD_NOTE,
+            "per_seed": main["per_seed"], "per_condition": per_cond,
+            "aggregation": "episode-balanced" if episode_balanced else "sample",
         }
+    return out
+
+
+def score_predictions(preds: Predictions, gt: GroundTruth, allow_partial: bool = False,
+                      episode_balanced: bool = False) -> ScoreResult:
+    """Score validated predictions (no files written)."""
+    conds = [condition_values(preds, gt, c) for c in preds.conditions]
+    return ScoreResult(summaries_for(scope_masks(gt), conds, preds, gt, allow_partial, episode_balanced), conds, preds,
+                       gt)
+
+
+def score(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: str | Path | None = None,
+          allow_partial: bool = False, episode_balanced: bool = False) -> dict[str, dict[str, Any]]:
+    """Score predictions; returns the summary of every scope (``"all"`` and each scene) and writes outputs.
+
+    The phase groups (per phase, pick/place, horizon curves) are ``analysis.report.score_with_phases``, which
+    ``spvtp-bench score`` runs.
+    """
     if out is not None:
-        write_outputs(Path(out), summaries, conds, gt)
-    return summaries
+        check_output_path(out, folder=True)  # fail before the work, not after it
+    files = expand_paths(paths, out=out)
+    gt = resolve_gt(list(files), gt_dir)
+    result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced)
+    if out is not None:
+        write_outputs(Path(out).expanduser(), result)
+    return result.summaries
+
+
+# ----------------------------------------------------------------------------------------------------------
+# score outputs
+
+#: provenance columns at the end of every metrics.csv row
+PROVENANCE_COLUMNS = ("model", "variant", "protocol_id", "tool_version")
 
 
 def metrics_rows(summary: dict[str, Any]) -> list[dict[str, Any]]:
-    """Rows of metrics.csv: per condition, one row per seed, then mean and std."""
+    """Rows of metrics.csv: per condition, one row per seed, then mean and std; with coverage and provenance."""
+    prov = {"model": summary["model"], "variant": summary.get("variant") or "", "protocol_id": summary["protocol_id"],
+            "tool_version": summary["tool_version"]}
     rows = []
     for cond, s in summary["per_condition"].items():
         cov = f"{s['coverage']['n_scored']}/{s['coverage']['n_total']}"
         for ps in s["per_seed"]:
             seed = "" if ps["seed"] is None else ps["seed"]
-            rows.append({"condition": cond, "seed": seed, "stat": "value", "coverage": cov, **ps["metrics"]})
-        rows.append({"condition": cond, "seed": "", "stat": "mean", "coverage": cov, **s["metrics"]})
+            rows.append({"condition": cond, "seed": seed, "stat": "value", "coverage": cov, **ps["metrics"], **prov})
+        rows.append({"condition": cond, "seed": "", "stat": "mean", "coverage": cov, **s["metrics"], **prov})
         std = {k: ("" if v is None else v) for k, v in s["metrics_std"].items()}
-        rows.append({"condition": cond, "seed": "", "stat": "std", "coverage": cov, **std})
+        rows.append({"condition": cond, "seed": "", "stat": "std", "coverage": cov, **std, **prov})
     return rows
 
 
-def write_outputs(out: Path, summaries: dict[str, dict[str, Any]], conds: list[ConditionValues], gt: GroundTruth) -> None:
-    """summary.json and metrics.csv per scope, and per_sample.parquet; all written atomically."""
+def write_scope_outputs(out: Path, summaries: dict[str, dict[str, Any]]) -> None:
+    """``OUT/<scope>/summary.json`` and ``OUT/<scope>/metrics.csv``."""
     import pandas as pd
+
+    for scope, summary in summaries.items():
+        d = ensure_dir(out / scope)
+        atomic_write_json(d / "summary.json", summary)
+        df = pd.DataFrame(metrics_rows(summary),
+                          columns=["condition", "seed", "stat", "coverage", *METRIC_KEYS, *PROVENANCE_COLUMNS])
+        with atomic_path(d / "metrics.csv", suffix=".csv") as tmp:
+            df.to_csv(tmp, index=False, float_format="%.6f")
+
+
+def write_per_sample(out: Path, result: ScoreResult) -> None:
+    """``OUT/per_sample.parquet``: per-step errors and per-sample values, every condition and seed."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    for scope, summary in summaries.items():
-        d = out / scope
-        d.mkdir(parents=True, exist_ok=True)
-        atomic_write_json(d / "summary.json", summary)
-        df = pd.DataFrame(metrics_rows(summary), columns=["condition", "seed", "stat", "coverage", *METRIC_KEYS])
-        with atomic_path(d / "metrics.csv", suffix=".csv") as tmp:
-            df.to_csv(tmp, index=False, float_format="%.6f")
-    tables = []
+    gt = result.gt
     H = gt.horizon
-    for cv in conds:
+    tables = []
+    for cv in result.conditions:
         for s, vals, err in zip(cv.seeds, cv.values, cv.errors):
             n = len(cv.rows)
             cols: dict[str, Any] = {
@@ -190,9 +306,130 @@ def write_outputs(out: Path, summaries: dict[str, dict[str, Any]], conds: list[C
             for j, k in enumerate(VALUE_KEYS):
                 cols[k] = pa.array(vals[:, j])
             tables.append(pa.table(cols))
-    table = pa.concat_tables(tables).replace_schema_metadata(
-        {"spvtp.protocol_id": gt.protocol_id, "spvtp.tool_version": __version__,
-         "spvtp.model": str(summaries["all"]["model"]),
-         "spvtp.coverage": json.dumps({c: s["coverage"] for c, s in summaries["all"]["per_condition"].items()}, sort_keys=True)})
+    first = result.summaries["all"]
+    meta = {"spvtp.protocol_id": gt.protocol_id, "spvtp.tool_version": __version__, "spvtp.model": str(first["model"]),
+            "spvtp.coverage": json.dumps({c: s["coverage"] for c, s in first["per_condition"].items()}, sort_keys=True)}
+    if first["variant"] is not None:
+        meta["spvtp.variant"] = str(first["variant"])
+    table = pa.concat_tables(tables).replace_schema_metadata(meta)
     with atomic_path(out / "per_sample.parquet", suffix=".parquet") as tmp:
         pq.write_table(table, tmp)
+
+
+def write_outputs(out: Path, result: ScoreResult) -> None:
+    """Every output group of ``score``, each file written atomically."""
+    ensure_dir(out)
+    write_scope_outputs(out, result.summaries)
+    write_per_sample(out, result)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# compare: the hierarchical paired bootstrap of two sets of predictions
+
+
+def check_bootstrap_options(resamples: int, seed: int) -> None:
+    """Refuse a bootstrap that is too small to give a 95% interval, or a seed numpy cannot take."""
+    if resamples < MIN_RESAMPLES:
+        raise ConfigError(f"--resamples {resamples} is below the minimum of {MIN_RESAMPLES} for a 95% interval",
+                          fix=f"pass --resamples {MIN_RESAMPLES} or more (the paper uses 10000)")
+    if seed < 0:
+        raise ConfigError(f"--seed {seed} is negative; bootstrap seeds are integers >= 0", fix="pass e.g. --seed 0")
+
+
+def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resamples: int = 10_000, seed: int = 0,
+            condition: str | None = None, condition_b: str | None = None, allow_partial: bool = False,
+            allow_few_episodes: bool = False, out: str | Path | None = None,
+            groups: Callable[[GroundTruth], dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
+    """Bootstrap every metric's A - B difference over seeds and validation episodes.
+
+    Args:
+        a, b: predictions files or folders of per-seed files (the same path twice to pair two conditions).
+        condition: A's condition (default: ``correct`` when A has it), and B's unless ``condition_b``.
+        condition_b: B's condition, e.g. ``correct`` to measure what an intervention costs.
+        allow_partial: compare on the samples both cover; the coverage is stated in the result.
+        allow_few_episodes: give an interval over fewer than ``MIN_EPISODES`` episodes, flagged, instead of
+            refusing it.
+        out: also write the result as JSON to this file.
+        groups: given the bundle, named (N,) masks over its rows (the phase groups of ``analysis``): each gets
+            its own bootstrap on the shared samples in it, under ``result["groups"]``.
+    """
+    check_bootstrap_options(resamples, seed)
+    if out is not None:
+        check_output_path(out, folder=False)
+    files_a, files_b = expand_paths([a]), expand_paths([b])
+    gt = resolve_gt(list(files_a), gt_dir)
+    pa_, pb_ = validated(files_a, gt, allow_partial), validated(files_b, gt, allow_partial)
+    cond_a = condition or primary_condition(pa_.conditions)
+    cond_b = condition_b or (condition if condition else primary_condition(pb_.conditions))
+    for name, p, c, path in (("A", pa_, cond_a, a), ("B", pb_, cond_b, b)):
+        if c not in p.conditions:
+            raise SubmissionError(f"{name} has no rows for condition {c!r} (it has {', '.join(p.conditions)})",
+                                  where=str(path), fix="pass --condition (A) / --condition-b (B) naming one it has")
+    if [str(f) for f in files_a] == [str(f) for f in files_b] and cond_a == cond_b:
+        raise SubmissionError(f"A and B are the same predictions under the same condition {cond_a!r}",
+                              where=str(a), fix="compare two models, or two conditions with --condition-b")
+    cva, cvb = condition_values(pa_, gt, cond_a), condition_values(pb_, gt, cond_b)
+    if set(cva.seeds) != set(cvb.seeds):
+        raise SubmissionError(
+            f"seeds are unpaired: A has {cva.seeds}, B has {cvb.seeds}",
+            fix="give both models predictions for the same seed values (the seed column or one file per seed)",
+        )
+    common = np.intersect1d(cva.rows, cvb.rows)
+    if len(common) == 0:
+        raise SubmissionError("A and B share no scored samples", fix="score both on the same protocol")
+    _, ep_idx = np.unique(gt.episode_keys[common].astype(str), return_inverse=True)
+    n_episodes = int(ep_idx.max() + 1)
+    few = n_episodes < MIN_EPISODES
+    if few and not allow_few_episodes:
+        raise SubmissionError(
+            f"only {n_episodes} validation episodes are shared; an episode bootstrap needs at least {MIN_EPISODES} "
+            "for a trustworthy interval",
+            fix="compare on a larger validation split, or pass --allow-few-episodes to get a flagged interval")
+
+    def aligned(cv: ConditionValues) -> np.ndarray:
+        pos = np.searchsorted(cv.rows, common)
+        order = sorted(range(len(cv.seeds)), key=lambda i: (cv.seeds[i] is None, cv.seeds[i]))
+        return cv.values[order][:, pos]
+
+    va, vb = aligned(cva), aligned(cvb)
+    res = paired_bootstrap(va, vb, ep_idx, n_resamples=resamples, seed=seed)
+
+    def as_metrics(r: Any) -> dict[str, Any]:
+        return {k: {"delta": float(r.point[j]), "ci_low": float(r.lo[j]), "ci_high": float(r.hi[j]),
+                    "excludes_zero": bool(r.excludes_zero[j])} for j, k in enumerate(VALUE_KEYS)}
+
+    metrics = as_metrics(res)
+    group_results: dict[str, Any] = {}
+    for name, mask in (groups(gt) if groups is not None else {}).items():
+        sel = np.asarray(mask, dtype=bool)[common]
+        if not sel.any():
+            group_results[name] = {"n_samples": 0, "n_episodes": 0, "few_episodes": True, "metrics": None}
+            continue
+        _, g_ep = np.unique(ep_idx[sel], return_inverse=True)
+        g_res = paired_bootstrap(va[:, sel], vb[:, sel], g_ep, n_resamples=resamples, seed=seed)
+        group_results[name] = {"n_samples": int(sel.sum()), "n_episodes": int(g_ep.max() + 1),
+                               "few_episodes": bool(g_ep.max() + 1 < MIN_EPISODES), "metrics": as_metrics(g_res)}
+    n_total = len(gt.sample_ids)
+    warnings = []
+    if few:
+        warnings.append(f"interval over {n_episodes} validation episodes, fewer than the minimum of {MIN_EPISODES}: "
+                        "not trustworthy")
+    if len(common) < n_total:
+        warnings.append(f"partial: compared on {len(common)} of {n_total} samples (those both A and B cover)")
+    result = {
+        "tool_version": __version__, "protocol_id": gt.protocol_id,
+        "model_a": pa_.model, "model_b": pb_.model, "variant_a": pa_.variant, "variant_b": pb_.variant,
+        "label_a": f"{pa_.label} [{cond_a}]", "label_b": f"{pb_.label} [{cond_b}]",
+        "condition": cond_a if cond_a == cond_b else f"{cond_a} vs {cond_b}", "condition_a": cond_a,
+        "condition_b": cond_b, "seeds": sorted(cva.seeds, key=lambda s: (s is None, s)),
+        "n_samples": int(len(common)), "n_episodes": n_episodes, "min_episodes": MIN_EPISODES, "few_episodes": few,
+        "coverage": _coverage(len(common), n_total),
+        "coverage_a": _coverage(len(cva.rows), n_total), "coverage_b": _coverage(len(cvb.rows), n_total),
+        "partial": len(common) < n_total, "warnings": warnings,
+        "resamples": resamples, "seed": seed, "level": 0.95, "difference": "A - B", "metrics": metrics,
+    }
+    if groups is not None:
+        result["groups"] = group_results
+    if out is not None:
+        atomic_write_json(Path(out).expanduser(), result)
+    return result

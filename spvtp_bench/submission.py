@@ -6,9 +6,12 @@ predictions file: no video, no torch. See ``protocols/predictions.md``.
 
 from __future__ import annotations
 
+import contextlib
+import difflib
+import hashlib
 import json
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -19,11 +22,19 @@ from . import __version__
 from .data.config import SampleConfig
 from .errors import DataError, SubmissionError
 from .geometry import rot6d_is_degenerate
-from .io import atomic_path, atomic_write_json, canonical_json, sha256_bytes
+from .io import (
+    atomic_path,
+    atomic_write_json,
+    canonical_json,
+    check_output_path,
+    ensure_dir,
+    output_error,
+    sha256_bytes,
+)
 from .metrics.core import DEFAULT_THRESHOLDS
 
 GT_FORMAT = "spvtp-gt-bundle"
-GT_VERSION = 1
+GT_VERSION = 2
 ACTION_DIM = 10
 DEFAULT_CONDITION = "correct"
 GRIPPER_MAX_M = 0.2
@@ -31,7 +42,28 @@ META_PROTOCOL = "spvtp.protocol_id"
 META_MODEL = "spvtp.model"
 META_NOTES = "spvtp.notes"
 META_TOOL = "spvtp.tool_version"
+META_VARIANT = "spvtp.variant"
+META_PREDICTOR_OPTIONS = "spvtp.predictor_options"
 STORE_ENV = "SPVTP_HOME"
+REGISTRY_FILE = "gt_registry.json"
+
+#: Prompt conditions a predictions file may name: the correct prompt and the interventions of
+#: ``spvtp_bench.harness.prompts`` (kept equal to ``harness.prompts.CONDITIONS`` by a test; the contract sits
+#: below the harness, so the list lives here).
+KNOWN_CONDITIONS = (
+    "correct", "shuffle-object", "shuffle-target", "swap",
+    "jitter-0.02", "jitter-0.05", "jitter-0.10", "jitter-0.20", "scale-0.8", "scale-0.9", "scale-1.1", "scale-1.2",
+    "missing-object", "missing-target",
+)
+#: protocol.json fields that every bundle holds (all of them are hashed; see ``bundle_sha256``)
+PROTOCOL_FIELDS = ("format", "version", "horizon", "history", "stride", "image_size", "resize", "thresholds", "split",
+                   "manifest_sha256", "source_sha256", "gt_sha256", "protocol_id", "n_samples", "n_episodes", "scenes")
+#: protocol.json fields left out of the content hash: the hash itself, the id derived from other fields, provenance
+UNHASHED_PROTOCOL_FIELDS = ("gt_sha256", "protocol_id", "created_with")
+#: the parameters that enter the protocol id
+PARAM_FIELDS = ("horizon", "history", "stride", "image_size", "resize", "thresholds", "split")
+SAMPLE_COLUMNS = ("sample_id", "episode_key", "scene", "task", "t", "endpoint_step", "endpoint_frame", "actions")
+EPISODE_COLUMNS = ("episode_key", "scene", "task", "n_steps", "frame_index", "positions_m", "rotations", "gripper_m")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -41,38 +73,94 @@ STORE_ENV = "SPVTP_HOME"
 def store_dir() -> Path:
     """``$SPVTP_HOME`` or ``~/.local/share/spvtp-bench``: where ``gt`` registers bundles."""
     env = os.environ.get(STORE_ENV)
-    return Path(env) if env else Path.home() / ".local" / "share" / "spvtp-bench"
+    return Path(env).expanduser() if env else Path.home() / ".local" / "share" / "spvtp-bench"
 
 
-def register_gt(protocol_id: str, gt_dir: Path) -> None:
-    """Remember that ``gt_dir`` holds the bundle of ``protocol_id``."""
-    path = store_dir() / "gt_registry.json"
+def registry_path() -> Path:
+    """The registry file: a JSON object mapping protocol ids to bundle folders."""
+    return store_dir() / REGISTRY_FILE
+
+
+def _read_registry(path: Path) -> dict[str, str]:
+    """The registry's entries ({} when there is no file); a damaged file is refused, never replaced."""
+    if not path.exists():
+        return {}
+    fix = (f"repair the JSON by hand (an object mapping protocol ids to bundle folders), or delete {path} and "
+           "register each bundle again with `spvtp-bench gt`; --gt GT_DIR works meanwhile")
     try:
-        reg = json.loads(path.read_text())
-    except (OSError, ValueError):
-        reg = {}
-    reg[protocol_id] = str(Path(gt_dir).resolve())
-    atomic_write_json(path, reg)
+        reg = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise SubmissionError(f"the ground-truth registry is damaged ({type(exc).__name__}: {exc})", where=str(path),
+                              fix=fix) from None
+    if not isinstance(reg, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in reg.items()):
+        raise SubmissionError("the ground-truth registry is damaged (not an object of protocol id -> folder)",
+                              where=str(path), fix=fix)
+    return reg
+
+
+@contextlib.contextmanager
+def _registry_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock beside the registry, so concurrent ``gt`` runs never lose each other's entries."""
+    ensure_dir(path.parent)
+    try:
+        fh = open(path.with_name(path.name + ".lock"), "a")
+    except OSError as exc:
+        raise output_error(exc, path) from None
+    with fh:
+        try:
+            import fcntl
+        except ImportError:  # no advisory locks on this OS: the atomic rename still keeps the file whole
+            yield
+            return
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def registered_gt(protocol_id: str) -> Path | None:
+    """The folder registered for ``protocol_id``, or None (raises on a damaged registry)."""
+    folder = _read_registry(registry_path()).get(protocol_id)
+    return Path(folder) if folder is not None else None
+
+
+def register_gt(protocol_id: str, gt_dir: str | Path, replace: bool = True) -> Path | None:
+    """Remember that ``gt_dir`` holds the bundle of ``protocol_id``; every other entry is kept.
+
+    With ``replace=False`` an entry that points at another folder which still holds a bundle is left as it
+    is. Returns that other folder: the one the protocol stays registered to (``replace=False``) or the one it
+    pointed at before (``replace=True``); None when there was no other live registration.
+    """
+    path = registry_path()
+    folder = str(Path(gt_dir).expanduser().resolve())
+    with _registry_lock(path):
+        reg = _read_registry(path)
+        previous = reg.get(protocol_id)
+        if previous == folder:
+            return None
+        live = previous is not None and (Path(previous) / "protocol.json").is_file()
+        if live and not replace:
+            return Path(str(previous))
+        reg[protocol_id] = folder
+        atomic_write_json(path, reg)
+    return Path(str(previous)) if live else None
 
 
 def lookup_gt(protocol_id: str) -> Path:
     """The registered bundle of ``protocol_id``; raises with a fix when there is none."""
-    path = store_dir() / "gt_registry.json"
-    try:
-        reg = json.loads(path.read_text())
-    except (OSError, ValueError):
-        reg = {}
-    if protocol_id not in reg:
+    path = registry_path()
+    gt = _read_registry(path).get(protocol_id)
+    if gt is None:
         raise SubmissionError(
             f"no ground-truth bundle is registered for protocol {protocol_id[:16]}...",
             where=str(path),
             fix="pass --gt GT_DIR, or build it with `spvtp-bench gt DATA_ROOT --manifest M --out GT_DIR`",
         )
-    gt = Path(reg[protocol_id])
-    if not (gt / "protocol.json").is_file():
+    if not (Path(gt) / "protocol.json").is_file():
         raise SubmissionError(f"registered bundle folder {gt} is gone", where=str(path),
                               fix="rebuild it with `spvtp-bench gt` or pass --gt GT_DIR")
-    return gt
+    return Path(gt)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -115,29 +203,83 @@ class GroundTruth:
         return {s: i for i, s in enumerate(self.sample_ids.tolist())}
 
 
-def _gt_hash(sample_ids: list[str], actions: np.ndarray, episodes: dict[str, dict[str, Any]]) -> str:
-    parts = [canonical_json(sample_ids), np.ascontiguousarray(actions, dtype="<f4").tobytes()]
-    for key in sorted(episodes):
-        e = episodes[key]
-        parts.append(key.encode())
-        for name in ("frame_index", "positions", "rotations", "gripper_m"):
-            parts.append(np.ascontiguousarray(e[name], dtype="<f8").tobytes())
-    return sha256_bytes(b"".join(parts))
+class _Digest:
+    """sha256 over named, length-prefixed parts, so no two different contents share a byte stream."""
+
+    def __init__(self) -> None:
+        self._h = hashlib.sha256()
+
+    def add(self, name: str, data: bytes) -> None:
+        self._h.update(name.encode() + b"\0" + len(data).to_bytes(8, "little") + data)
+
+    def hexdigest(self) -> str:
+        return self._h.hexdigest()
 
 
-def make_protocol_id(manifest_sha256: str, gt_sha256: str, params: dict[str, Any]) -> str:
-    """sha256 over the manifest hash, the ground-truth content hash and the protocol parameters."""
-    return sha256_bytes(canonical_json({"manifest_sha256": manifest_sha256, "gt_sha256": gt_sha256, "params": params}))
+def _column_bytes(col: Any) -> bytes:
+    """Canonical bytes of a parquet column: strings as canonical JSON, integers as <i8, floats as <f8 or
+    <f4 (targets), lists as their lengths then their flattened values."""
+    import pyarrow as pa
+
+    col = col.combine_chunks() if isinstance(col, pa.ChunkedArray) else col
+    t = col.type
+    if pa.types.is_string(t) or pa.types.is_large_string(t):
+        return canonical_json(col.to_pylist())
+    if pa.types.is_list(t) or pa.types.is_large_list(t) or pa.types.is_fixed_size_list(t):
+        lengths = np.asarray(col.value_lengths().to_numpy(zero_copy_only=False), dtype="<i8").tobytes()
+        return lengths + _column_bytes(col.flatten())
+    values = col.to_numpy(zero_copy_only=False)
+    if pa.types.is_integer(t):
+        return np.ascontiguousarray(values, dtype="<i8").tobytes()
+    dtype = "<f4" if pa.types.is_float32(t) else "<f8"
+    return np.ascontiguousarray(values, dtype=dtype).tobytes()
 
 
-def gt_content(ds: Any) -> dict[str, Any]:
-    """Ground-truth arrays and ``protocol.json`` content of a validation ``EgoSPTDataset``.
+def bundle_sha256(protocol: dict[str, Any], samples: Any, episodes: Any) -> str:
+    """Content hash of a bundle: every protocol.json field but ``UNHASHED_PROTOCOL_FIELDS`` and every column
+    of ``samples.parquet`` and ``episodes.parquet`` that the scorer, the bootstrap or an analysis reads.
 
-    Used by ``build_gt`` and by the harness, which stamps predictions with the same protocol id without
-    writing a bundle.
+    Args:
+        protocol: the protocol.json content.
+        samples, episodes: the two tables (``pyarrow.Table``), with ``SAMPLE_COLUMNS`` / ``EPISODE_COLUMNS``.
     """
-    cfg = ds.config
-    root = ds.root
+    d = _Digest()
+    d.add("protocol", canonical_json({k: v for k, v in protocol.items() if k not in UNHASHED_PROTOCOL_FIELDS}))
+    for name in SAMPLE_COLUMNS:
+        d.add(f"samples.{name}", _column_bytes(samples.column(name)))
+    for name in EPISODE_COLUMNS:
+        d.add(f"episodes.{name}", _column_bytes(episodes.column(name)))
+    return d.hexdigest()
+
+
+def source_sha256(episodes: Sequence[Any]) -> str:
+    """sha256 over the validation episodes' source data, exactly as stored: per episode (sorted by key) the
+    key, the bytes of ``valid_indices`` (<i8), ``pose_interp`` and ``gripper_widths`` (<f8), and the
+    first-frame prompt boxes. No computed value enters, so every machine gets the same hash."""
+    d = _Digest()
+    for ep in sorted(episodes, key=lambda e: str(e.key)):
+        a = ep.annotation
+        d.add("key", str(ep.key).encode())
+        d.add("valid_indices", np.ascontiguousarray(ep.valid_indices, dtype="<i8").tobytes())
+        d.add("pose_interp", np.ascontiguousarray(ep.poses, dtype="<f8").tobytes())
+        d.add("gripper_widths", np.ascontiguousarray(ep.gripper_widths_m, dtype="<f8").tobytes())
+        d.add("prompts", canonical_json({"object_box_px": [float(v) for v in a.object_box_px],
+                                         "target_box_px": [float(v) for v in a.target_box_px],
+                                         "image_size": [int(a.image_width), int(a.image_height)]}))
+    return d.hexdigest()
+
+
+def make_protocol_id(manifest_sha256: str, source_sha: str, params: dict[str, Any]) -> str:
+    """sha256 over the manifest hash, the source-data hash and the protocol parameters.
+
+    Only exact inputs enter (bytes as stored, integers, the parameters), never a computed target, so the
+    id does not depend on the CPU, the BLAS or the numpy version that builds the bundle.
+    """
+    return sha256_bytes(canonical_json({"manifest_sha256": manifest_sha256, "source_sha256": source_sha,
+                                        "params": params}))
+
+
+def _missing_validation_episodes(ds: Any) -> None:
     wanted = ds.manifest.keys("val") if ds.manifest else []
     have = {str(e.key) for e in ds.episodes}
     missing = [k for k in wanted if k not in have]
@@ -146,9 +288,58 @@ def gt_content(ds: Any) -> dict[str, Any]:
         raise DataError(
             f"{len(missing)} validation episode(s) are unusable, first {missing[0]}"
             + (f": {reasons[0]}" if reasons else ""),
-            where=str(root),
+            where=str(ds.root),
             fix="run `spvtp-bench check DATA_ROOT` and repair the data, or rebuild the manifest",
         )
+
+
+def protocol_params(ds: Any) -> dict[str, Any]:
+    """The protocol parameters of a validation ``EgoSPTDataset`` (the ``PARAM_FIELDS`` of protocol.json)."""
+    cfg = ds.config
+    return {"horizon": cfg.horizon, "history": cfg.history, "stride": cfg.stride, "image_size": cfg.image_size,
+            "resize": cfg.resize, "thresholds": DEFAULT_THRESHOLDS.to_dict(),
+            "split": ds.manifest.params if ds.manifest else {}}
+
+
+def dataset_protocol_id(ds: Any) -> str:
+    """The protocol id of a validation ``EgoSPTDataset``, without computing any target."""
+    _missing_validation_episodes(ds)
+    return make_protocol_id(ds.manifest.sha256 if ds.manifest else "", source_sha256(ds.episodes), protocol_params(ds))
+
+
+def _tables(c: dict[str, Any], protocol_id: str, H: int) -> tuple[Any, Any]:
+    import pyarrow as pa
+
+    episodes = c["episodes"]
+    samples = pa.table({
+        "sample_id": pa.array(c["ids"], pa.string()), "episode_key": pa.array(c["episode_keys"], pa.string()),
+        "scene": pa.array(c["scenes"], pa.string()), "task": pa.array(c["tasks"], pa.string()),
+        "t": pa.array(c["t"], pa.int32()), "endpoint_step": pa.array(c["endpoint_step"], pa.int32()),
+        "endpoint_frame": pa.array(c["endpoint_frame"], pa.int64()),
+        "actions": pa.FixedSizeListArray.from_arrays(pa.array(c["actions"].reshape(-1)), H * ACTION_DIM),
+    }, metadata={META_PROTOCOL: protocol_id})
+    ek = sorted(episodes)
+
+    def lst(name: str) -> Any:
+        return pa.array([np.asarray(episodes[k][name], dtype=np.float64).reshape(-1) for k in ek], pa.list_(pa.float64()))
+
+    eps = pa.table({
+        "episode_key": pa.array(ek, pa.string()), "scene": pa.array([episodes[k]["scene"] for k in ek], pa.string()),
+        "task": pa.array([episodes[k]["task"] for k in ek], pa.string()),
+        "n_steps": pa.array([len(episodes[k]["frame_index"]) for k in ek], pa.int32()),
+        "frame_index": pa.array([episodes[k]["frame_index"] for k in ek], pa.list_(pa.int64())),
+        "positions_m": lst("positions"), "rotations": lst("rotations"), "gripper_m": lst("gripper_m"),
+    }, metadata={META_PROTOCOL: protocol_id})
+    return samples, eps
+
+
+def gt_content(ds: Any) -> dict[str, Any]:
+    """Ground-truth arrays, tables and ``protocol.json`` content of a validation ``EgoSPTDataset``.
+
+    Used by ``build_gt``; the harness needs only the protocol id (``dataset_protocol_id``).
+    """
+    cfg = ds.config
+    _missing_validation_episodes(ds)
     ids, ekeys, scenes, tasks, ts, ends, end_frames, acts = [], [], [], [], [], [], [], []
     episodes: dict[str, dict[str, Any]] = {}
     for i, ep in enumerate(ds.episodes):
@@ -165,56 +356,39 @@ def gt_content(ds: Any) -> dict[str, Any]:
         P = ep.strided_poses
         episodes[key] = {"scene": ep.key.scene, "task": ep.key.task, "frame_index": ep.strided_frames.astype(np.int64),
                          "positions": P[:, :3, 3], "rotations": P[:, :3, :3], "gripper_m": ep.strided_gripper_m}
-    actions = np.concatenate(acts).astype(np.float32)
-    gt_sha = _gt_hash(ids, actions, episodes)
-    params = {"horizon": cfg.horizon, "history": cfg.history, "stride": cfg.stride, "image_size": cfg.image_size,
-              "resize": cfg.resize, "thresholds": DEFAULT_THRESHOLDS.to_dict(), "split": ds.manifest.params if ds.manifest else {}}
+    actions = (np.concatenate(acts) if acts else np.zeros((0, cfg.horizon, ACTION_DIM))).astype(np.float32)
+    params = protocol_params(ds)
     manifest_sha = ds.manifest.sha256 if ds.manifest else ""
+    source_sha = source_sha256(ds.episodes)
+    protocol_id = make_protocol_id(manifest_sha, source_sha, params)
+    c = {"ids": ids, "episode_keys": ekeys, "scenes": scenes, "tasks": tasks, "t": ts, "endpoint_step": ends,
+         "endpoint_frame": end_frames, "actions": actions, "episodes": episodes}
+    samples, eps = _tables(c, protocol_id, cfg.horizon)
     protocol = {
-        "format": GT_FORMAT, "version": GT_VERSION, **params, "manifest_sha256": manifest_sha, "gt_sha256": gt_sha,
-        "protocol_id": make_protocol_id(manifest_sha, gt_sha, params), "n_samples": len(ids),
+        "format": GT_FORMAT, "version": GT_VERSION, **params, "manifest_sha256": manifest_sha,
+        "source_sha256": source_sha, "protocol_id": protocol_id, "n_samples": len(ids),
         "n_episodes": len(episodes), "scenes": sorted(set(scenes)), "created_with": f"spvtp-bench {__version__}",
     }
-    return {"protocol": protocol, "ids": ids, "episode_keys": ekeys, "scenes": scenes, "tasks": tasks, "t": ts,
-            "endpoint_step": ends, "endpoint_frame": end_frames, "actions": actions, "episodes": episodes}
+    protocol["gt_sha256"] = bundle_sha256(protocol, samples, eps)
+    return {"protocol": protocol, **c, "samples_table": samples, "episodes_table": eps}
 
 
 def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig | None = None,
              register: bool = True) -> dict[str, Any]:
-    """Write the ground-truth bundle of the manifest's validation split; returns ``protocol.json``."""
-    import pyarrow as pa
+    """Write the ground-truth bundle of the manifest's validation split; returns ``protocol.json``.
+
+    ``register`` points the local registry's entry for this protocol at ``out`` (``register_gt``).
+    """
     import pyarrow.parquet as pq
 
     from .data.dataset import EgoSPTDataset
 
     cfg = cfg or SampleConfig()
+    check_output_path(out, folder=True)  # an unwritable folder fails before the work
     c = gt_content(EgoSPTDataset(root, manifest=manifest, split="val", config=cfg, frames=False))
-    protocol, ids, ekeys, scenes, tasks = c["protocol"], c["ids"], c["episode_keys"], c["scenes"], c["tasks"]
-    ts, ends, end_frames, actions, episodes = c["t"], c["endpoint_step"], c["endpoint_frame"], c["actions"], c["episodes"]
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    H = cfg.horizon
-    samples = pa.table({
-        "sample_id": pa.array(ids, pa.string()), "episode_key": pa.array(ekeys, pa.string()),
-        "scene": pa.array(scenes, pa.string()), "task": pa.array(tasks, pa.string()),
-        "t": pa.array(ts, pa.int32()), "endpoint_step": pa.array(ends, pa.int32()),
-        "endpoint_frame": pa.array(end_frames, pa.int64()),
-        "actions": pa.FixedSizeListArray.from_arrays(pa.array(actions.reshape(-1)), H * ACTION_DIM),
-    }, metadata={META_PROTOCOL: protocol["protocol_id"]})
-    ek = sorted(episodes)
-
-    def lst(name: str, width: int, dtype: Any) -> Any:
-        return pa.array([np.asarray(episodes[k][name], dtype=np.float64).reshape(-1).tolist() for k in ek], pa.list_(dtype))
-
-    eps = pa.table({
-        "episode_key": pa.array(ek, pa.string()), "scene": pa.array([episodes[k]["scene"] for k in ek], pa.string()),
-        "task": pa.array([episodes[k]["task"] for k in ek], pa.string()),
-        "n_steps": pa.array([len(episodes[k]["frame_index"]) for k in ek], pa.int32()),
-        "frame_index": pa.array([episodes[k]["frame_index"].tolist() for k in ek], pa.list_(pa.int64())),
-        "positions_m": lst("positions", 3, pa.float64()), "rotations": lst("rotations", 9, pa.float64()),
-        "gripper_m": lst("gripper_m", 1, pa.float64()),
-    }, metadata={META_PROTOCOL: protocol["protocol_id"]})
-    for table, name in ((samples, "samples.parquet"), (eps, "episodes.parquet")):
+    out = ensure_dir(out)
+    protocol = c["protocol"]
+    for table, name in ((c["samples_table"], "samples.parquet"), (c["episodes_table"], "episodes.parquet")):
         with atomic_path(out / name, suffix=".parquet") as tmp:
             pq.write_table(table, tmp)
     atomic_write_json(out / "protocol.json", protocol)
@@ -223,17 +397,21 @@ def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig
     return protocol
 
 
+def _bundle_error(what: str, d: Path) -> SubmissionError:
+    return SubmissionError(what, where=str(d), fix="rebuild the bundle with `spvtp-bench gt DATA_ROOT --manifest M --out GT_DIR`")
+
+
 def load_gt(gt_dir: str | Path, verify: bool = True) -> GroundTruth:
-    """Load a bundle; ``verify`` recomputes the content hash and the protocol id."""
+    """Load a bundle; ``verify`` recomputes the content hash and the protocol id from what was read."""
     import pyarrow.parquet as pq
 
-    d = Path(gt_dir)
+    d = Path(gt_dir).expanduser()
     for name in ("protocol.json", "samples.parquet", "episodes.parquet"):
         if not (d / name).is_file():
             raise SubmissionError(f"ground-truth bundle lacks {name}", where=str(d),
                                   fix="build it with `spvtp-bench gt DATA_ROOT --manifest M --out GT_DIR`")
     try:
-        protocol = json.loads((d / "protocol.json").read_text())
+        protocol = json.loads((d / "protocol.json").read_text(encoding="utf-8"))
         s = pq.read_table(d / "samples.parquet")
         e = pq.read_table(d / "episodes.parquet")
     except Exception as exc:
@@ -242,36 +420,48 @@ def load_gt(gt_dir: str | Path, verify: bool = True) -> GroundTruth:
     if not isinstance(protocol, dict) or protocol.get("format") != GT_FORMAT:
         raise SubmissionError("protocol.json is not a spvtp ground-truth bundle", where=str(d / "protocol.json"),
                               fix="point --gt at the folder written by `spvtp-bench gt`")
-    s = pq.read_table(d / "samples.parquet")
-    e = pq.read_table(d / "episodes.parquet")
-    H = int(protocol["horizon"])
-    col = s.column("actions").combine_chunks()
-    if getattr(col.type, "list_size", None) != H * ACTION_DIM:
-        raise SubmissionError("ground-truth content does not match protocol.json (horizon differs)", where=str(d),
-                              fix="rebuild the bundle with `spvtp-bench gt`")
-    actions = col.flatten().to_numpy().reshape(-1, H, ACTION_DIM)
-    episodes = {}
-    for row in e.to_pylist():
-        m = row["n_steps"]
-        episodes[row["episode_key"]] = {
-            "scene": row["scene"], "task": row["task"], "frame_index": np.asarray(row["frame_index"], np.int64),
-            "positions": np.asarray(row["positions_m"]).reshape(m, 3), "rotations": np.asarray(row["rotations"]).reshape(m, 3, 3),
-            "gripper_m": np.asarray(row["gripper_m"]),
-        }
-    sample_ids = np.asarray(s.column("sample_id").to_pylist(), dtype=object)
-    gt = GroundTruth(
-        directory=d, protocol=protocol, sample_ids=sample_ids,
-        episode_keys=np.asarray(s.column("episode_key").to_pylist(), dtype=object),
-        scenes=np.asarray(s.column("scene").to_pylist(), dtype=object),
-        t=s.column("t").to_numpy(), endpoint_step=s.column("endpoint_step").to_numpy(), actions=actions,
-        episodes=episodes,
-    )
+    if protocol.get("version") != GT_VERSION:
+        raise _bundle_error(f"bundle format version {protocol.get('version')!r}; this spvtp-bench reads version "
+                            f"{GT_VERSION}", d)
+    lacking = [k for k in PROTOCOL_FIELDS if k not in protocol]
+    if lacking:
+        raise _bundle_error(f"protocol.json lacks {', '.join(map(repr, lacking))}", d / "protocol.json")
+    for table, cols, name in ((s, SAMPLE_COLUMNS, "samples.parquet"), (e, EPISODE_COLUMNS, "episodes.parquet")):
+        absent = [c for c in cols if c not in table.column_names]
+        if absent:
+            raise _bundle_error(f"{name} lacks the column(s) {', '.join(absent)}", d / name)
     if verify:
-        sha = _gt_hash(sample_ids.tolist(), actions, episodes)
-        params = {k: protocol[k] for k in ("horizon", "history", "stride", "image_size", "resize", "thresholds", "split")}
-        if sha != protocol["gt_sha256"] or make_protocol_id(protocol["manifest_sha256"], sha, params) != protocol["protocol_id"]:
-            raise SubmissionError("ground-truth content does not match protocol.json (edited or damaged bundle)",
-                                  where=str(d), fix="rebuild the bundle with `spvtp-bench gt`")
+        sha = bundle_sha256(protocol, s, e)
+        params = {k: protocol[k] for k in PARAM_FIELDS}
+        pid = make_protocol_id(protocol["manifest_sha256"], protocol["source_sha256"], params)
+        if sha != protocol["gt_sha256"] or pid != protocol["protocol_id"]:
+            raise _bundle_error("ground-truth content does not match protocol.json (edited or damaged bundle)", d)
+    try:
+        H = int(protocol["horizon"])
+        col = s.column("actions").combine_chunks()
+        if getattr(col.type, "list_size", None) != H * ACTION_DIM:
+            raise ValueError("horizon differs")
+        actions = col.flatten().to_numpy(zero_copy_only=False).reshape(-1, H, ACTION_DIM)
+        episodes = {}
+        for row in e.to_pylist():
+            m = row["n_steps"]
+            episodes[row["episode_key"]] = {
+                "scene": row["scene"], "task": row["task"], "frame_index": np.asarray(row["frame_index"], np.int64),
+                "positions": np.asarray(row["positions_m"], np.float64).reshape(m, 3),
+                "rotations": np.asarray(row["rotations"], np.float64).reshape(m, 3, 3),
+                "gripper_m": np.asarray(row["gripper_m"], np.float64),
+            }
+        gt = GroundTruth(
+            directory=d, protocol=protocol, sample_ids=np.asarray(s.column("sample_id").to_pylist(), dtype=object),
+            episode_keys=np.asarray(s.column("episode_key").to_pylist(), dtype=object),
+            scenes=np.asarray(s.column("scene").to_pylist(), dtype=object),
+            t=s.column("t").to_numpy(), endpoint_step=s.column("endpoint_step").to_numpy(), actions=actions,
+            episodes=episodes,
+        )
+    except (ValueError, TypeError, KeyError) as exc:
+        raise _bundle_error(f"ground-truth content does not match protocol.json ({exc})", d) from None
+    if len(gt.sample_ids) != protocol["n_samples"] or len(episodes) != protocol["n_episodes"]:
+        raise _bundle_error("ground-truth content does not match protocol.json (row counts differ)", d)
     return gt
 
 
@@ -288,6 +478,8 @@ def write_predictions(
     seed: int | np.ndarray | None = None,
     condition: str | list[str] | np.ndarray | None = None,
     notes: str | None = None,
+    variant: str | None = None,
+    predictor_options: dict[str, Any] | None = None,
 ) -> Path:
     """Write a valid predictions file atomically.
 
@@ -298,6 +490,8 @@ def write_predictions(
         model: a model name for reports.
         seed: one seed for every row, (N,) seeds, or None (no seed column).
         condition: one condition for every row, (N,) conditions, or None (no column: ``"correct"``).
+        variant: the prompt variant the predictions were made with (``spvtp.variant``).
+        predictor_options: the predictor's constructor options (``spvtp.predictor_options``, canonical JSON).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -319,6 +513,10 @@ def write_predictions(
     meta = {META_PROTOCOL: protocol_id, META_MODEL: model, META_TOOL: __version__}
     if notes:
         meta[META_NOTES] = notes
+    if variant is not None:
+        meta[META_VARIANT] = str(variant)
+    if predictor_options is not None:
+        meta[META_PREDICTOR_OPTIONS] = canonical_json(predictor_options).decode()
     table = pa.table(cols, metadata=meta)
     with atomic_path(path, suffix=".parquet") as tmp:
         pq.write_table(table, tmp)
@@ -348,12 +546,17 @@ class Issue:
 
 @dataclass
 class Predictions:
-    """Validated predictions grouped by (condition, seed): GT row indices and (n, H, 10) float64 actions."""
+    """Validated predictions grouped by (condition, seed): GT row indices and (n, H, 10) float64 actions.
+
+    ``variant`` and ``predictor_options`` come from the files' metadata (None where the files predate them).
+    """
 
     model: str
     protocol_id: str
     groups: dict[tuple[str, int | None], tuple[np.ndarray, np.ndarray]]
     files: list[str]
+    variant: str | None = None
+    predictor_options: dict[str, Any] | None = None
 
     @property
     def conditions(self) -> list[str]:
@@ -361,6 +564,11 @@ class Predictions:
 
     def seeds(self, condition: str) -> list[int | None]:
         return sorted((s for c, s in self.groups if c == condition), key=lambda s: (s is None, s))
+
+    @property
+    def label(self) -> str:
+        """``model`` or ``model (variant)``: how reports name these predictions."""
+        return f"{self.model} ({self.variant})" if self.variant else self.model
 
 
 @dataclass
@@ -410,6 +618,70 @@ def read_protocol_id(path: str | Path) -> str | None:
     return v.decode() if v else None
 
 
+def contract_masks(actions: np.ndarray) -> dict[str, np.ndarray]:
+    """Which chunks break the value rules of the contract, per validation code.
+
+    Values are judged as a predictions file stores them, in float32: 1e300 is Inf, and a width written as
+    0.2 (float32 0.2000000030) is on the bound, not above it.
+
+    Args:
+        actions: (N, H, 10) chunks, any float dtype.
+
+    Returns:
+        ``non_finite``, ``degenerate_rotation`` and ``gripper_out_of_range``: (N,) bool masks (the last two are
+        False where a chunk is not finite).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        acts32 = np.asarray(actions).astype(np.float32)
+    finite = np.asarray(np.isfinite(acts32).all(axis=(1, 2)), bool)
+    degenerate = np.zeros(len(acts32), bool)
+    degenerate[finite] = rot6d_is_degenerate(acts32[finite][..., 3:9]).any(axis=1)
+    g = acts32[..., 9]
+    gripper = np.asarray(finite & ((g < 0) | (g > np.float32(GRIPPER_MAX_M))).any(axis=1), bool)
+    return {"non_finite": np.asarray(~finite, bool), "degenerate_rotation": degenerate, "gripper_out_of_range": gripper}
+
+
+def _condition_issue(conds: list[Any], sids: np.ndarray, f: str) -> Issue | None:
+    """Null, unknown or mis-cased condition names (``KNOWN_CONDITIONS``)."""
+    arr = np.asarray(conds, dtype=object)
+    null = np.asarray([c is None for c in conds], bool)
+    if null.any():
+        return Issue("unknown_condition", "null condition values", "give every row a condition, or drop the column "
+                     "(every row is then 'correct')", f, int(null.sum()), _examples(sids[null]))
+    known = set(KNOWN_CONDITIONS)
+    names = sorted(set(arr.tolist()) - known)
+    if not names:
+        return None
+    bad = np.isin(arr.astype(str), names)
+    hints = []
+    for n in names[:3]:
+        close = [k for k in KNOWN_CONDITIONS if k == n.lower().strip()] or difflib.get_close_matches(n, KNOWN_CONDITIONS, 1)
+        hints.append(f"{n!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    return Issue("unknown_condition", f"unknown condition name(s) {', '.join(hints)}; names are case-sensitive",
+                 f"use one of {', '.join(KNOWN_CONDITIONS)}", f, int(bad.sum()), _examples(sids[bad]))
+
+
+def _metadata_clash(files_meta: list[tuple[str, dict[str, str]]]) -> list[Issue]:
+    """Files that name different models, prompt variants or predictor options: reported before anything else."""
+    issues: list[Issue] = []
+    for key, code, what, fix in (
+        (META_MODEL, "model_mismatch", "models", "score one model at a time (compare models with `spvtp-bench compare`)"),
+        (META_VARIANT, "variant_mismatch", "prompt variants",
+         "score each prompt variant on its own (one `spvtp-bench score` per variant)"),
+        (META_PREDICTOR_OPTIONS, "model_mismatch", "predictor options",
+         "score one configuration of the model at a time (or give each configuration its own model name)"),
+    ):
+        # a file without a model name is reported as missing_metadata already; a missing variant or
+        # options entry is a value of its own ("not recorded": older files)
+        values = {f: m.get(key) for f, m in files_meta if key in m or key != META_MODEL}
+        distinct = sorted({"(not recorded)" if v is None else v for v in values.values()})
+        if len(distinct) > 1:
+            per_file = "; ".join(f"{Path(f).name}: {'(not recorded)' if v is None else v}" for f, v in list(values.items())[:4])
+            issues.append(Issue(code, f"files name different {what}: {', '.join(distinct)} ({per_file})", fix,
+                                files_meta[0][0]))
+    return issues
+
+
 def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_partial: bool = False) -> ValidationReport:
     """Check predictions files against the contract and the ground truth; the same code path as scoring."""
     import pyarrow as pa
@@ -420,7 +692,8 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
     width = H * ACTION_DIM
     index = gt.index_of()
     collected: dict[tuple[str, int | None], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
-    models: list[str] = []
+    files_meta: list[tuple[str, dict[str, str]]] = []
+    n_rows = 0
     for path in paths:
         f = str(path)
         try:
@@ -429,7 +702,7 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
             issues.append(Issue("not_parquet", f"cannot be read as parquet ({type(exc).__name__}: {exc})",
                                 "write the file with spvtp_bench.submission.write_predictions", f))
             continue
-        meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+        meta = {k.decode(errors="replace"): v.decode(errors="replace") for k, v in (table.schema.metadata or {}).items()}
         pid = meta.get(META_PROTOCOL)
         if pid is None:
             issues.append(Issue("protocol_mismatch", f"schema metadata lacks {META_PROTOCOL}",
@@ -441,8 +714,18 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
         if meta_errors:
             issues.append(Issue("missing_metadata", f"schema metadata: {meta_errors[0].message}",
                                 f"set {META_MODEL} to your model's name (see predictions-metadata.schema.json)", f))
-        if META_MODEL in meta:
-            models.append(meta[META_MODEL])
+        if META_PREDICTOR_OPTIONS in meta:
+            try:
+                opts = json.loads(meta[META_PREDICTOR_OPTIONS])
+            except ValueError:
+                opts = None
+            if isinstance(opts, dict):
+                meta[META_PREDICTOR_OPTIONS] = canonical_json(opts).decode()  # compared as canonical JSON
+            elif not meta_errors:  # the schema's own message is enough when it already objected
+                issues.append(Issue("missing_metadata", f"{META_PREDICTOR_OPTIONS} is not a JSON object",
+                                    f"write {META_PREDICTOR_OPTIONS} as a JSON object of the predictor's options, "
+                                    "or leave it out", f))
+        files_meta.append((f, meta))
         names = set(table.column_names)
         missing = [c for c in ("sample_id", "actions") if c not in names]
         if missing:
@@ -459,14 +742,16 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
             bad.append(f"actions is {act_t}, expected fixed_size_list<float32>[{width}]")
         if "seed" in names and not pa.types.is_integer(types.field("seed").type):
             bad.append(f"seed is {types.field('seed').type}, expected int64")
-        if "condition" in names and not pa.types.is_string(types.field("condition").type):
+        if "condition" in names and not (pa.types.is_string(types.field("condition").type)
+                                         or pa.types.is_large_string(types.field("condition").type)):
             bad.append(f"condition is {types.field('condition').type}, expected string")
         if bad:
             issues.append(Issue("wrong_type", "; ".join(bad), "see protocols/predictions.md for the column types", f))
             continue
+        n_rows += table.num_rows
         sids = np.asarray(table.column("sample_id").to_pylist(), dtype=object)
         act_col = table.column("actions").combine_chunks()
-        nulls = np.asarray([s is None for s in sids]) | np.asarray(act_col.is_null().to_numpy(zero_copy_only=False))
+        nulls = np.asarray([s is None for s in sids], bool) | np.asarray(act_col.is_null().to_numpy(zero_copy_only=False), bool)
         if nulls.any():
             issues.append(Issue("wrong_type", "null sample_id or actions", "drop or fill the null rows", f,
                                 int(nulls.sum()), _examples(np.flatnonzero(nulls).astype(str))))
@@ -481,31 +766,37 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
                                 f"flatten each (16, 10) chunk row-major into {width} values", f, int(wrong.sum()),
                                 _examples(sids[wrong])))
             continue
-        acts = act_col.flatten().to_numpy(zero_copy_only=False).astype(np.float64).reshape(-1, H, ACTION_DIM)
-        seeds = table.column("seed").to_numpy(zero_copy_only=False) if "seed" in names else np.full(len(sids), None)
-        conds = np.asarray(table.column("condition").to_pylist() if "condition" in names else [DEFAULT_CONDITION] * len(sids), dtype=object)
+        values = act_col.flatten()
+        if values.null_count:  # nulls inside rows: missing values, not NaN
+            row_has_null = np.asarray(values.is_null().to_numpy(zero_copy_only=False), bool).reshape(-1, width).any(axis=1)
+            issues.append(Issue("wrong_type", "null values inside actions rows (missing values, not NaN)",
+                                "write all 160 values of every row", f, int(row_has_null.sum()),
+                                _examples(sids[row_has_null])))
+            continue
+        with np.errstate(over="ignore"):
+            acts = values.to_numpy(zero_copy_only=False).astype(np.float32).astype(np.float64).reshape(-1, H, ACTION_DIM)
         if "seed" in names and table.column("seed").null_count:
             issues.append(Issue("wrong_type", "null seed values", "give every row a seed or drop the column", f))
             continue
-        nonfinite = ~np.isfinite(acts).all(axis=(1, 2))
-        if nonfinite.any():
-            issues.append(Issue("non_finite", "actions contain NaN or Inf", "replace non-finite outputs before writing", f,
-                                int(nonfinite.sum()), _examples(sids[nonfinite])))
-        finite = ~nonfinite
-        degenerate = np.zeros(len(sids), bool)
-        degenerate[finite] = rot6d_is_degenerate(acts[finite][..., 3:9]).any(axis=1)
-        if degenerate.any():
-            issues.append(Issue("degenerate_rotation", "6D rotation with a near-zero or near-collinear half",
-                                "predict two non-parallel, non-zero 3-vectors per step (first two rows of R)", f,
-                                int(degenerate.sum()), _examples(sids[degenerate])))
-        g = acts[..., 9]
-        out_of_range = finite & ((g < 0) | (g > GRIPPER_MAX_M)).any(axis=1)
-        if out_of_range.any():
-            issues.append(Issue("gripper_out_of_range", f"gripper width outside [0, {GRIPPER_MAX_M}] m",
-                                f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]", f,
-                                int(out_of_range.sum()), _examples(sids[out_of_range])))
+        conds_list = table.column("condition").to_pylist() if "condition" in names else [DEFAULT_CONDITION] * len(sids)
+        cond_issue = _condition_issue(conds_list, sids, f)
+        if cond_issue is not None:
+            issues.append(cond_issue)
+            continue
+        conds = np.asarray(conds_list, dtype=object)
+        masks = contract_masks(acts)
+        for code, what, fix in (
+            ("non_finite", "actions contain NaN or Inf (as float32)", "replace non-finite outputs before writing"),
+            ("degenerate_rotation", "6D rotation with a near-zero or near-collinear half",
+             "predict two non-parallel, non-zero 3-vectors per step (first two rows of R)"),
+            ("gripper_out_of_range", f"gripper width outside [0, {GRIPPER_MAX_M}] m",
+             f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]"),
+        ):
+            m = masks[code]
+            if m.any():
+                issues.append(Issue(code, what, fix, f, int(m.sum()), _examples(sids[m])))
         has_seed = "seed" in names
-        seed_vals = np.asarray(seeds, dtype=np.int64) if has_seed else np.zeros(len(sids), np.int64)
+        seed_vals = table.column("seed").to_numpy(zero_copy_only=False).astype(np.int64) if has_seed else np.zeros(len(sids), np.int64)
         cond_codes, cond_names = _factorize(conds)
         for ci, cname in enumerate(cond_names):
             in_cond = cond_codes == ci
@@ -514,6 +805,12 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
                 key = (str(cname), int(sv) if has_seed else None)
                 collected.setdefault(key, []).append((sids[sel], acts[sel], np.full(int(sel.sum()), f, dtype=object)))
 
+    clash = _metadata_clash(files_meta)
+    if clash:  # the grouping below would only report consequences of the clash (duplicate ids)
+        return ValidationReport(clash + issues, None, {})
+    if not issues and n_rows == 0:
+        issues.append(Issue("no_rows", "the predictions hold no rows", "write one row per ground-truth sample",
+                            str(paths[0]) if paths else "-"))
     groups: dict[tuple[str, int | None], tuple[np.ndarray, np.ndarray]] = {}
     coverage: dict[str, dict[str, Any]] = {}
     for key, parts in sorted(collected.items(), key=lambda kv: str(kv[0])):
@@ -540,9 +837,46 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
                                 n_missing, _examples(gt.sample_ids[~covered])))
         keep = ~extra
         groups[key] = (rows[keep], acts[first][keep])
-        coverage[label] = {"n_scored": int(keep.sum()), "n_total": len(covered), "fraction": float(keep.sum() / len(covered))}
-    if models and len(set(models)) > 1:
-        issues.append(Issue("missing_metadata", f"files name different models: {sorted(set(models))}",
-                        "score one model at a time", str(paths[0])))
-    preds = Predictions(models[0] if models else "unknown", gt.protocol_id, groups, [str(p) for p in paths]) if not issues else None
+        n_total = len(covered)
+        coverage[label] = {"n_scored": int(keep.sum()), "n_total": n_total,
+                           "fraction": float(keep.sum() / n_total) if n_total else 0.0}
+    preds = None
+    if not issues:
+        meta0 = files_meta[0][1] if files_meta else {}
+        opts = meta0.get(META_PREDICTOR_OPTIONS)
+        preds = Predictions(meta0.get(META_MODEL, "unknown"), gt.protocol_id, groups, [str(p) for p in paths],
+                            variant=meta0.get(META_VARIANT), predictor_options=json.loads(opts) if opts else None)
     return ValidationReport(issues, preds, coverage)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the contract checks of one batch: the runner and conformance refuse what validate refuses
+
+
+def check_actions_batch(actions: np.ndarray, sample_ids: Sequence[str]) -> None:
+    """Refuse predicted chunks that ``validate`` would refuse, naming the code and the first bad sample.
+
+    The values are checked as a predictions file stores them (float32), so 1e300 counts as Inf.
+
+    Args:
+        actions: (B, H, 10) predicted chunks (meters, rot6d rows, meters), any float dtype.
+        sample_ids: (B,) their sample ids.
+
+    Raises:
+        SubmissionError: ``non_finite``, ``degenerate_rotation`` or ``gripper_out_of_range``.
+    """
+    acts = np.asarray(actions)
+    masks = contract_masks(acts)  # the very masks validate uses
+    finite, degenerate, gripper_bad = ~masks["non_finite"], masks["degenerate_rotation"], masks["gripper_out_of_range"]
+    for code, bad, what, fix in (
+        ("non_finite", ~finite, "actions contain NaN or Inf (as float32)",
+         "return finite values within float32 range"),
+        ("degenerate_rotation", degenerate, "6D rotation with a near-zero or near-collinear half",
+         "predict two non-parallel, non-zero 3-vectors per step (first two rows of R)"),
+        ("gripper_out_of_range", gripper_bad, f"gripper width outside [0, {GRIPPER_MAX_M}] m",
+         f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]"),
+    ):
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise SubmissionError(f"[{code}] {what} ({int(bad.sum())} of {len(acts)} samples of the batch)",
+                                  where=str(sample_ids[first]), fix=fix)

@@ -15,7 +15,7 @@ REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 
 
 def test_demo_reproduces_reference_results(tiny_root: Path, tmp_path: Path) -> None:
-    """Regenerate with: spvtp-bench demo --scale tiny --out /tmp/d --write-reference reference_results/synthetic-tiny"""
+    """Regenerate with: spvtp-bench reference --scale tiny --work /tmp/ref-tiny (see tests/test_reference.py)"""
     out = tmp_path / "demo"
     out.mkdir()
     (out / "egospt-tiny").symlink_to(tiny_root)  # reuse the session's synthetic data
@@ -23,6 +23,8 @@ def test_demo_reproduces_reference_results(tiny_root: Path, tmp_path: Path) -> N
     assert r.exit_code == 0, r.output
     assert "reusing synthetic EgoSPT" in r.output and "leaderboard" in r.output
     for ref_file in sorted((REFERENCE / "synthetic-tiny").glob("*.json")):
+        if ref_file.stem in ("stats", "timing"):
+            continue
         ref = json.loads(ref_file.read_text())
         got = json.loads((out / "eval" / ref_file.stem / "all" / "summary.json").read_text())
         assert got["protocol_id"] == ref["protocol_id"]
@@ -30,20 +32,3 @@ def test_demo_reproduces_reference_results(tiny_root: Path, tmp_path: Path) -> N
             assert got["metrics"][k] == pytest.approx(ref["metrics"][k], rel=1e-6, abs=1e-9), (ref_file.stem, k)
     for name in ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval"):
         assert name in r.output
-
-
-def test_small_reference_results_are_complete() -> None:
-    files = sorted(p.stem for p in (REFERENCE / "synthetic-small").glob("*.json"))
-    assert files == ["constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval", "zero-motion"]
-    for f in files:
-        s = json.loads((REFERENCE / "synthetic-small" / f"{f}.json").read_text())
-        assert set(s["metrics"]) == set(METRIC_KEYS) and s["metrics"]["n_samples"] == 596
-
-
-def test_small_intervention_reference_shows_prompt_dependence() -> None:
-    s = json.loads((REFERENCE / "synthetic-small" / "interventions" / "prompt-retrieval.json").read_text())
-    fde = {c: v["metrics"]["fde_cm"] for c, v in s["per_condition"].items()}
-    assert len(fde) == 14
-    assert fde["correct"] < fde["shuffle-object"] < fde["shuffle-target"] < fde["swap"]
-    assert fde["jitter-0.02"] < fde["jitter-0.05"] < fde["jitter-0.10"] < fde["jitter-0.20"]
-    assert fde["missing-object"] < fde["missing-target"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,8 +11,10 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from spvtp_bench.geometry import (
+    DEGENERATE_NORM_EPS,
     actions_from_relative,
     geodesic_angle_deg,
+    is_rigid_transform,
     matrix_from_rot6d,
     relative_pose,
     rot6d_from_matrix,
@@ -123,3 +127,70 @@ def test_actions_layout() -> None:
     np.testing.assert_allclose(a[:3], [0.1, 0.2, 0.3])
     np.testing.assert_allclose(a[3:9], T[:2, :3].ravel())
     assert a[9] == 0.05
+
+
+@pytest.mark.parametrize("r6, degenerate", [
+    ([DEGENERATE_NORM_EPS, 0, 0, 0, 1, 0], True),  # |a| exactly on the threshold counts as degenerate
+    ([1.01 * DEGENERATE_NORM_EPS, 0, 0, 0, 1, 0], False),
+    ([0.99 * DEGENERATE_NORM_EPS, 0, 0, 0, 1, 0], True),
+    ([1, 0, 0, 5, DEGENERATE_NORM_EPS, 0], True),  # b - (u.b) u = (0, 1e-6, 0): on the threshold
+    ([1, 0, 0, 5, 1.01 * DEGENERATE_NORM_EPS, 0], False),
+    ([1, 0, 0, 5, 0.99 * DEGENERATE_NORM_EPS, 0], True),
+], ids=["a-on", "a-above", "a-below", "b-on", "b-above", "b-below"])
+def test_degenerate_threshold_edges(r6: list[float], degenerate: bool) -> None:
+    assert DEGENERATE_NORM_EPS == 1e-6
+    assert bool(rot6d_is_degenerate(np.array(r6, float))) is degenerate
+
+
+def _reflect(T: np.ndarray) -> np.ndarray:
+    T = T.copy()
+    T[:3, 2] *= -1  # one axis flipped: orthonormal, det -1
+    return T
+
+
+def _bottom(T: np.ndarray, row: list[float]) -> np.ndarray:
+    T = T.copy()
+    T[3] = row
+    return T
+
+
+RIGID = pose(random_rotation(3), np.array([0.1, -0.2, 0.3]))
+
+
+@pytest.mark.parametrize("T, rigid", [
+    (RIGID, True),
+    (_reflect(RIGID), False),
+    (_bottom(RIGID, [0, 0, 0, 2]), False),
+    (_bottom(RIGID, [0.01, 0, 0, 1]), False),
+    (_bottom(RIGID, [0, 0, 0, 1 + 5e-7]), True),  # within the bottom-row tolerance 1e-6
+    (_bottom(RIGID, [0, 0, 0, 1 + 2e-6]), False),
+    (pose(random_rotation(3) * 1.0004, np.zeros(3)), True),  # |R^T R - I| about 8e-4 <= 1e-3
+    (pose(random_rotation(3) * 1.0006, np.zeros(3)), False),  # about 1.2e-3 > 1e-3
+    (pose(np.full((3, 3), np.nan), np.zeros(3)), False),
+], ids=["rigid", "reflection", "bottom-scale", "bottom-shear", "bottom-within-tol", "bottom-beyond-tol",
+        "ortho-within-tol", "ortho-beyond-tol", "nan"])
+def test_rigid_pose_check(T: np.ndarray, rigid: bool) -> None:
+    assert bool(is_rigid_transform(T)) is rigid
+    batch = np.stack([RIGID, T, RIGID])
+    np.testing.assert_array_equal(is_rigid_transform(batch), [True, rigid, True])
+
+
+def test_loader_refuses_a_reflection_and_a_wrong_bottom_row(tiny_copy: Path) -> None:
+    """The quality check uses the same rule: a reflected or non-homogeneous pose is ``pose_not_rigid``."""
+    import json
+    import shutil
+
+    from spvtp_bench.data.check import check_data_root
+    from spvtp_bench.data.writer import write_zarr_array
+
+    keys = sorted(json.loads((tiny_copy / "annotations_merged.json").read_text()))[:2]
+    for key, fn in zip(keys, (_reflect, lambda T: _bottom(T, [0, 0, 0, 2]))):
+        d = tiny_copy / Path(key).parent
+        import zarr
+
+        poses = np.asarray(zarr.open_array(str(d / "pose_interp"), mode="r")[...]).copy()
+        poses[7] = fn(poses[7])
+        shutil.rmtree(d / "pose_interp")
+        write_zarr_array(d / "pose_interp", poses)
+    report = check_data_root(tiny_copy)
+    assert sum(p.code == "pose_not_rigid" for p in report.problems) == 2, [p.line() for p in report.problems]

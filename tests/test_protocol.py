@@ -41,12 +41,40 @@ def test_whole_tasks_every_scene_in_both_splits() -> None:
         assert task_split.setdefault((ek.scene, ek.task), split) == split  # no task straddles
     for s in ("s0", "s1", "s2"):
         assert s in m.content["train"]["scenes"] and s in m.content["val"]["scenes"]
-        assert len(m.content["val"]["tasks"][s]) == 2  # 0.2 * 10 tasks
+        assert len(m.content["val"]["tasks"][s]) == 2  # floor(0.2 * 10) tasks
 
 
-@pytest.mark.parametrize("n, ratio, expected", [(45, 0.1, 5), (3, 0.1, 1), (2, 0.9, 1), (10, 0.25, 3)])
+@pytest.mark.parametrize(
+    "n, ratio, expected",
+    [(45, 0.1, 4), (49, 0.1, 4), (50, 0.1, 5), (3, 0.1, 1), (2, 0.9, 1), (10, 0.25, 2), (100, 0.29, 29), (20, 0.1, 2)],
+    ids=["paper-45", "49-floors", "50", "min-one", "max-n-minus-1", "floor-not-round", "float-product", "exact"],
+)
 def test_n_val_tasks(n: int, ratio: float, expected: int) -> None:
+    """The paper's rule: floor(ratio * n_tasks), at least one task, at most n_tasks - 1."""
     assert n_val_tasks(n, ratio) == expected
+
+
+def test_paper_task_counts_give_its_split_sizes() -> None:
+    """45 tasks per scene at ratio 0.1 -> 4 validation tasks per scene, 12 in all.
+
+    The paper's per-scene episode counts (931 / 919 / 991 over 45 tasks, i.e. 20-21, 20-21 and 22-23 episodes per
+    task) then allow 248-257 validation episodes; the paper reports 257. Rounding half up (the old rule) would give
+    5 tasks per scene and at least 310 episodes, which the paper's 257 rules out.
+    """
+    per_task = {"scene1": (931, 45), "scene2": (919, 45), "scene3": (991, 45)}
+    lo = hi = 0
+    for n_eps, n_tasks in per_task.values():
+        k = n_val_tasks(n_tasks, 0.1)
+        assert k == 4
+        base, extra = divmod(n_eps, n_tasks)
+        lo += k * base
+        hi += k * base + min(k, extra)
+    assert lo <= 257 <= hi
+    assert 5 * (20 + 20 + 22) > 257  # the old half-up rule cannot give the paper's size
+    full = synthetic_manifest("full")
+    assert {s: len(t) for s, t in full.content["val"]["tasks"].items()} == {"scene1": 4, "scene2": 4, "scene3": 4}
+    assert lo <= full.content["n_episodes"]["val"] <= hi
+    assert full.content["params"]["rule"] == "scene-task, v2"
 
 
 def test_scene_with_one_task_is_refused() -> None:
@@ -80,8 +108,8 @@ def test_overlap_refused_even_with_matching_hash(tmp_path: Path, tiny_manifest_p
 
 
 def test_frozen_synthetic_manifests_are_current(tiny_manifest_path: Path) -> None:
-    """Regenerate with: spvtp-bench split <synthetic root> --seed 42 --val-ratio 0.1 --out protocols/synthetic-<scale>/split_manifest.json"""
-    for scale in ("tiny", "small"):
+    """Regenerate with: spvtp-bench reference --scale <scale> ... (or reporting.reference.freeze_manifest(scale))"""
+    for scale in ("tiny", "small", "full"):
         frozen = load_manifest(PROTOCOLS / f"synthetic-{scale}" / "split_manifest.json")
         assert frozen.content == synthetic_manifest(scale).content
     assert load_manifest(tiny_manifest_path).content == load_manifest(PROTOCOLS / "synthetic-tiny" / "split_manifest.json").content
@@ -100,6 +128,7 @@ def test_protocol_schemas_match_the_packaged_ones() -> None:
     """protocols/*.schema.json are the published copies of spvtp_bench/schemas/ (cp spvtp_bench/schemas/*.json protocols/)."""
     packaged = Path(__file__).resolve().parents[1] / "spvtp_bench" / "schemas"
     names = sorted(p.name for p in packaged.glob("*.schema.json"))
-    assert names == ["annotations.schema.json", "predictions-metadata.schema.json", "summary.schema.json"]
+    assert names == ["annotations.schema.json", "paper-table.schema.json", "predictions-metadata.schema.json",
+                     "submission.schema.json", "summary.schema.json"]
     for name in names:
         assert (PROTOCOLS / name).read_bytes() == (packaged / name).read_bytes(), name

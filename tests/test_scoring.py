@@ -67,8 +67,10 @@ def test_outputs_schema_and_per_scene(tiny_gt: Path, tmp_path: Path) -> None:
         for k in METRIC_KEYS:
             assert s["metrics"][k] == pytest.approx(ref[k], rel=1e-9), (scope, k)
         csv = pd.read_csv(tmp_path / "eval" / scope / "metrics.csv")
-        assert list(csv.columns[4:]) == list(METRIC_KEYS)
+        assert list(csv.columns[4:4 + len(METRIC_KEYS)]) == list(METRIC_KEYS)
         assert (csv.coverage == f"{int(mask.sum())}/{int(mask.sum())}").all()
+        assert (csv.protocol_id == gt.protocol_id).all() and (csv.model == "noisy").all()
+        assert (csv.tool_version.astype(str) == s["tool_version"]).all()
     per = pq.read_table(tmp_path / "eval" / "per_sample.parquet").to_pandas()
     assert len(per) == len(gt.sample_ids)
     np.testing.assert_allclose(per.fde_cm.mean(), json.loads((tmp_path / "eval/all/summary.json").read_text())["metrics"]["fde_cm"])
@@ -130,18 +132,25 @@ def test_compare_cli(tiny_gt: Path, tmp_path: Path) -> None:
         (tmp_path / name).mkdir()
         for s in (0, 1, 42):
             write_predictions(tmp_path / name / f"s{s}.parquet", gt.sample_ids, noisy(tiny_gt, s, scale), gt.protocol_id, name, seed=s)
-    code, out = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--gt", str(tiny_gt), "--resamples", "2000", "--json")
+    code, out = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--gt", str(tiny_gt), "--resamples", "2000", "--json",
+                    "--allow-few-episodes")
     assert code == 0, out
     res = json.loads(out)
     assert res["seeds"] == [0, 1, 42] and res["n_episodes"] == len(gt.episodes)
     assert res["metrics"]["fde_cm"]["delta"] < 0 and res["metrics"]["fde_cm"]["excludes_zero"]
     assert res["metrics"]["fde_cm"]["ci_low"] <= res["metrics"]["fde_cm"]["delta"] <= res["metrics"]["fde_cm"]["ci_high"]
-    code, out2 = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--gt", str(tiny_gt), "--resamples", "2000", "--json")
+    code, out2 = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--gt", str(tiny_gt), "--resamples", "2000", "--json",
+                     "--allow-few-episodes")
     assert out2 == out  # deterministic
     code, table = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--resamples", "1000")
+    assert code == 2 and "only 6 validation episodes" in table and "--allow-few-episodes" in table  # tiny has 6
+    code, table = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--resamples", "1000",
+                      "--allow-few-episodes")
     assert code == 0 and "dFDE (cm)" in table and "95% CI" in table
+    assert "WARNING: interval over 6 validation episodes, fewer than the minimum of 10" in table
+    assert table.startswith("good [correct] minus bad [correct]")
     (tmp_path / "bad" / "s42.parquet").unlink()
-    code, out = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--gt", str(tiny_gt))
+    code, out = run("compare", str(tmp_path / "good"), str(tmp_path / "bad"), "--gt", str(tiny_gt), "--allow-few-episodes")
     assert code == 2 and "unpaired" in out and "Traceback" not in out
 
 
@@ -175,3 +184,204 @@ def test_damaged_bundle_and_foreign_manifest(tiny_gt: Path, tiny_root: Path, tmp
                  "--out", str(tmp_path / "p2.parquet"), "--quiet"]):
         code, out = run(*cmd)
         assert code == 2 and "Traceback" not in out, (cmd[0], out)
+
+
+def test_seeds_are_scored_on_the_rows_they_all_cover(tiny_gt: Path, tmp_path: Path) -> None:
+    """Seed 0 lacks the first 7 samples, seed 1 the last 5: both are scored on the rows in between."""
+    gt = load_gt(tiny_gt)
+    n = len(gt.sample_ids)
+    keep = {0: np.arange(7, n), 1: np.arange(0, n - 5)}
+    files = []
+    for s, rows in keep.items():
+        order = rows[::-1]  # rows in a file need not follow the bundle's order
+        files.append(write_predictions(tmp_path / f"s{s}.parquet", gt.sample_ids[order], noisy(tiny_gt, s)[order],
+                                       gt.protocol_id, "m", seed=s))
+    code, out = run("score", *map(str, files), "--gt", str(tiny_gt), "--out", str(tmp_path / "e"), "--allow-partial")
+    assert code == 0, out
+    s = json.loads((tmp_path / "e/all/summary.json").read_text())
+    shared = np.arange(7, n - 5)
+    assert s["coverage"] == {"n_scored": len(shared), "n_total": n, "fraction": len(shared) / n}
+    for ps, seed in zip(s["per_seed"], (0, 1)):
+        pred = noisy(tiny_gt, seed).astype(np.float32)[shared]
+        ref = summarize(per_sample_values(pred, gt.actions[shared]))
+        assert ps["seed"] == seed and ps["metrics"]["n_samples"] == len(shared)
+        for k in ("fde_cm", "pos_l2_cm", "rot_geo_deg", "s10_pct"):
+            assert ps["metrics"][k] == pytest.approx(ref[k], rel=1e-9), (seed, k)
+    per = pq.read_table(tmp_path / "e/per_sample.parquet").to_pandas()
+    assert sorted(per[per.seed == 1].sample_id) == sorted(gt.sample_ids[shared].tolist())
+
+
+def test_score_records_model_variant_and_options(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "tiny-mlp",
+                          seed=0, variant="bbox", predictor_options={"width": 64, "lr": 0.001})
+    code, out = run("score", str(p), "--gt", str(tiny_gt), "--out", str(tmp_path / "e"))
+    assert code == 0, out
+    assert out.startswith("model tiny-mlp  variant bbox  ")
+    s = json.loads((tmp_path / "e/all/summary.json").read_text())
+    assert s["variant"] == "bbox" and s["predictor_options"] == {"lr": 0.001, "width": 64}
+    assert "sample standard deviation" in s["metrics_std_note"]
+    assert pq.read_schema(tmp_path / "e/per_sample.parquet").metadata[b"spvtp.variant"] == b"bbox"
+    old = write_predictions(tmp_path / "old.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "m", seed=0)
+    code, out = run("score", str(old), "--gt", str(tiny_gt), "--out", str(tmp_path / "e2"))
+    s = json.loads((tmp_path / "e2/all/summary.json").read_text())
+    assert code == 0 and s["variant"] is None and s["predictor_options"] is None and "variant (not recorded)" in out
+    jsonschema.Draft202012Validator(load_schema("summary.schema.json")).validate(s)
+    files = [write_predictions(tmp_path / f"s{x}.parquet", gt.sample_ids, noisy(tiny_gt, x), gt.protocol_id, "m", seed=x)
+             for x in (0, 1)]
+    code, out = run("score", *map(str, files), "--gt", str(tiny_gt), "--out", str(tmp_path / "e3"))
+    assert code == 0 and "±" in out and "sample std over seeds" in out
+
+
+def test_score_dir_into_itself_does_not_read_its_outputs(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    d = tmp_path / "preds"
+    write_predictions(d / "p.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "m", seed=0)
+    code, out = run("score", str(d), "--gt", str(tiny_gt), "--out", str(d))
+    assert code == 0 and (d / "per_sample.parquet").exists(), out
+    first = (d / "all" / "summary.json").read_bytes()
+    code, out = run("score", str(d), "--gt", str(tiny_gt), "--out", str(d))
+    assert code == 0, out
+    assert (d / "all" / "summary.json").read_bytes() == first
+
+
+def test_compare_two_conditions_of_one_model_and_save_the_report(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    n = len(gt.sample_ids)
+    keep = n - 4
+    ids = np.concatenate([gt.sample_ids, gt.sample_ids[:keep]])
+    acts = np.concatenate([noisy(tiny_gt, 0, 0.01), noisy(tiny_gt, 0, 0.2)[:keep]])
+    p = write_predictions(tmp_path / "p.parquet", ids, acts, gt.protocol_id, "tiny-mlp", seed=0, variant="bbox",
+                          condition=["correct"] * n + ["swap"] * keep)
+    args = ["compare", str(p), str(p), "--gt", str(tiny_gt), "--condition", "swap", "--condition-b", "correct",
+            "--resamples", "1000", "--allow-few-episodes"]
+    code, out = run(*args)
+    assert code == 2 and "missing_ids" in out  # swap covers a subset: refused unless --allow-partial
+    code, out = run(*args, "--allow-partial", "--out", str(tmp_path / "rep" / "swap.json"))
+    assert code == 0, out
+    assert out.startswith("tiny-mlp (bbox) [swap] minus tiny-mlp (bbox) [correct]")
+    assert f"coverage {keep}/{n}" in out and f"partial: compared on {keep} of {n} samples" in out
+    res = json.loads((tmp_path / "rep" / "swap.json").read_text())
+    assert res["condition_a"] == "swap" and res["condition_b"] == "correct" and res["partial"]
+    assert res["coverage"] == {"n_scored": keep, "n_total": n, "fraction": keep / n}
+    assert res["metrics"]["fde_cm"]["delta"] > 0 and res["few_episodes"] and res["min_episodes"] == 10
+    code, out = run("compare", str(p), str(p), "--gt", str(tiny_gt), "--allow-few-episodes", "--resamples", "1000",
+                    "--allow-partial")
+    assert code == 2 and "same predictions" in out
+
+
+@pytest.mark.parametrize("option, message", [
+    (["--seed", "-1"], "--seed -1 is negative"),
+    (["--resamples", "500"], "--resamples 500 is below the minimum of 1000"),
+    (["--resamples", "999"], "pass --resamples 1000 or more"),
+], ids=["negative-seed", "few-resamples", "resamples-edge"])
+def test_compare_option_errors(tiny_gt: Path, tmp_path: Path, option: list[str], message: str) -> None:
+    gt = load_gt(tiny_gt)
+    p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m")
+    code, out = run("compare", str(p), str(p), "--gt", str(tiny_gt), *option)
+    assert code == 2 and message in out and "Traceback" not in out, out
+
+
+def test_compare_accepts_the_minimum_resamples(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    a = write_predictions(tmp_path / "a.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "a")
+    b = write_predictions(tmp_path / "b.parquet", gt.sample_ids, noisy(tiny_gt, 1), gt.protocol_id, "b")
+    code, out = run("compare", str(a), str(b), "--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes",
+                    "--json")
+    assert code == 0 and json.loads(out)["resamples"] == 1000, out
+
+
+@pytest.mark.parametrize("command", ["score", "gt", "split", "synth", "stats"])
+def test_out_under_a_file_is_one_clear_error(command: str, tiny_root: Path, tiny_manifest_path: Path, tiny_gt: Path,
+                                             tmp_path: Path) -> None:
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    target = str(blocker / "sub" / "out")
+    gt = load_gt(tiny_gt)
+    p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m")
+    args = {
+        "score": ["score", str(p), "--gt", str(tiny_gt), "--out", target],
+        "gt": ["gt", str(tiny_root), "--manifest", str(tiny_manifest_path), "--out", target],
+        "split": ["split", str(tiny_root), "--out", target + ".json"],
+        "synth": ["synth", target],
+        "stats": ["stats", str(tiny_root), "--manifest", str(tiny_manifest_path), "--out", target, "--no-images"],
+    }[command]
+    code, out = run(*args)
+    assert code == 2 and f"{blocker} is a file" in out and "fix:" in out and "Traceback" not in out, out
+    assert blocker.read_text() == "not a folder"
+
+
+def test_atomic_writers_turn_os_errors_into_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+    import tempfile
+
+    from spvtp_bench.errors import OutputError
+    from spvtp_bench.io import atomic_write_json
+
+    def denied(*a: object, **k: object) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", denied)
+    with pytest.raises(OutputError, match="permission denied") as e:
+        atomic_write_json(tmp_path / "x.json", {})
+    assert e.value.fix and str(tmp_path / "x.json") in e.value.one_line()
+    monkeypatch.undo()
+    (tmp_path / "dir.json").mkdir()
+    with pytest.raises(OutputError, match="this is a folder"):
+        atomic_write_json(tmp_path / "dir.json", {})
+    if os.geteuid() != 0:  # root writes anywhere: only an unprivileged user can see a read-only folder refused
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o555)
+        with pytest.raises(OutputError, match="permission denied"):
+            atomic_write_json(ro / "x.json", {})
+
+
+def test_tilde_is_expanded_in_path_options(tiny_gt: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(tmp_path)
+    gt = load_gt(tiny_gt)
+    write_predictions(home / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m")
+    code, out = run("score", "~/p.parquet", "--gt", str(tiny_gt), "--out", "~/eval")
+    assert code == 0, out
+    assert (home / "eval" / "all" / "summary.json").exists() and not (tmp_path / "~").exists()
+    from spvtp_bench.scoring import score
+
+    score(["~/p.parquet"], gt_dir=tiny_gt, out="~/eval2")  # the library expands it too
+    assert (home / "eval2" / "per_sample.parquet").exists() and not (tmp_path / "~").exists()
+
+
+def test_broken_pipe_ends_quietly(tiny_gt: Path, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    gt = load_gt(tiny_gt)
+    p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m", seed=0)
+    code = (
+        "import sys, os; r, w = os.pipe(); os.close(r); os.dup2(w, 1); sys.argv = ['spvtp-bench', 'score', "
+        f"{str(p)!r}, '--gt', {str(tiny_gt)!r}, '--out', {str(tmp_path / 'e')!r}]; "
+        "from spvtp_bench.cli import main; main()"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in r.stderr and "BrokenPipe" not in r.stderr, r.stderr
+    assert r.returncode == 141
+    assert (tmp_path / "e" / "per_sample.parquet").exists()
+
+
+def test_plain_pyarrow_example_of_the_contract_doc_runs(tiny_gt: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The plain-pyarrow block of protocols/predictions.md, run as written, gives a valid seeded file."""
+    import re
+
+    doc = (Path(__file__).resolve().parents[1] / "protocols" / "predictions.md").read_text()
+    block = re.search(r"Without spvtp-bench \(plain pyarrow.*?```python\n(.*?)```", doc, re.S)
+    assert block is not None
+    gt = load_gt(tiny_gt)
+    monkeypatch.chdir(tmp_path)
+    env = {"ids": gt.sample_ids.tolist(), "actions": noisy(tiny_gt, 0), "protocol_id": gt.protocol_id}
+    exec(block.group(1), env)  # noqa: S102 - the documentation's own example
+    code, out = run("score", "predictions.parquet", "--gt", str(tiny_gt), "--out", "eval")
+    assert code == 0, out
+    s = json.loads((tmp_path / "eval/all/summary.json").read_text())
+    assert s["seeds"] == [42] and s["model"] == "my-model"
+    assert pq.read_schema(tmp_path / "predictions.parquet").field("actions").type.list_size == 160

@@ -190,3 +190,319 @@ def test_write_predictions_rejects_bad_shapes(tiny_gt: Path, tmp_path: Path) -> 
     with pytest.raises(SubmissionError, match=r"\(N, H, 10\)"):
         write_predictions(tmp_path / "x.parquet", gt.sample_ids, gt.actions[:, :, :9], gt.protocol_id, "m")
     assert not (tmp_path / "x.parquet").exists()
+
+
+# ----------------------------------------------------------------------------------------------------------
+# integrity: what is scored is what was hashed
+
+
+def copy_bundle(tiny_gt: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    dst = tmp_path / "gt_copy"
+    shutil.copytree(tiny_gt, dst)
+    return dst
+
+
+def edit_column(path: Path, name: str, fn: Callable[[list], list]) -> None:
+    t = pq.read_table(path)
+    col = t.column(name)
+    values = fn(col.to_pylist())
+    t = t.set_column(t.column_names.index(name), name, pa.array(values, col.type))
+    pq.write_table(t, path)
+
+
+def edit_protocol(path: Path, fn: Callable[[dict], None]) -> None:
+    p = json.loads(path.read_text())
+    fn(p)
+    path.write_text(json.dumps(p))
+
+
+def _flip_first_value(rows: list) -> list:
+    row = list(rows[0])
+    row[0] = row[0] + 0.001
+    return [row, *rows[1:]]
+
+
+EDITS = [
+    ("samples.parquet", "scene", lambda v: ["scene9"] + v[1:]),
+    ("samples.parquet", "episode_key", lambda v: v[:-1] + [v[0]]),
+    ("samples.parquet", "t", lambda v: [v[0] + 1] + v[1:]),
+    ("samples.parquet", "endpoint_step", lambda v: [v[0] - 1] + v[1:]),
+    ("samples.parquet", "endpoint_frame", lambda v: [v[0] + 3] + v[1:]),
+    ("samples.parquet", "task", lambda v: ["other_task"] + v[1:]),
+    ("samples.parquet", "sample_id", lambda v: [v[1], v[0]] + v[2:]),
+    ("samples.parquet", "actions", _flip_first_value),
+    ("episodes.parquet", "positions_m", _flip_first_value),
+    ("episodes.parquet", "rotations", _flip_first_value),
+    ("episodes.parquet", "gripper_m", _flip_first_value),
+    ("episodes.parquet", "frame_index", lambda v: [[x + 1 for x in v[0]], *v[1:]]),
+    ("episodes.parquet", "scene", lambda v: ["scene9"] + v[1:]),
+]
+
+
+@pytest.mark.parametrize("name, column, fn", EDITS, ids=[f"{n.split('.')[0]}.{c}" for n, c, _ in EDITS])
+def test_every_hashed_column_is_recomputed_on_load(tiny_gt: Path, tmp_path: Path, name: str, column: str,
+                                                   fn: Callable[[list], list]) -> None:
+    bad = copy_bundle(tiny_gt, tmp_path)
+    edit_column(bad / name, column, fn)
+    with pytest.raises(SubmissionError, match="does not match protocol.json"):
+        load_gt(bad)
+
+
+@pytest.mark.parametrize("field, value", [("scenes", ["scene1"]), ("n_samples", 1), ("history", 3),
+                                          ("thresholds", {"success_cm": [2.0]}), ("split", {}), ("image_size", 64)])
+def test_every_protocol_field_is_hashed(tiny_gt: Path, tmp_path: Path, field: str, value: object) -> None:
+    bad = copy_bundle(tiny_gt, tmp_path)
+    edit_protocol(bad / "protocol.json", lambda p: p.__setitem__(field, value))
+    with pytest.raises(SubmissionError, match="does not match protocol.json"):
+        load_gt(bad)
+
+
+def test_protocol_id_does_not_depend_on_how_targets_are_computed(tiny_root: Path, tiny_manifest_path: Path,
+                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """Targets that differ in the last bit (another BLAS, another CPU) keep the protocol id; source bytes do not."""
+    import dataclasses
+
+    import spvtp_bench.data.dataset as dataset_mod
+    from spvtp_bench.submission import dataset_protocol_id, gt_content, source_sha256
+
+    m = load_manifest(tiny_manifest_path)
+    ds = EgoSPTDataset(tiny_root, manifest=m, split="val", frames=False)
+    ref = gt_content(ds)["protocol"]
+    original = dataset_mod.episode_actions
+
+    def other_blas(ep, cfg):  # type: ignore[no-untyped-def]
+        t, fut, hist = original(ep, cfg)
+        return t, np.nextafter(fut, np.inf) * (1 + 1e-6), hist
+
+    monkeypatch.setattr(dataset_mod, "episode_actions", other_blas)
+    ds2 = EgoSPTDataset(tiny_root, manifest=m, split="val", frames=False)
+    got = gt_content(ds2)["protocol"]
+    assert not np.array_equal(gt_content(ds2)["actions"], gt_content(ds)["actions"])
+    assert got["gt_sha256"] != ref["gt_sha256"]  # the bundle's content hash sees the new targets
+    assert got["protocol_id"] == ref["protocol_id"] == dataset_protocol_id(ds2)  # the id does not
+    eps = list(ds.episodes)
+    poses = eps[0].poses.copy()
+    poses[5, 0, 3] = np.nextafter(poses[5, 0, 3], np.inf)  # one source value, one bit
+    assert source_sha256([dataclasses.replace(eps[0], poses=poses), *eps[1:]]) != source_sha256(eps)
+    grip = eps[-1].gripper_widths_m.copy()
+    grip[0] += 1e-9
+    assert source_sha256([*eps[:-1], dataclasses.replace(eps[-1], gripper_widths_m=grip)]) != source_sha256(eps)
+    assert source_sha256(eps[::-1]) == source_sha256(eps)  # order of discovery does not matter
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda d: edit_protocol(d / "protocol.json", lambda p: p.pop("horizon")), "protocol.json lacks 'horizon'"),
+    (lambda d: pq.write_table(pq.read_table(d / "samples.parquet").drop_columns(["scene"]), d / "samples.parquet"),
+     "samples.parquet lacks the column(s) scene"),
+    (lambda d: pq.write_table(pq.read_table(d / "episodes.parquet").drop_columns(["rotations"]), d / "episodes.parquet"),
+     "episodes.parquet lacks the column(s) rotations"),
+    (lambda d: edit_protocol(d / "protocol.json", lambda p: p.__setitem__("version", 1)), "format version 1"),
+], ids=["no-horizon", "no-scene-column", "no-rotations-column", "old-version"])
+def test_incomplete_bundle_is_one_clear_error(tiny_gt: Path, tmp_path: Path, damage: Callable[[Path], None],
+                                              message: str) -> None:
+    bad = copy_bundle(tiny_gt, tmp_path)
+    damage(bad)
+    p = good_file(tiny_gt, tmp_path / "p.parquet")
+    r = CliRunner().invoke(main, ["score", str(p), "--gt", str(bad), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and message in r.output and "rebuild" in r.output, r.output
+    assert "Traceback" not in r.output
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the registry
+
+
+@pytest.fixture()
+def own_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("SPVTP_HOME", str(tmp_path / "home"))
+    return tmp_path / "home" / "gt_registry.json"
+
+
+def test_registry_keeps_other_entries_and_refuses_a_damaged_file(tiny_gt: Path, tmp_path: Path, own_store: Path) -> None:
+    import shutil
+
+    from spvtp_bench.submission import register_gt, registered_gt
+
+    other = tmp_path / "other_gt"
+    shutil.copytree(tiny_gt, other)
+    pid = load_gt(tiny_gt).protocol_id
+    assert register_gt("a" * 64, tmp_path / "elsewhere") is None
+    assert register_gt(pid, tiny_gt) is None
+    assert set(json.loads(own_store.read_text())) == {"a" * 64, pid}
+    assert register_gt(pid, other, replace=False) == tiny_gt.resolve()  # a live registration is not re-pointed
+    assert registered_gt(pid) == tiny_gt.resolve()
+    assert register_gt(pid, other) == tiny_gt.resolve()  # an explicit build does re-point, and says from where
+    assert registered_gt(pid) == other.resolve() and registered_gt("a" * 64) == (tmp_path / "elsewhere").resolve()
+    good = own_store.read_bytes()
+    own_store.write_bytes(good[:-3] + b"x" + good[-2:])  # one stray byte
+    p = good_file(tiny_gt, tmp_path / "p.parquet")
+    r = CliRunner().invoke(main, ["score", str(p), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "registry is damaged" in r.output and str(own_store) in r.output
+    assert "delete" in r.output and "Traceback" not in r.output
+    for action in (lambda: register_gt(pid, tiny_gt), lambda: lookup_gt(pid)):
+        with pytest.raises(SubmissionError, match="registry is damaged"):
+            action()
+    assert own_store.read_bytes() == good[:-3] + b"x" + good[-2:]  # never rewritten over
+    own_store.write_text(json.dumps(["not", "an", "object"]))
+    with pytest.raises(SubmissionError, match="registry is damaged"):
+        lookup_gt(pid)
+
+
+def test_gt_command_says_when_it_repoints(tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path, own_store: Path) -> None:
+    runner = CliRunner()
+    r1 = runner.invoke(main, ["gt", str(tiny_root), "--manifest", str(tiny_manifest_path), "--out", str(tmp_path / "g1")])
+    assert r1.exit_code == 0 and "pointed at" not in r1.output, r1.output
+    r2 = runner.invoke(main, ["gt", str(tiny_root), "--manifest", str(tiny_manifest_path), "--out", str(tmp_path / "g2")])
+    assert r2.exit_code == 0 and f"pointed at {(tmp_path / 'g1').resolve()} before" in r2.output, r2.output
+
+
+def test_outputs_get_the_umask_mode(tiny_gt: Path, tmp_path: Path) -> None:
+    import os
+    import stat
+
+    old = os.umask(0o027)
+    try:
+        p = good_file(tiny_gt, tmp_path / "p.parquet")
+        assert stat.S_IMODE(p.stat().st_mode) == 0o640
+        os.umask(0o002)
+        from spvtp_bench.io import atomic_write_json
+
+        atomic_write_json(tmp_path / "x.json", {"a": 1})
+        assert stat.S_IMODE((tmp_path / "x.json").stat().st_mode) == 0o664
+    finally:
+        os.umask(old)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# validation: edges and user mistakes
+
+
+def with_metadata(p: Path, **extra: str) -> Path:
+    rewrite(p, lambda t: t.replace_schema_metadata({**t.schema.metadata, **{k.encode(): v.encode() for k, v in extra.items()}}))
+    return p
+
+
+def codes_of(paths: list[Path], gt_dir: Path) -> list[str]:
+    return [i.code for i in validate_predictions(paths, load_gt(gt_dir)).issues]
+
+
+@pytest.mark.parametrize("value, ok", [(0.0, True), (0.2, True), (0.19999, True), (0.2001, False), (0.25, False),
+                                       (-1e-6, False)], ids=lambda v: str(v))
+def test_gripper_bound_edges(tiny_gt: Path, tmp_path: Path, value: float, ok: bool) -> None:
+    p = good_file(tiny_gt, tmp_path / "p.parquet")
+
+    def f(t: pa.Table) -> pa.Table:
+        a = acts_of(t)
+        a[3, 15, 9] = value
+        return set_actions(t, a)
+
+    rewrite(p, f)
+    assert ("gripper_out_of_range" not in codes_of([p], tiny_gt)) is ok
+
+
+@pytest.mark.parametrize("r6, ok", [
+    ([2e-6, 0, 0, 0, 1, 0], True), ([5e-7, 0, 0, 0, 1, 0], False),  # |a| on either side of 1e-6
+    ([1, 0, 0, 5, 2e-6, 0], True), ([1, 0, 0, 5, 5e-7, 0], False),  # |b - (u.b) u| on either side of 1e-6
+], ids=["a-above", "a-below", "b-perp-above", "b-perp-below"])
+def test_degenerate_rotation_edges_in_a_file(tiny_gt: Path, tmp_path: Path, r6: list[float], ok: bool) -> None:
+    p = good_file(tiny_gt, tmp_path / "p.parquet")
+
+    def f(t: pa.Table) -> pa.Table:
+        a = acts_of(t)
+        a[2, 4, 3:9] = r6
+        return set_actions(t, a)
+
+    rewrite(p, f)
+    assert ("degenerate_rotation" not in codes_of([p], tiny_gt)) is ok
+
+
+def test_float64_values_beyond_float32_are_non_finite(tiny_gt: Path, tmp_path: Path) -> None:
+    p = good_file(tiny_gt, tmp_path / "p.parquet")
+
+    def f(t: pa.Table) -> pa.Table:
+        a = acts_of(t).astype(np.float64)
+        a[1, 0, 0] = 1e300
+        col = pa.FixedSizeListArray.from_arrays(pa.array(a.reshape(-1), pa.float64()), 160)
+        return t.set_column(t.column_names.index("actions"), "actions", col)
+
+    rewrite(p, f)
+    assert "non_finite" in codes_of([p], tiny_gt)
+
+
+def test_null_inside_an_actions_row_is_reported_as_null(tiny_gt: Path, tmp_path: Path) -> None:
+    p = good_file(tiny_gt, tmp_path / "p.parquet")
+
+    def f(t: pa.Table) -> pa.Table:
+        rows = t.column("actions").to_pylist()
+        rows[4] = [None if j == 7 else v for j, v in enumerate(rows[4])]
+        return t.set_column(t.column_names.index("actions"), "actions", pa.array(rows, pa.list_(pa.float32())))
+
+    rewrite(p, f)
+    report = validate_predictions([p], load_gt(tiny_gt))
+    (issue,) = report.issues
+    assert issue.code == "wrong_type" and "null values inside" in issue.message and "NaN" not in issue.code
+    assert issue.examples == [load_gt(tiny_gt).sample_ids[4]]
+
+
+@pytest.mark.parametrize("names, hint", [
+    (["Correct"], "did you mean 'correct'"), (["swapp"], "did you mean 'swap'"), (["bogus-condition"], "bogus"),
+    ([None], "null condition"),
+], ids=["mis-cased", "typo", "unknown", "null"])
+def test_condition_names_are_checked(tiny_gt: Path, tmp_path: Path, names: list[str | None], hint: str) -> None:
+    gt = load_gt(tiny_gt)
+    n = len(gt.sample_ids)
+    p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m", condition="correct")
+    rewrite(p, lambda t: t.set_column(t.column_names.index("condition"), "condition",
+                                      pa.array(names * n, pa.string())))
+    report = validate_predictions([p], gt)
+    assert [i.code for i in report.issues] == ["unknown_condition"], report.issues
+    assert hint in report.issues[0].message and "correct" in report.issues[0].fix
+    r = CliRunner().invoke(main, ["score", str(p), "--gt", str(tiny_gt), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "unknown_condition" in r.output
+
+
+def test_condition_list_matches_the_harness() -> None:
+    from spvtp_bench.harness.prompts import CONDITIONS
+    from spvtp_bench.submission import KNOWN_CONDITIONS
+
+    assert tuple(KNOWN_CONDITIONS) == tuple(CONDITIONS)
+
+
+def test_zero_row_file_is_refused(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    p = write_predictions(tmp_path / "p.parquet", [], np.zeros((0, 16, 10)), gt.protocol_id, "oracle")
+    assert codes_of([p], tiny_gt) == ["no_rows"]
+    r = CliRunner().invoke(main, ["score", str(p), "--gt", str(tiny_gt), "--allow-partial", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "no_rows" in r.output and "Traceback" not in r.output
+    full = good_file(tiny_gt, tmp_path / "full.parquet")
+    assert validate_predictions([full, p], gt).ok  # an empty shard beside full files is fine
+
+
+def test_model_clash_is_reported_first(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    a = write_predictions(tmp_path / "a.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "model-a", seed=0)
+    b = write_predictions(tmp_path / "b.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "model-b", seed=0)
+    report = validate_predictions([a, b], gt)
+    assert report.issues[0].code == "model_mismatch" and "model-a, model-b" in report.issues[0].message
+    assert "duplicate_ids" not in [i.code for i in report.issues]
+
+
+def test_variants_are_refused_by_name_not_as_duplicates(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    files = [write_predictions(tmp_path / f"{v}.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "tiny-mlp", seed=0,
+                               variant=v) for v in ("bbox", "point")]
+    report = validate_predictions(files, gt)
+    assert [i.code for i in report.issues] == ["variant_mismatch"]
+    assert "bbox, point" in report.issues[0].message
+    old = write_predictions(tmp_path / "old.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "tiny-mlp", seed=1)
+    report = validate_predictions([files[0], old], gt)
+    assert [i.code for i in report.issues] == ["variant_mismatch"] and "(not recorded)" in report.issues[0].message
+    opts = [write_predictions(tmp_path / f"k{k}.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "knn", seed=k,
+                              variant="bbox", predictor_options={"k": k}) for k in (1, 5)]
+    assert [i.code for i in validate_predictions(opts, gt).issues] == ["model_mismatch"]
+    bad = with_metadata(good_file(tiny_gt, tmp_path / "bad.parquet"), **{"spvtp.predictor_options": "[1, 2]"})
+    assert codes_of([bad], tiny_gt) == ["missing_metadata"]
+    r = CliRunner().invoke(main, ["score", *map(str, files), "--gt", str(tiny_gt), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and "variant_mismatch" in r.output and "duplicate" not in r.output

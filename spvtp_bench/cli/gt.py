@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..protocol import load_manifest
-from ..submission import build_gt, store_dir
+from ..submission import build_gt, register_gt, registry_path
 from .options import config_from, sample_options
 
 
@@ -17,8 +17,10 @@ from .options import config_from, sample_options
 @sample_options
 def command(data_root: str, manifest: str, out: str, no_register: bool, **kw: object) -> None:
     """Build the validation ground-truth bundle and its protocol id."""
-    p = build_gt(data_root, load_manifest(manifest), out, config_from(kw), register=not no_register)
+    m = load_manifest(manifest)
+    p = build_gt(data_root, m, out, config_from(kw), register=False)
     click.echo(f"wrote {out}: {p['n_samples']} samples, {p['n_episodes']} episodes")
     click.echo(f"protocol_id {p['protocol_id']}")
     if not no_register:
-        click.echo(f"registered in {store_dir()}")
+        previous = register_gt(str(p["protocol_id"]), out)
+        click.echo(f"registered in {registry_path()}" + (f" (it pointed at {previous} before)" if previous else ""))

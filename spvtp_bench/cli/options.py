@@ -1,7 +1,8 @@
-"""Options shared by several commands."""
+"""Options shared by several commands, and ``~`` expansion for every path option."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -28,3 +29,28 @@ def config_from(kw: dict[str, Any]) -> SampleConfig:
     """The sample options of a command's keyword arguments."""
     return SampleConfig(horizon=kw["horizon"], history=kw["history"], stride=kw["stride"],
                         image_size=kw["image_size"], resize=kw["resize"])
+
+
+class ExpandedPath(click.Path):
+    """``click.Path`` that expands a leading ``~`` (as a shell would), also when the value has no shell."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str):
+            value = os.path.expanduser(value)
+        elif isinstance(value, os.PathLike):
+            value = os.path.expanduser(os.fspath(value))
+        return super().convert(value, param, ctx)
+
+
+def expand_user_paths(command: click.Command) -> None:
+    """Make every ``click.Path`` option and argument of ``command`` (and its subcommands) expand ``~``.
+
+    Called once on the root group, so a command added later gets it without doing anything: a quoted
+    ``--out "~/runs"``, a default, or an environment value never creates a literal ``~`` folder.
+    """
+    for p in command.params:
+        if isinstance(p.type, click.Path) and not isinstance(p.type, ExpandedPath):
+            p.type.__class__ = ExpandedPath  # same fields, one more step in convert
+    if isinstance(command, click.Group):
+        for sub in command.commands.values():
+            expand_user_paths(sub)

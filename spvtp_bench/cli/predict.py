@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from ..harness.prompts import CONDITIONS, VARIANTS
+from ..harness.prompts import CONDITIONS, VARIANTS, check_condition
 from ..harness.registry import load_predictor, model_name, parse_args
 from ..harness.runner import RunSpec, merge_predictions, open_validation, parse_shard, run_predictor
 from ..protocol import load_manifest
@@ -34,9 +34,15 @@ def _common(f):  # type: ignore[no-untyped-def]
 def _spec(kw: dict, condition: str, shard: str = "0/1") -> RunSpec:  # type: ignore[type-arg]
     from ..data.frames import default_cache_dir
 
-    return RunSpec(data_root=kw["data_root"], manifest=load_manifest(kw["manifest"]), variant=kw["variant"],
-                   condition=condition, seed=kw["seed"], batch_size=kw["batch_size"], limit=kw["limit"],
-                   shard=parse_shard(shard), cache_dir=kw["cache_dir"] or str(default_cache_dir()), config=config_from(kw))
+    cache_dir = str(Path(kw["cache_dir"]).expanduser()) if kw["cache_dir"] else str(default_cache_dir())
+    return RunSpec(data_root=str(Path(kw["data_root"]).expanduser()), manifest=load_manifest(Path(kw["manifest"]).expanduser()),
+                   variant=kw["variant"], condition=condition, seed=kw["seed"], batch_size=kw["batch_size"],
+                   limit=kw["limit"], shard=parse_shard(shard), cache_dir=cache_dir, config=config_from(kw),
+                   predictor_options=parse_args(kw["predictor_args"]))
+
+
+def _load(kw: dict) -> object:  # type: ignore[type-arg]
+    return load_predictor(str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))
 
 
 @click.command("predict")
@@ -45,11 +51,20 @@ def _spec(kw: dict, condition: str, shard: str = "0/1") -> RunSpec:  # type: ign
 @click.option("--shard", default="0/1", show_default=True, help="Run slice i of n, or 'auto' (RANK/WORLD_SIZE, e.g. under accelerate launch); join with `merge`.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False))
 def predict_command(out: str, condition: str, shard: str, **kw: object) -> None:
-    """Run a predictor over the validation samples and write predictions.parquet."""
-    predictor = load_predictor(str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))  # type: ignore[arg-type]
+    """Run a predictor over the validation samples and write predictions.parquet.
+
+    With --shard, give every rank the same --out: each keeps its own state in OUT.partial/, and the rank that
+    finishes last joins all shards into OUT.
+    """
     spec = _spec(kw, condition, shard)
-    run_predictor(predictor, spec, out, model_name(predictor, str(kw["predictor_spec"])), progress=not kw["quiet"])
-    click.echo(f"wrote {out}")
+    predictor = _load(kw)
+    done = run_predictor(predictor, spec, out, model_name(predictor, str(kw["predictor_spec"])), progress=not kw["quiet"])
+    if done == Path(out).expanduser():
+        click.echo(f"wrote {done}")
+    else:
+        i, n = spec.shard
+        click.echo(f"wrote shard {i}/{n} to {done}; the last shard to finish joins all {n} into {out} "
+                   f"(on separate machines: spvtp-bench merge {done.parent}/shard-*-of-{n}.parquet --out {out})")
 
 
 @click.command("interventions")
@@ -57,9 +72,23 @@ def predict_command(out: str, condition: str, shard: str, **kw: object) -> None:
 @click.option("--conditions", default=",".join(CONDITIONS), show_default=True, help="Comma-separated conditions.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Folder: one <condition>.parquet each.")
 def interventions_command(out: str, conditions: str, **kw: object) -> None:
-    """Run the correct prompt and every prompt intervention, one predictions file per condition."""
-    predictor = load_predictor(str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))  # type: ignore[arg-type]
+    """Run the correct prompt and every prompt intervention, one predictions file per condition.
+
+    One predictor instance serves every condition: setup runs once, reset(seed) before each condition.
+    """
+    from ..errors import ConfigError
+    from ..io import check_output_path
+
     names = [c.strip() for c in conditions.split(",") if c.strip()]
+    if not names:
+        raise ConfigError("--conditions names no condition", fix=f"pass e.g. --conditions correct,swap (any of {', '.join(CONDITIONS)})")
+    for c in names:  # every name, before anything runs
+        check_condition(c)
+    repeated = sorted({c for c in names if names.count(c) > 1})
+    if repeated:
+        raise ConfigError(f"--conditions repeats {', '.join(repeated)}", fix="name each condition once")
+    check_output_path(Path(out).expanduser(), folder=True)
+    predictor = _load(kw)
     prepared = None
     for c in names:
         spec = _spec(kw, c)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from ..io import check_output_path
 from ..protocol import manifest_for_root, write_manifest
 
 
@@ -14,6 +15,7 @@ from ..protocol import manifest_for_root, write_manifest
 @click.option("--out", type=click.Path(dir_okay=False), default="split_manifest.json", show_default=True)
 def command(data_root: str, seed: int, val_ratio: float, out: str) -> None:
     """Freeze the deterministic scene-task split into a hashed manifest."""
+    check_output_path(out, folder=False)  # an unwritable --out fails before the scan
     m = manifest_for_root(data_root, seed, val_ratio)
     write_manifest(m, out)
     n = m.content["n_episodes"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from ..data.stats import compute_stats
+from ..io import check_output_path
 from ..protocol import load_manifest
 from .options import config_from, sample_options
 
@@ -18,12 +19,16 @@ from .options import config_from, sample_options
 @sample_options
 def command(data_root: str, manifest: str, out: str, outliers: int, no_images: bool, **kw: object) -> None:
     """Write summary.json and the statistics CSV files."""
-    s = compute_stats(data_root, load_manifest(manifest), out, config_from(kw), n_outliers=outliers,
+    m = load_manifest(manifest)
+    check_output_path(out, folder=True)  # an unwritable --out fails before the work
+    s = compute_stats(data_root, m, out, config_from(kw), n_outliers=outliers,
                       image_stats=not no_images)
     e, n = s["episodes"], s["samples"]
     click.echo(f"episodes {e['train']} train / {e['val']} val; samples {n['train']} / {n['val']}")
     click.echo(f"mean strided length {s['mean_strided_length']:.1f}, samples/episode {s['mean_samples_per_episode']:.1f}")
     click.echo(f"mean relative translation {s['mean_relative_translation_cm']:.2f} cm, final displacement "
-               f"{s['mean_final_displacement_cm']:.2f} cm, gripper {s['mean_gripper_width_mm']:.1f} mm, "
-               f"scene TV {s['scene_tv_samples']:.4f}")
+               f"{s['mean_final_displacement_cm']:.2f} cm, "
+               f"gripper {s['mean_gripper_width_mm']:.1f} mm")
+    click.echo(f"scene total variation train/val: {s['scene_tv_episodes']:.4f} over episodes (the paper's 0.0015), "
+               f"{s['scene_tv_samples']:.4f} over samples")
     click.echo(f"wrote {out}")

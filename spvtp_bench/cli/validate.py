@@ -27,6 +27,9 @@ def command(predictions: tuple[str, ...], gt_dir: str | None, allow_partial: boo
             click.echo(issue.line())
         for label, c in report.coverage.items():
             click.echo(f"{label}: {c['n_scored']}/{c['n_total']} samples ({100 * c['fraction']:.1f}%)")
+        if report.predictions is not None:
+            p = report.predictions
+            click.echo(f"model {p.model}, variant {p.variant or '(not recorded)'}")
         click.echo("valid" if report.ok else f"{len(report.issues)} problem(s)", err=not report.ok)
     if not report.ok:
         raise click.exceptions.Exit(1)

@@ -6,14 +6,14 @@ No torch here; ``spvtp_bench.data.torch_dataset`` wraps this class for PyTorch u
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import DataError
-from ..types import Float32Array, UInt8Array
+from ..types import BoolArray, Float32Array, UInt8Array
 from .config import SampleConfig
 from .episodes import Episode, EpisodeIndex, scan_data_root
 from .frames import FrameCache, FrameSource
@@ -32,13 +32,15 @@ class Sample:
         sample_id: ``"<scene>/<task>/<episode>@<t>"``.
         scene, task, episode: names from the episode key.
         t: current strided step.
-        first_frame: (S, S, 3) uint8 RGB, valid frame 0.
-        current_frame: (S, S, 3) uint8 RGB at strided step t.
-        prompt_object: (4,) float32 object box ``[x1, y1, x2, y2]`` normalised by the source image size.
+        first_frame: (S, S, 3) uint8 RGB, valid frame 0; None for a dataset opened with ``frames=False``.
+        current_frame: (S, S, 3) uint8 RGB at strided step t; None likewise.
+        prompt_object: (4,) float32 object box ``[x1, y1, x2, y2]`` normalised by the source image size
+            (a variant's training samples, ``PredictorContext.train_dataset``, give its coordinate form).
         prompt_target: (4,) float32 target box, likewise.
         history: (K, 10) float32 actions ``a_{t-K..t-1}`` relative to ``T_t``.
         future: (H, 10) float32 target actions ``a_{t+1..t+H}``.
         is_final_chunk: True for the last sample of the episode.
+        prompt_mask: (2,) bool, whether the object / target coordinate prompt is present (both here).
     """
 
     sample_id: str
@@ -46,25 +48,27 @@ class Sample:
     task: str
     episode: str
     t: int
-    first_frame: UInt8Array
-    current_frame: UInt8Array
+    first_frame: UInt8Array | None
+    current_frame: UInt8Array | None
     prompt_object: Float32Array
     prompt_target: Float32Array
     history: Float32Array
     future: Float32Array
     is_final_chunk: bool
+    prompt_mask: BoolArray = field(default_factory=lambda: np.ones(2, dtype=bool))
 
 
 class EgoSPTDataset:
     """Samples of an EgoSPT data root, optionally restricted to one split of a manifest.
 
     Args:
-        root: data root (``annotations_merged.json`` and the scene folders).
+        root: data root (``annotations_merged.json`` and the scene folders); ``~`` is expanded.
         manifest: a ``SplitManifest`` or a path to ``split_manifest.json`` (optional).
         split: ``"train"``, ``"val"`` or ``"all"`` (with a manifest); ignored without one.
         config: sample construction parameters.
-        cache_dir: folder for the predecoded frame cache; None decodes directly.
-        frames: False to skip frames (trajectory-only use: targets, histories, prompts).
+        cache_dir: folder for the predecoded frame cache (``~`` is expanded); None decodes directly.
+        frames: False to skip frames (trajectory-only use: targets, histories, prompts); samples then
+            carry None frames, never stand-in pixels.
     """
 
     def __init__(
@@ -79,10 +83,12 @@ class EgoSPTDataset:
         from ..protocol import SplitManifest, load_manifest
 
         self.config = config or SampleConfig()
-        self.root = Path(root)
+        self.root = Path(root).expanduser()
         keys: list[str] | None = None
         self.manifest: SplitManifest | None = None
         if manifest is not None:
+            if isinstance(manifest, (str, Path)):
+                manifest = Path(manifest).expanduser()
             self.manifest = manifest if isinstance(manifest, SplitManifest) else load_manifest(manifest)  # type: ignore[arg-type]
             if split not in SPLITS:
                 raise DataError(f"unknown split {split!r}", fix=f"use one of {', '.join(SPLITS)}")
@@ -93,11 +99,16 @@ class EgoSPTDataset:
         self.samples: list[SampleRef] = build_sample_refs(self.episodes, self.config)
         self._actions: dict[int, tuple[np.ndarray, Float32Array, Float32Array]] = {}
         self._with_frames = frames
-        cache = FrameCache(cache_dir) if cache_dir is not None else None
+        cache = FrameCache(Path(cache_dir).expanduser()) if cache_dir is not None else None
         self.frame_source = FrameSource(self.config.image_size, self.config.resize, cache)
 
     def __len__(self) -> int:
         return len(self.samples)
+
+    @property
+    def has_frames(self) -> bool:
+        """Whether samples carry frames (``frames=True``)."""
+        return self._with_frames
 
     def actions(self, episode: int) -> tuple[np.ndarray, Float32Array, Float32Array]:
         """(t (S,), future (S, H, 10), history (S, K, 10)) of one episode, float32, memoised."""
@@ -113,8 +124,9 @@ class EgoSPTDataset:
         ep = self.episodes[episode]
         return self.frame_source.frames(ep.video_path, ep.strided_frames)
 
-    def prepare_frames(self, progress: bool = False, workers: int | None = None) -> None:
-        """Decode every episode once into the frame cache (no-op without a cache).
+    def prepare_frames(self, progress: bool = False, workers: int | None = None,
+                       episodes: Iterable[int] | None = None) -> None:
+        """Decode every episode (or only ``episodes``, indices) once into the frame cache (no-op without a cache).
 
         Episodes are decoded by ``workers`` threads (default: the CPU count, at most 4); PyAV decoding and
         file writes release the GIL, so decode and disk I/O of different videos overlap.
@@ -128,7 +140,8 @@ class EgoSPTDataset:
         from tqdm import tqdm
 
         n = workers or min(4, os.cpu_count() or 1)
-        jobs = [(ep.video_path, ep.strided_frames) for ep in self.episodes]
+        chosen = self.episodes if episodes is None else [self.episodes[i] for i in sorted(set(episodes))]
+        jobs = [(ep.video_path, ep.strided_frames) for ep in chosen]
         for v, _ in jobs:  # hash serially: the memo is shared
             cache.content_hash(v)
         cfg = self.config
@@ -146,12 +159,11 @@ class EgoSPTDataset:
         t0, fut, hist = self.actions(ref.episode)
         j = ref.t - int(t0[0])
         obj, tgt = ep.annotation.normalised()
+        first: UInt8Array | None = None
+        current: UInt8Array | None = None
         if self._with_frames:
             frames = self.episode_frames(ref.episode)
             first, current = np.asarray(frames[0]), np.asarray(frames[ref.t])
-        else:
-            s = self.config.image_size
-            first = current = np.zeros((s, s, 3), dtype=np.uint8)
         return Sample(
             sample_id=ref.sample_id,
             scene=ep.key.scene,

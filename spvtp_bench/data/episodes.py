@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
+from ..geometry import is_rigid_transform, orthonormality_error
 from ..types import Float64Array, IntArray
 from .config import SampleConfig
 from .layout import (
@@ -156,13 +157,14 @@ def _check_arrays(key: str, vi: np.ndarray, poses: np.ndarray, grip: np.ndarray,
     if not np.all(np.isfinite(poses)) or not np.all(np.isfinite(grip)):
         out.append(Problem(key, "non_finite", "pose_interp or gripper_widths contains NaN or Inf", fix_regen))
         return out
-    R = poses[:, :3, :3]
-    ortho = np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)).max(initial=0.0)
-    det = np.linalg.det(R) if len(R) else np.ones(0)
-    bottom = np.abs(poses[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(initial=0.0)
-    if ortho > ROTATION_TOL or np.any(det < 0) or bottom > 1e-6:
+    rigid = is_rigid_transform(poses, rotation_tol=ROTATION_TOL)
+    if not rigid.all():
+        row = int(np.flatnonzero(~rigid)[0])
+        ortho = float(orthonormality_error(poses[row, :3, :3]))
         out.append(Problem(key, "pose_not_rigid",
-                           f"pose_interp is not a rigid transform (orthonormality error {ortho:.2g})", fix_regen))
+                           f"pose_interp is not a rigid transform at row {row} (orthonormality error {ortho:.2g}, "
+                           f"det(R) {np.linalg.det(poses[row, :3, :3]):.3g}, bottom row {poses[row, 3].tolist()})",
+                           fix_regen))
     if len(grip) and grip.min() < 0:
         out.append(Problem(key, "gripper_negative", f"gripper width {grip.min():.4f} m is negative",
                            "recalibrate the gripper width"))

@@ -1,8 +1,13 @@
 """``spvtp-bench conformance``: does a predictor keep the protocol's promises?
 
-Checks, on validation samples of a (synthetic) protocol: output shape and dtype; finite values; determinism
-under a fixed seed; invariance to batch size and to sample order; and a cross-sample leakage probe (a
-sample's output must not change when the other samples of its batch are replaced by noise).
+Checks, on validation samples of a (synthetic) protocol: output shape and dtype; the contract checks of
+``validate`` (finite as float32, non-degenerate rot6d, gripper width in range); determinism under a fixed seed;
+invariance to batch size and to sample order; and a cross-sample leakage probe (a sample's output must not
+change when the other samples of its batch are replaced by noise).
+
+One predictor instance serves every check, with the lifecycle of ``spvtp_bench.harness.api``: ``setup`` once,
+then ``reset(seed)`` before each probe pass (the full batch, its repeat, the batch-size probe, the order probe,
+and one pass per sample of the leakage probe).
 """
 
 from __future__ import annotations
@@ -12,8 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from .api import PredictorContext, SampleBatch
-from .runner import BatchBuilder, RunSpec, open_validation
+from ..errors import SubmissionError
+from .api import SampleBatch, ensure_setup, predict_batch, reset_predictor
+from .runner import BatchBuilder, RunSpec, make_context, open_validation
 
 
 @dataclass
@@ -46,7 +52,7 @@ def _noise_batch(b: SampleBatch, keep: int, rng: np.random.Generator) -> SampleB
 
 
 def _run(predictor: Any, batch: SampleBatch) -> np.ndarray:
-    return np.asarray(predictor.predict(batch))
+    return np.asarray(predict_batch(predictor, batch))
 
 
 def run_conformance(predictor: Any, spec: RunSpec, n_samples: int = 24, atol: float = 1e-5) -> list[CheckResult]:
@@ -54,8 +60,7 @@ def run_conformance(predictor: Any, spec: RunSpec, n_samples: int = 24, atol: fl
     ds, protocol = open_validation(spec)
     pid = protocol["protocol_id"]
     ds.prepare_frames()
-    if hasattr(predictor, "setup"):
-        predictor.setup(PredictorContext(str(spec.data_root), ds.manifest, ds.config, pid))
+    ensure_setup(predictor, make_context(spec, ds, pid))
     builder = BatchBuilder(ds, pid, spec.variant, spec.condition, spec.seed,
                            bool(getattr(predictor, "wants_source_first_frame", False)))
     idx = list(range(min(n_samples, len(ds))))
@@ -63,8 +68,7 @@ def run_conformance(predictor: Any, spec: RunSpec, n_samples: int = 24, atol: fl
     results: list[CheckResult] = []
 
     def reset(seed: int) -> None:
-        if hasattr(predictor, "reset"):
-            predictor.reset(seed)
+        reset_predictor(predictor, seed)
 
     reset(spec.seed)
     full = builder.batch(idx)
@@ -74,9 +78,15 @@ def run_conformance(predictor: Any, spec: RunSpec, n_samples: int = 24, atol: fl
                                "return an (B, H, 10) float array"))
     if not shape_ok:
         return results
-    fin = bool(np.isfinite(out).all())
-    results.append(CheckResult("finite", fin, "all values finite" if fin else "NaN or Inf in the output",
-                               "guard divisions and clamp outputs"))
+    from ..submission import check_actions_batch
+
+    try:
+        check_actions_batch(out, full.sample_ids)
+        results.append(CheckResult("output contract (as validate)", True,
+                                   "finite as float32, non-degenerate rotations, gripper widths in range"))
+    except SubmissionError as exc:
+        results.append(CheckResult("output contract (as validate)", False, f"{exc.where}: {exc.what}", exc.fix or ""))
+        return results
     reset(spec.seed)
     again = _run(predictor, full)
     same = bool(np.array_equal(out, again))

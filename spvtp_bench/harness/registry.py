@@ -17,6 +17,7 @@ PREDICTORS: dict[str, str] = {
     "mean-chunk": "spvtp_baselines.mean_chunk:MeanChunk",
     "nearest-neighbour": "spvtp_baselines.nearest_neighbour:NearestNeighbour",
     "prompt-retrieval": "spvtp_baselines.prompt_retrieval:PromptRetrieval",
+    "spot": "spvtp_baselines.spot.predictor:SpotPredictor",  # needs the [spot] extra
 }
 
 

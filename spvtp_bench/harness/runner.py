@@ -1,20 +1,32 @@
 """Run a predictor over the validation samples and write the predictions contract.
 
-Samples (in dataset order) are cut into fixed parts of ``PART_SIZE`` samples; batches never cross a part.
-Each finished part is written atomically into ``<out>.partial/``; a rerun skips finished parts (resume), and
-``--shard i/n`` takes parts ``i, i+n, ...`` so several processes or GPUs split one run (``merge`` joins them).
-The final file holds the rows sorted by sample id, so a resumed, sharded-and-merged or straight run of a
-deterministic predictor gives the same bytes.
+Sharding: ``--shard i/n`` takes the contiguous slice ``[N i / n, N (i + 1) / n)`` of the N samples (dataset
+order), so every shard is valid, an empty one included (``n > N``, ``--limit 0``). Every rank is given the same
+``--out`` (as ``accelerate launch`` and ``torchrun`` do) and keeps its own state under ``<out>.partial/``::
+
+    <out>.partial/shard-<i>-of-<n>/run.json          the rank's settings (checked on resume)
+    <out>.partial/shard-<i>-of-<n>/part-<k>.parquet  finished parts of PART_SIZE samples (resume skips them)
+    <out>.partial/shard-<i>-of-<n>.parquet           the rank's finished shard
+
+A rank that finishes writes its shard file; the rank that completes the set of n joins them into ``<out>``
+(sorted by sample id) and removes ``<out>.partial/``, whatever the finishing order. Ranks on machines that do
+not share a folder join by hand: ``spvtp-bench merge <out>.partial/shard-*-of-<n>.parquet --out <out>``.
+Without sharding (``0/1``) the parts are joined straight into ``<out>``. A resumed, sharded-and-joined or
+straight run of a deterministic predictor gives the same bytes.
+
+A damaged part or shard file, or a damaged ``run.json``, is reported with its path and removed, so the rerun
+recomputes it (and only it). Every batch's output is checked as ``validate`` checks it before it is kept.
 """
 
 from __future__ import annotations
 
-import collections
 import json
+import logging
+import re
 import shutil
 from collections.abc import Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -23,10 +35,13 @@ import numpy as np
 from ..data.config import SampleConfig
 from ..errors import ConfigError, SubmissionError
 from ..submission import DEFAULT_CONDITION, gt_content, write_predictions
-from .api import PredictorContext, SampleBatch, check_output
-from .prompts import PromptConditioner, Prompts, check_condition, check_variant, coordinate_prompts, rendered_roles
+from .api import PredictorContext, SampleBatch, check_output, ensure_setup, predict_batch, reset_predictor
+from .first_frame import FirstFrames
+from .prompts import PromptConditioner, check_condition, check_variant, coordinate_prompts
 
 PART_SIZE = 512
+log = logging.getLogger("spvtp_bench.harness")
+_SHARD_NAME = re.compile(r"^shard-(\d+)-of-(\d+)(\.parquet)?$")
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -45,9 +60,19 @@ def parse_shard(text: str) -> tuple[int, int]:
     return i, n
 
 
+def shard_range(n_samples: int, shard: tuple[int, int]) -> range:
+    """The sample indices of shard ``(i, n)``: the contiguous slice ``[N i / n, N (i + 1) / n)``."""
+    i, n = shard
+    return range(n_samples * i // n, n_samples * (i + 1) // n)
+
+
 @dataclass
 class RunSpec:
-    """What to run: the data, the prompt variant and condition, the seed and batching."""
+    """What to run: the data, the prompt variant and condition, the seed, batching and sharding.
+
+    ``predictor_options`` are the predictor's constructor options; they are recorded, as canonical JSON, in
+    the predictions' ``spvtp.predictor_options`` metadata.
+    """
 
     data_root: str
     manifest: Any
@@ -59,6 +84,7 @@ class RunSpec:
     shard: tuple[int, int] = (0, 1)
     cache_dir: str | None = None
     config: SampleConfig | None = None
+    predictor_options: dict[str, Any] = field(default_factory=dict)
 
 
 class BatchBuilder:
@@ -72,37 +98,7 @@ class BatchBuilder:
         boxes = {str(e.key): e.annotation.normalised() for e in ds.episodes}
         self.conditioner = PromptConditioner(boxes, protocol_id, seed)  # type: ignore[arg-type]
         self.source_first_frame = source_first_frame
-        self._source: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
-        self._rendered: collections.OrderedDict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = collections.OrderedDict()
-
-    def _source_frame(self, ep_i: int) -> np.ndarray:
-        from ..data.dataset import EpisodeReader
-
-        hit = self._source.get(ep_i)
-        if hit is None:
-            hit = EpisodeReader(self.ds.episodes[ep_i], self.ds.config).first_frame_source_resolution()
-            self._source[ep_i] = hit
-            while len(self._source) > 8:
-                self._source.popitem(last=False)
-        return hit
-
-    def _first(self, ep_i: int, p: Prompts) -> tuple[np.ndarray, np.ndarray | None]:
-        from ..data.video import resize_rgb
-        from .prompts import render_boxes
-
-        roles = rendered_roles(self.variant, p)
-        if roles is None:
-            model = np.asarray(self.ds.episode_frames(ep_i)[0])
-            return model, (self._source_frame(ep_i) if self.source_first_frame else None)
-        key = (ep_i, roles)
-        hit = self._rendered.get(key)
-        if hit is None:
-            src = render_boxes(self._source_frame(ep_i), *roles)
-            hit = (resize_rgb(src, self.ds.config.image_size, self.ds.config.resize), src)
-            self._rendered[key] = hit
-            while len(self._rendered) > 256:
-                self._rendered.popitem(last=False)
-        return hit[0], (hit[1] if self.source_first_frame else None)
+        self.first_frames = FirstFrames(ds, self.variant, keep_source=source_first_frame)
 
     def batch(self, indices: list[int]) -> SampleBatch:
         ds = self.ds
@@ -112,7 +108,7 @@ class BatchBuilder:
             ep = ds.episodes[ref.episode]
             t0, _, hist = ds.actions(ref.episode)
             p = self.conditioner.prompts(self.condition, ref.sample_id, str(ep.key))
-            first, src = self._first(ref.episode, p)
+            first, src = self.first_frames.get(ref.episode, p)  # the intervened prompt is what gets drawn
             ids.append(ref.sample_id)
             firsts.append(first)
             currents.append(ds.episode_frames(ref.episode)[ref.t])
@@ -144,47 +140,280 @@ def open_validation(spec: RunSpec) -> tuple[Any, dict[str, Any]]:
     return ds, gt_content(ds)["protocol"]
 
 
-def iter_batches(indices: list[int], batch_size: int) -> Iterator[list[int]]:
+def make_context(spec: RunSpec, ds: Any, protocol_id: str) -> PredictorContext:
+    """The ``PredictorContext`` of a run (what ``setup`` receives)."""
+    return PredictorContext(str(ds.root), ds.manifest, ds.config, protocol_id, seed=spec.seed, variant=spec.variant,
+                            cache_dir=spec.cache_dir)
+
+
+def iter_batches(indices: Sequence[int], batch_size: int) -> Iterator[list[int]]:
     for s in range(0, len(indices), batch_size):
-        yield indices[s : s + batch_size]
+        yield list(indices[s : s + batch_size])
 
 
-def _notes(spec: RunSpec) -> str:
-    return json.dumps({"variant": spec.variant, "condition": spec.condition, "seed": spec.seed}, sort_keys=True)
+def _notes(spec: RunSpec, n_samples: int, extra: dict[str, Any] | None = None) -> str:
+    """The run's ``spvtp.notes``; ``extra`` is the predictor's ``run_notes`` (what it was trained on, say)."""
+    return json.dumps({**(extra or {}), "variant": spec.variant, "condition": spec.condition, "seed": spec.seed,
+                       "n_samples": n_samples}, sort_keys=True, default=str)
+
+
+def _check_options(options: dict[str, Any]) -> dict[str, Any]:
+    from ..io import canonical_json
+
+    try:
+        return dict(json.loads(canonical_json(dict(options))))  # as a resumed run reads them back from run.json
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"predictor options are not JSON values ({exc})",
+                          fix="pass numbers, strings, booleans, lists or dicts as predictor options") from None
+
+
+def _run_keys() -> tuple[bytes, ...]:
+    from ..submission import META_MODEL, META_NOTES, META_PREDICTOR_OPTIONS, META_PROTOCOL, META_TOOL, META_VARIANT
+
+    return tuple(k.encode() for k in (META_PROTOCOL, META_MODEL, META_TOOL, META_NOTES, META_VARIANT,
+                                      META_PREDICTOR_OPTIONS))
+
+
+def _spvtp_meta(meta: dict[bytes, bytes] | None) -> dict[bytes, bytes | None]:
+    """The schema metadata that identifies the run that wrote a file (protocol, model, version, settings)."""
+    return {k: (meta or {}).get(k) for k in _run_keys()}
+
+
+def _expected_metadata(protocol_id: str, model: str, notes: str, variant: str,
+                       options: dict[str, Any]) -> dict[bytes, bytes | None]:
+    """What ``_spvtp_meta`` reads from every part and shard file this run writes."""
+    from .. import __version__
+    from ..io import canonical_json
+
+    values = (protocol_id, model, __version__, notes, variant, canonical_json(options).decode("utf-8"))
+    return dict(zip(_run_keys(), (v.encode("utf-8") for v in values)))
+
+
+def _read_meta(path: Path) -> dict[bytes, bytes | None]:
+    import pyarrow.parquet as pq
+
+    return _spvtp_meta(pq.read_schema(path).metadata)
+
+
+def _readable(path: Path) -> bool:
+    try:
+        _read_meta(path)
+        return True
+    except Exception:
+        return False
+
+
+class _RankState:
+    """The partial state of one rank (shard) of a run writing ``out``; see the module docstring."""
+
+    def __init__(self, out: Path, shard: tuple[int, int]) -> None:
+        self.out = out
+        self.i, self.n = shard
+        self.partial = out.parent / f"{out.name}.partial"
+        self.dir = self.partial / f"shard-{self.i}-of-{self.n}"
+        self.shard_file = self.partial / f"shard-{self.i}-of-{self.n}.parquet"
+
+    def part(self, k: int) -> Path:
+        return self.dir / f"part-{k:05d}.parquet"
+
+    def abandon_if_empty(self) -> None:
+        """Remove this rank's state when it holds no finished part (a run refused before predicting anything),
+        so that a rerun with other options is not blocked by a ``run.json`` that protects nothing."""
+        import shutil
+
+        if self.dir.is_dir() and not any(self.dir.glob("part-*.parquet")):
+            shutil.rmtree(self.dir, ignore_errors=True)
+            try:
+                self.partial.rmdir()  # only when no other rank has state there
+            except OSError:
+                pass
+
+    def shard_files(self) -> list[Path]:
+        return [self.partial / f"shard-{j}-of-{self.n}.parquet" for j in range(self.n)]
+
+    def _in_the_way(self, where: Path, why: str) -> ConfigError:
+        return ConfigError(f"an unfinished run with other settings is in the way ({why})", where=str(where),
+                           fix=f"delete {self.partial} or rerun with the same options to resume it")
+
+    def open(self, run_meta: dict[str, Any], file_meta: dict[bytes, bytes | None], part_sizes: list[int]) -> list[int]:
+        """Create or check the state; returns the parts still to compute (none when the shard file exists).
+
+        Raises:
+            ConfigError: state of a run with other settings (other options, or another shard count).
+            SubmissionError: a damaged ``run.json``, part or shard file (removed, so the rerun recomputes it).
+        """
+        from ..io import atomic_write_text, ensure_dir
+
+        ensure_dir(self.partial)
+        for entry in sorted(self.partial.iterdir()):
+            m = _SHARD_NAME.match(entry.name)
+            if m and int(m.group(2)) != self.n:
+                raise self._in_the_way(entry, f"it was split into {m.group(2)} shards, this run into {self.n}")
+        for f in self.shard_files():
+            if f.is_file():
+                self._check_file(f, file_meta, None, "shard file", fatal=f == self.shard_file)
+        if self.shard_file.is_file():
+            return []
+        ensure_dir(self.dir)
+        meta_file = self.dir / "run.json"
+        if meta_file.exists():
+            try:
+                found = json.loads(meta_file.read_text())
+                if not isinstance(found, dict):
+                    raise ValueError("not a JSON object")
+            except (OSError, ValueError) as exc:
+                meta_file.unlink(missing_ok=True)
+                raise SubmissionError(f"the unfinished run's run.json is empty or damaged ({exc}); removed it",
+                                      where=str(meta_file),
+                                      fix="rerun the same command: finished parts are checked against their own "
+                                          "metadata and kept, the rest is recomputed") from None
+            if found != run_meta:
+                raise self._in_the_way(meta_file, "its run.json differs")
+        atomic_write_text(meta_file, json.dumps(run_meta, sort_keys=True))
+        todo = []
+        for k, size in enumerate(part_sizes):
+            p = self.part(k)
+            if p.exists():
+                self._check_file(p, file_meta, size, "part file")
+            else:
+                todo.append(k)
+        return todo
+
+    def _check_file(self, path: Path, file_meta: dict[bytes, bytes | None], n_rows: int | None, what: str,
+                    fatal: bool = True) -> None:
+        """Refuse a file of another run; remove a damaged one and raise (``fatal``) or warn (another rank's)."""
+        import pyarrow.parquet as pq
+
+        try:
+            md = pq.read_metadata(path)
+            meta = _spvtp_meta(md.metadata)
+            rows = md.num_rows
+        except Exception as exc:  # any damage to the footer or the file
+            if not path.exists():  # joined and removed by a rank finishing right now
+                return
+            self._damaged(path, f"damaged {what} of an unfinished run ({type(exc).__name__}: {exc}); removed it", fatal)
+            return
+        if meta != file_meta:
+            raise self._in_the_way(path, f"its {what} was written by another model, protocol or setting")
+        if n_rows is not None and rows != n_rows:
+            self._damaged(path, f"damaged {what} of an unfinished run ({rows} rows, expected {n_rows}); removed it")
+
+    def _damaged(self, path: Path, what: str, fatal: bool = True) -> None:
+        path.unlink(missing_ok=True)
+        err = SubmissionError(what, where=str(path), fix=self._rerun_fix(path))
+        if fatal:
+            raise err
+        log.warning(err.one_line())
+
+    def _rerun_fix(self, path: Path) -> str:
+        m = _SHARD_NAME.match(path.name)
+        if m:  # a finished shard file, possibly another rank's
+            return f"rerun shard {m.group(1)} (the same command with --shard {m.group(1)}/{self.n}): it recomputes it"
+        return "rerun the same command: it recomputes that part and keeps the others"
+
+    def finish(self, n_parts: int, empty: Any) -> Path:
+        """Join this rank's parts (its shard file, or ``out`` when unsharded); returns the joined file or
+        this rank's shard file when other shards are still running."""
+        if not self.shard_file.is_file():
+            dest = self.out if self.n == 1 else self.shard_file
+            parts = [self.part(k) for k in range(n_parts)]
+            if parts:
+                merge_predictions(parts, dest)
+            else:
+                empty(dest)
+            shutil.rmtree(self.dir, ignore_errors=True)
+            if self.n == 1:
+                self._clean()
+                return self.out
+        return self.out if self.join() else self.shard_file
+
+    def join(self) -> bool:
+        """Join every shard into ``out`` if all are finished (True when ``out`` now holds them all)."""
+        files = self.shard_files()
+        if not all(f.is_file() for f in files):
+            return False
+        try:
+            metas = [_read_meta(f) for f in files]
+        except FileNotFoundError:  # a rank finishing at the same time joined and cleaned up first
+            return self.out.is_file()
+        except Exception as exc:  # damaged since this rank started: remove it so its rank redoes it
+            bad = next((f for f in files if f.is_file() and not _readable(f)), files[0])
+            self._damaged(bad, f"damaged shard file ({type(exc).__name__}: {exc}); removed it", fatal=False)
+            return False
+        if any(m != metas[self.i] for m in metas):
+            return False  # a shard of another run: its own rank refuses it and the user is told
+        try:
+            merge_predictions(files, self.out)
+        except SubmissionError:
+            if not all(f.is_file() for f in files):  # removed under our feet by a rank that joined first
+                return self.out.is_file()
+            raise
+        for f in files:
+            f.unlink(missing_ok=True)
+        self._clean()
+        return True
+
+    def _clean(self) -> None:
+        try:
+            self.partial.rmdir()  # only when empty: other ranks' state stays
+        except OSError:
+            pass
 
 
 def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, progress: bool = True,
                   prepared: tuple[Any, dict[str, Any]] | None = None) -> Path:
-    """Run ``predictor`` and write ``out`` (or, for a shard, ``out`` holding that shard's rows)."""
-    from tqdm import tqdm
+    """Run ``predictor`` over the validation samples (or this shard's slice of them) and write ``out``.
+
+    Follows the lifecycle of ``spvtp_bench.harness.api`` (``setup`` once per instance and context, ``reset``
+    once per run) and checks every batch as ``validate`` does.
+
+    Returns:
+        ``out`` once it holds every sample: always without sharding, and for the rank that completes the set
+        of shards; otherwise this rank's shard file ``<out>.partial/shard-<i>-of-<n>.parquet``.
+    """
+
+    from ..io import check_output_path
 
     check_variant(spec.variant)
     check_condition(spec.condition)
     if spec.batch_size < 1:
         raise ConfigError(f"batch size must be >= 1, got {spec.batch_size}", fix="pass --batch-size 32")
+    if spec.limit is not None and spec.limit < 0:
+        raise ConfigError(f"limit must be >= 0, got {spec.limit}", fix="pass --limit 0 or more (or leave it out)")
+    parse_shard(f"{spec.shard[0]}/{spec.shard[1]}")
+    options = _check_options(spec.predictor_options)
+    out = check_output_path(Path(out).expanduser(), folder=False)
     ds, protocol = prepared or open_validation(spec)
     pid = protocol["protocol_id"]
+    horizon = ds.config.horizon
     n = len(ds) if spec.limit is None else min(spec.limit, len(ds))
-    parts = [list(range(s, min(s + PART_SIZE, n))) for s in range(0, n, PART_SIZE)]
-    i_shard, n_shard = spec.shard
-    mine = [k for k in range(len(parts)) if k % n_shard == i_shard]
-    out = Path(out)
-    partial = out.parent / f"{out.name}.partial"
-    partial.mkdir(parents=True, exist_ok=True)
-    notes = _notes(spec)
-    meta_file = partial / "run.json"
-    run_meta = {"protocol_id": pid, "model": model, "notes": notes, "part_size": PART_SIZE, "n": n}
-    if meta_file.exists() and json.loads(meta_file.read_text()) != run_meta:
-        raise ConfigError("an unfinished run with other settings is in the way", where=str(partial),
-                          fix="delete that folder or rerun with the same options to resume it")
-    meta_file.write_text(json.dumps(run_meta, sort_keys=True))
-    todo = [k for k in mine if not (partial / f"part-{k:05d}.parquet").exists()]
+    mine = shard_range(n, spec.shard)
+    parts = [list(mine[s : s + PART_SIZE]) for s in range(0, len(mine), PART_SIZE)]
+    notes = _notes(spec, n, getattr(predictor, "run_notes", None))
+    write_kw: dict[str, Any] = dict(protocol_id=pid, model=model, seed=spec.seed, condition=spec.condition, notes=notes,
+                                    variant=spec.variant, predictor_options=options)
+    state = _RankState(out, spec.shard)
+    file_meta = _expected_metadata(pid, model, notes, spec.variant, options)
+    run_meta = {"protocol_id": pid, "model": model, "notes": notes, "part_size": PART_SIZE, "n": n,
+                "shard": list(spec.shard), "variant": spec.variant, "predictor_options": options}
+    todo = state.open(run_meta, file_meta, [len(p) for p in parts])
+    try:
+        _run_parts(predictor, spec, ds, pid, todo, parts, state, write_kw, horizon, progress)
+    except BaseException:
+        state.abandon_if_empty()
+        raise
+    return state.finish(len(parts), lambda dest: write_predictions(dest, [], np.zeros((0, horizon, 10)), **write_kw))
+
+
+def _run_parts(predictor: Any, spec: RunSpec, ds: Any, pid: str, todo: list[int], parts: list[list[int]],
+               state: _RankState, write_kw: dict[str, Any], horizon: int, progress: bool) -> None:
+    """Predict and write the parts ``todo`` of this rank (see :func:`run_predictor`)."""
+    from tqdm import tqdm
+
     if todo:
-        ds.prepare_frames(progress=progress)
-        if hasattr(predictor, "setup"):
-            predictor.setup(PredictorContext(str(spec.data_root), ds.manifest, ds.config, pid))
-        if hasattr(predictor, "reset"):
-            predictor.reset(spec.seed)
+        ds.prepare_frames(progress=progress, episodes={ds.samples[i].episode for k in todo for i in parts[k]})
+        ensure_setup(predictor, make_context(spec, ds, pid))
+        reset_predictor(predictor, spec.seed)
         builder = BatchBuilder(ds, pid, spec.variant, spec.condition, spec.seed,
                                bool(getattr(predictor, "wants_source_first_frame", False)))
         total = sum(len(parts[k]) for k in todo)
@@ -200,50 +429,82 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
                 batch = pending.result()
                 if j + 1 < len(plan):
                     pending = pool.submit(builder.batch, plan[j + 1][1])
-                chunks.append(check_output(predictor.predict(batch), batch, ds.config.horizon))
+                chunks.append(check_output(predict_batch(predictor, batch), batch, horizon))
                 ids += batch.sample_ids
                 bar.update(len(idx))
                 if j + 1 == len(plan) or plan[j + 1][0] != k:  # part finished: write it
-                    write_predictions(partial / f"part-{k:05d}.parquet", ids, np.concatenate(chunks), pid, model,
-                                      seed=spec.seed, condition=spec.condition, notes=notes)
+                    write_predictions(state.part(k), ids, np.concatenate(chunks), **write_kw)
                     ids, chunks = [], []
-    files = [partial / f"part-{k:05d}.parquet" for k in mine]
-    merge_predictions(files, out)
-    shutil.rmtree(partial)
-    return out
+
+
+def _read_tables(inputs: Sequence[str | Path]) -> list[Any]:
+    import pyarrow.parquet as pq
+
+    tables = []
+    for p in inputs:
+        try:
+            tables.append(pq.read_table(p))
+        except FileNotFoundError:
+            raise
+        except Exception as exc:
+            raise SubmissionError(f"cannot read ({type(exc).__name__}: {exc})", where=str(p),
+                                  fix="rerun that shard") from None
+    return tables
 
 
 def merge_predictions(inputs: Sequence[str | Path], out: str | Path) -> Path:
-    """Join predictions files of one model and protocol (shards or parts) into ``out``, sorted by id."""
+    """Join predictions files of one run (shards or parts, empty ones included) into ``out``, sorted by id.
+
+    Raises:
+        SubmissionError: unreadable files, files of different runs (protocol, model, variant, predictor
+            options), different columns (a ``seed`` column in some files only), or a sample in two files.
+        OutputError: ``out`` cannot be written.
+    """
     import pyarrow as pa
-    import pyarrow.compute as pc
     import pyarrow.parquet as pq
 
-    from ..io import atomic_path
+    from ..io import atomic_path, check_output_path
+    from ..submission import META_MODEL, META_PREDICTOR_OPTIONS, META_PROTOCOL, META_VARIANT
 
+    out = check_output_path(Path(out).expanduser(), folder=False)
     if not inputs:
         raise SubmissionError("nothing to merge", fix="pass the shard files")
-    tables = []
-    metas = set()
-    for p in inputs:
-        try:
-            t = pq.read_table(p)
-        except Exception as exc:
-            raise SubmissionError(f"cannot read ({exc})", where=str(p), fix="rerun that shard") from None
-        meta = t.schema.metadata or {}
-        metas.add((meta.get(b"spvtp.protocol_id"), meta.get(b"spvtp.model")))
-        tables.append(t)
-    if len(metas) != 1:
-        raise SubmissionError("files disagree on protocol id or model", where=str(inputs[0]),
-                              fix="merge shards of one run only")
-    table = pa.concat_tables(tables)
+    try:
+        tables = _read_tables(inputs)
+    except FileNotFoundError as exc:
+        raise SubmissionError("file not found", where=str(exc.filename), fix="pass existing shard files") from None
+    keys_meta = (META_PROTOCOL, META_MODEL, META_VARIANT, META_PREDICTOR_OPTIONS)
+    runs = [tuple((t.schema.metadata or {}).get(k.encode()) for k in keys_meta) for t in tables]
+    for p, run in zip(inputs, runs):
+        if run != runs[0]:
+            diff = [f"{k} {_text(a)} vs {_text(b)}" for k, a, b in zip(keys_meta, runs[0], run) if a != b]
+            raise SubmissionError(f"files of different runs: {'; '.join(diff)} (first file {inputs[0]})", where=str(p),
+                                  fix="merge the shards of one run only")
+    columns = [sorted(t.column_names) for t in tables]
+    for p, cols in zip(inputs, columns):
+        if cols != columns[0]:
+            only = sorted(set(cols) ^ set(columns[0]))
+            raise SubmissionError(f"columns differ from the first file's ({inputs[0]}): {', '.join(only)} in one only",
+                                  where=str(p), fix="write the same columns in every file (a seed in all or none)")
+    try:
+        table = pa.concat_tables([t.select(columns[0]) for t in tables])
+    except pa.ArrowInvalid as exc:
+        raise SubmissionError(f"column types differ between the files ({exc})", where=str(inputs[0]),
+                              fix="write every file with spvtp_bench.submission.write_predictions") from None
     keys = [c for c in ("condition", "seed") if c in table.column_names] + ["sample_id"]
-    dup = table.group_by(keys).aggregate([([], "count_all")])
-    if pc.max(dup.column("count_all")).as_py() > 1:
-        raise SubmissionError("the same sample appears in more than one file", where=str(inputs[0]),
-                              fix="merge each shard once")
-    table = table.sort_by([(k, "ascending") for k in keys]).combine_chunks()
+    if table.num_rows:
+        dup = table.group_by(keys).aggregate([([], "count_all")])
+        if max(dup.column("count_all").to_pylist()) > 1:
+            raise SubmissionError("the same sample appears in more than one file", where=str(inputs[0]),
+                                  fix="merge each shard once")
+    order = [c for c in ("sample_id", "actions", "seed", "condition") if c in table.column_names]
+    order += [c for c in table.column_names if c not in order]
+    table = table.sort_by([(k, "ascending") for k in keys]).select(order).combine_chunks()
     table = table.replace_schema_metadata(tables[0].schema.metadata)
     with atomic_path(out, suffix=".parquet") as tmp:
         pq.write_table(table, tmp)
-    return Path(out)
+    return out
+
+
+def _text(v: bytes | None) -> str:
+    return "(none)" if v is None else repr(v.decode("utf-8", "replace"))

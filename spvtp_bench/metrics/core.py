@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry import geodesic_angle_deg, matrix_from_rot6d
-from ..types import BoolArray, FloatArray
+from ..types import BoolArray, FloatArray, IntArray
 
 METRIC_KEYS = (
     "pos_l2_cm", "fde_cm", "rot_geo_deg", "rot_geo_end_deg", "grip_l1_mm", "rot6d_l2",
@@ -141,3 +141,19 @@ def summarize(values: FloatArray, weights: FloatArray | None = None) -> dict[str
     out: dict[str, float | None] = {k: (None if np.isnan(v) else float(v)) for k, v in zip(VALUE_KEYS, agg)}
     out["n_samples"] = int(len(values) if weights is None else np.count_nonzero(weights))
     return out
+
+
+def episode_balanced_weights(episode_idx: IntArray, mask: BoolArray | None = None) -> FloatArray:
+    """(n,) weights that make ``aggregate`` the mean over episodes of per-episode means.
+
+    Args:
+        episode_idx: (n,) episode index (>= 0) of each sample.
+        mask: (n,) samples in scope (None: all); samples outside weigh 0.
+
+    Each sample in scope weighs ``1 / n_e``, n_e its episode's samples in scope, so
+    ``sum_i w_i v_i / sum_i w_i = mean_e (mean_{i in e} v_i)`` over the episodes with samples in scope.
+    """
+    e = np.asarray(episode_idx, dtype=np.int64)
+    m = np.ones(len(e), bool) if mask is None else np.asarray(mask, dtype=bool)
+    counts = np.bincount(e[m], minlength=int(e.max()) + 1 if len(e) else 0)
+    return np.where(m, 1.0 / np.maximum(counts[e], 1), 0.0) if len(e) else np.zeros(0)

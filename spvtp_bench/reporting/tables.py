@@ -42,9 +42,11 @@ def score_table(summaries: dict[str, dict[str, Any]]) -> str:
             m, sd = c["metrics"], c["metrics_std"]
             rows.append([f"{cond}/{scope}", str(m["n_samples"]), *[_cell(m[k], sd[k], d) for k, _, d in MAIN_COLUMNS]])
     cov = first["coverage"]
-    head = (f"model {first['model']}  protocol {first['protocol_id'][:12]}  seeds {first['seeds']}  "
+    head = (f"model {first['model']}  variant {first.get('variant') or '(not recorded)'}  "
+            f"protocol {first['protocol_id'][:12]}  seeds {first['seeds']}  "
             f"coverage {cov['n_scored']}/{cov['n_total']} ({100 * cov['fraction']:.1f}%)")
-    return head + "\n" + render(rows, ["condition/scope", "N", *[h for _, h, _ in MAIN_COLUMNS]])
+    note = "\n(a±b: mean ± sample std over seeds, ddof 1)" if len(first["seeds"]) > 1 else ""
+    return head + "\n" + render(rows, ["condition/scope", "N", *[h for _, h, _ in MAIN_COLUMNS]]) + note
 
 
 def compare_table(result: dict[str, Any]) -> str:
@@ -54,9 +56,15 @@ def compare_table(result: dict[str, Any]) -> str:
         dec = 2 if k.endswith("_pct") else 4
         mark = "*" if r["excludes_zero"] else ""
         rows.append([COMPARE_LABELS.get(k, k), f"{r['delta']:+.{dec}f}", f"[{r['ci_low']:+.{dec}f}, {r['ci_high']:+.{dec}f}]", mark])
-    head = (f"{result['model_a']} minus {result['model_b']}  condition {result['condition']}  seeds {result['seeds']}  "
-            f"{result['n_episodes']} episodes, {result['n_samples']} samples, {result['resamples']} resamples, seed {result['seed']}")
-    return head + "\n" + render(rows, ["metric", "delta", "95% CI", "excl. 0"])
+    a = result.get("label_a", result["model_a"])
+    b = result.get("label_b", result["model_b"])
+    cov = result.get("coverage")
+    cover = f", coverage {cov['n_scored']}/{cov['n_total']} ({100 * cov['fraction']:.1f}%)" if cov else ""
+    head = (f"{a} minus {b}  seeds {result['seeds']}  "
+            f"{result['n_episodes']} episodes, {result['n_samples']} samples{cover}, {result['resamples']} resamples, "
+            f"seed {result['seed']}")
+    warn = "".join(f"\nWARNING: {w}" for w in result.get("warnings", []))
+    return head + warn + "\n" + render(rows, ["metric", "delta", "95% CI", "excl. 0"])
 
 
 def leaderboard_table(summaries: dict[str, dict[str, Any]]) -> str:

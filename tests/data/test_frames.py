@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from spvtp_bench.data import SampleConfig
 from spvtp_bench.data.dataset import EgoSPTDataset
@@ -71,3 +73,73 @@ def test_center_crop_and_source_resolution(tiny_root: Path) -> None:
     squash = decode_frames(video, np.array([0]), 32, "squash")[0]
     assert crop.shape == squash.shape == (32, 32, 3)
     assert not np.array_equal(crop, squash)
+
+
+def _one_entry(tiny_root: Path, cache_dir: Path) -> tuple[FrameCache, object, Path, np.ndarray]:
+    ds = EgoSPTDataset(tiny_root, frames=False)
+    ep = ds.episodes[0]
+    cache = FrameCache(cache_dir)
+    frames = np.array(cache.get(ep.video_path, ep.strided_frames, 32, "squash"))
+    return cache, ep, cache.entry_path(ep.video_path, ep.strided_frames, 32, "squash"), frames
+
+
+def _flip_byte(path: Path, offset: int) -> None:
+    data = bytearray(path.read_bytes())
+    data[offset] ^= 0x5A
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage", ["flip", "truncate", "no-checksum", "empty"])
+def test_damaged_cache_entry_is_detected_and_rebuilt(tiny_root: Path, tmp_path: Path, damage: str,
+                                                     caplog: pytest.LogCaptureFixture) -> None:
+    _, ep, path, frames = _one_entry(tiny_root, tmp_path / "cache")
+    if damage == "flip":
+        _flip_byte(path, path.stat().st_size - 1000)  # a pixel: still a loadable array, wrong content
+    elif damage == "truncate":
+        path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    elif damage == "no-checksum":
+        path.with_name(path.name + ".crc32").unlink()
+        _flip_byte(path, path.stat().st_size - 10)
+    else:
+        path.write_bytes(b"")
+    fresh = FrameCache(tmp_path / "cache")  # a new process: nothing verified yet
+    with caplog.at_level("WARNING", logger="spvtp_bench.data"):
+        got = fresh.get(ep.video_path, ep.strided_frames, 32, "squash")  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(got, frames)
+    if damage == "no-checksum":  # an entry without its checksum (an older cache, a crash between the writes)
+        assert path.with_name(path.name + ".crc32").exists()  # is simply rebuilt
+    else:
+        assert "rebuilding" in caplog.text and str(path) in caplog.text
+    caplog.clear()
+    again = FrameCache(tmp_path / "cache")
+    with caplog.at_level("WARNING", logger="spvtp_bench.data"):
+        np.testing.assert_array_equal(again.get(ep.video_path, ep.strided_frames, 32, "squash"), frames)  # type: ignore[attr-defined]
+    assert "rebuilding" not in caplog.text  # the rebuilt entry is intact
+
+
+def test_cache_info_and_clear(tiny_root: Path, tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from spvtp_bench.cli import main
+
+    _, _, path, _ = _one_entry(tiny_root, tmp_path / "cache")
+    (tmp_path / "cache" / "frames" / "keep-me.txt").write_text("not ours")
+    r = CliRunner().invoke(main, ["cache", "info", "--cache-dir", str(tmp_path / "cache"), "--json"])
+    assert r.exit_code == 0, r.output
+    info = json.loads(r.output)
+    assert info["entries"] == 1 and info["frames_directory"] == str(tmp_path / "cache" / "frames")
+    assert info["bytes"] >= path.stat().st_size
+    r = CliRunner().invoke(main, ["cache", "info", "--cache-dir", str(tmp_path / "cache")])
+    assert "entries  1" in r.output and str(tmp_path / "cache" / "frames") in r.output
+    r = CliRunner().invoke(main, ["cache", "clear", "--cache-dir", str(tmp_path / "cache")])
+    assert r.exit_code == 0 and "removed 1 entries" in r.output, r.output
+    assert not path.exists() and (tmp_path / "cache" / "frames" / "keep-me.txt").exists()
+    r = CliRunner().invoke(main, ["cache", "info", "--cache-dir", str(tmp_path / "cache"), "--json"])
+    assert json.loads(r.output)["entries"] == 0
+
+
+def test_cache_dir_expands_tilde(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("HOME", str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    cache = FrameCache("~/c")
+    assert cache.directory == tmp_path / "c" / "frames" and not (tmp_path / "~").exists()

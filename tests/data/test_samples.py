@@ -96,3 +96,23 @@ def test_data_layer_never_imports_torch(handmade: Path) -> None:
         "assert 'torch' not in sys.modules, 'torch was imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_frames_false_gives_no_stand_in_pixels(handmade: Path) -> None:
+    s = EgoSPTDataset(handmade, frames=False)[0]
+    assert s.first_frame is None and s.current_frame is None  # never all-zero frames a model could train on
+    assert s.prompt_mask.tolist() == [True, True]
+
+
+def test_paths_expand_the_home_folder(handmade: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The README's example passes ``cache_dir="~/.cache/spvtp"``: it must not create a folder named ``~``."""
+    home, cwd = tmp_path / "home", tmp_path / "cwd"
+    home.mkdir()
+    cwd.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    monkeypatch.chdir(cwd)
+    (home / "data").symlink_to(handmade)
+    ds = EgoSPTDataset("~/data", cache_dir="~/.cache/spvtp", config=SampleConfig(image_size=16))
+    ds.prepare_frames()
+    assert ds.root == home / "data"
+    assert any((home / ".cache" / "spvtp").rglob("*.npy")) and not (cwd / "~").exists()

@@ -42,7 +42,13 @@ def test_stats_cli_and_headline_figures(tiny_root: Path, tiny_manifest_path: Pat
     pt = np.array([scenes["train"].count(n) / len(scenes["train"]) for n in names])
     pv = np.array([scenes["val"].count(n) / len(scenes["val"]) for n in names])
     np.testing.assert_allclose(s["scene_tv_samples"], 0.5 * np.abs(pt - pv).sum())
+    ep_scene = {split: [e.key.scene for e in EgoSPTDataset(tiny_root, manifest=m, split=split, frames=False).episodes]
+                for split in ("train", "val")}
+    et = np.array([ep_scene["train"].count(n) / len(ep_scene["train"]) for n in names])
+    ev = np.array([ep_scene["val"].count(n) / len(ep_scene["val"]) for n in names])
+    np.testing.assert_allclose(s["scene_tv_episodes"], 0.5 * np.abs(et - ev).sum())
     assert set(s["per_scene"]) == {"scene1", "scene2", "scene3"}
+    assert f"{s['scene_tv_episodes']:.4f} over episodes" in r.output and "over samples" in r.output
 
     eps = pd.read_csv(out / "episode_stats.csv")
     assert len(eps) == 18 and (eps.n_samples == eps.n_strided_steps - 20).all()

@@ -1,4 +1,4 @@
-"""The optional PyTorch adapter (runs only where the [torch] extra is installed)."""
+"""The optional PyTorch adapter: items named and laid out like ``SampleBatch`` (runs where torch is installed)."""
 
 from __future__ import annotations
 
@@ -13,12 +13,19 @@ from spvtp_bench.data.dataset import EgoSPTDataset
 def test_torch_dataset_items(tiny_root: Path) -> None:
     torch = pytest.importorskip("torch")
     from spvtp_bench.data.torch_dataset import make_torch_dataset
+    from spvtp_bench.harness.api import SampleBatch
 
     ds = EgoSPTDataset(tiny_root)
     tds = make_torch_dataset(ds)
     assert len(tds) == len(ds)
     item = tds[3]
-    assert item["first_frame"].shape == (3, 224, 224) and item["first_frame"].dtype == torch.uint8
-    np.testing.assert_array_equal(item["future_actions"].numpy(), ds[3].future)
+    assert item["first_frame"].shape == (224, 224, 3) and item["first_frame"].dtype == torch.uint8  # as SampleBatch
+    np.testing.assert_array_equal(item["future"].numpy(), ds[3].future)
+    np.testing.assert_array_equal(item["first_frame"].numpy(), ds[3].first_frame)
     batch = next(iter(torch.utils.data.DataLoader(tds, batch_size=4)))
-    assert batch["action_history"].shape == (4, 4, 10)
+    assert batch["history"].shape == (4, 4, 10) and batch["first_frame"].shape == (4, 224, 224, 3)
+    assert batch["sample_ids"] == [ds.samples[i].sample_id for i in range(4)]
+    batch_fields = set(SampleBatch.__dataclass_fields__) - {"variant", "condition", "first_frame_source"}
+    assert batch_fields <= set(batch)  # every per-sample field of SampleBatch, by the same name
+    no_frames = make_torch_dataset(EgoSPTDataset(tiny_root, frames=False))[0]
+    assert "first_frame" not in no_frames and no_frames["prompt_mask"].tolist() == [True, True]

@@ -156,3 +156,45 @@ def test_unknown_condition_suggests() -> None:
     with pytest.raises(ConfigError, match="did you mean 'shuffle-target'"):
         check_condition("shufle-target")
     assert len(CONDITIONS) == 14
+
+
+def test_jitter_moves_object_and_target_independently() -> None:
+    b = {"s/t/e": ((0.4, 0.4, 0.5, 0.5), (0.45, 0.3, 0.55, 0.42))}
+    pc = PromptConditioner(b, PID, 0)
+    angles = []
+    for t in range(40):
+        p = pc.prompts("jitter-0.05", f"s/t/e@{t}", "s/t/e")
+        moves = [np.add(new[:2], new[2:]) / 2 - np.add(old[:2], old[2:]) / 2
+                 for new, old in ((p.object_box, b["s/t/e"][0]), (p.target_box, b["s/t/e"][1]))]
+        angles.append([np.arctan2(m[1], m[0]) for m in moves])
+    a = np.array(angles)
+    diff = np.abs(np.angle(np.exp(1j * (a[:, 0] - a[:, 1]))))
+    assert (diff > 1e-6).all()  # never the same direction
+    assert np.std(a[:, 0] - a[:, 1]) > 0.5  # and not a fixed offset either: the two directions are unrelated
+
+
+@pytest.mark.parametrize("h, w, width_px", [(1080, 1920, 4), (720, 1280, 3), (144, 256, 1), (72, 128, 1),
+                                             (2160, 3840, 8), (1920, 1080, 4), (405, 720, 2)],
+                         ids=["1080p", "720p", "synthetic-small", "synthetic-tiny", "4k", "portrait-1080p", "405p"])
+def test_box_line_width_is_exact(h: int, w: int, width_px: int) -> None:
+    img = render_boxes(np.zeros((h, w, 3), np.uint8), (0.25, 0.25, 0.75, 0.75), None)
+    red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
+    col, row = w // 2, h // 2
+    y1, x1 = round(0.25 * h), round(0.25 * w)
+    assert red[:, col].sum() == 2 * width_px  # top and bottom edges
+    assert red[row, :].sum() == 2 * width_px  # left and right edges
+    assert red[y1 : y1 + width_px, col].all() and not red[y1 + width_px, col] and not red[y1 - 1, col]
+    assert red[row, x1 : x1 + width_px].all() and not red[row, x1 + width_px]
+
+
+def test_scale_reaching_the_image_edge_is_clipped() -> None:
+    b = {"s/t/e": ((0.9, 0.0, 1.0, 0.1), (0.02, 0.45, 0.12, 0.55))}
+    pc = PromptConditioner(b, PID, 0)
+    p = pc.prompts("scale-1.2", "s/t/e@4", "s/t/e")
+    np.testing.assert_allclose(p.object_box, (0.89, 0.0, 1.0, 0.11), atol=1e-12)  # 1.01 and -0.01 clipped
+    np.testing.assert_allclose(p.target_box, (0.01, 0.44, 0.13, 0.56), atol=1e-12)  # inside: not clipped
+    p = pc.prompts("scale-0.8", "s/t/e@4", "s/t/e")
+    np.testing.assert_allclose(p.object_box, (0.91, 0.01, 0.99, 0.09), atol=1e-12)
+    img = render_boxes(np.zeros((100, 100, 3), np.uint8), pc.prompts("scale-1.2", "s/t/e@4", "s/t/e").object_box, None)
+    red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
+    assert red[0, 89:].all() and red[:11, 99].all()  # the clipped box is drawn up to the image border

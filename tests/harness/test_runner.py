@@ -15,44 +15,8 @@ from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import SampleBatch
 from spvtp_bench.harness.registry import load_predictor
 from spvtp_bench.harness.runner import RunSpec, run_predictor
-from spvtp_bench.protocol import load_manifest
 from spvtp_bench.submission import load_gt, validate_predictions
-
-
-class Recorder:
-    """Remembers every batch it sees and predicts zero motion."""
-
-    name = "recorder"
-
-    def __init__(self) -> None:
-        self.batches: list[SampleBatch] = []
-        self.seeds: list[int] = []
-
-    def reset(self, seed: int) -> None:
-        self.seeds.append(seed)
-
-    def predict(self, batch: SampleBatch) -> np.ndarray:
-        self.batches.append(batch)
-        out = np.zeros((len(batch), 16, 10), np.float32)
-        out[..., 3] = out[..., 7] = 1
-        return out
-
-
-class Exploding(Recorder):
-    def __init__(self, after: int) -> None:
-        super().__init__()
-        self.after = after
-
-    def predict(self, batch: SampleBatch) -> np.ndarray:
-        if len(self.batches) >= self.after:
-            raise KeyboardInterrupt
-        return super().predict(batch)
-
-
-@pytest.fixture()
-def spec(tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path) -> RunSpec:
-    return RunSpec(data_root=str(tiny_root), manifest=load_manifest(tiny_manifest_path), cache_dir=str(tmp_path / "cache"),
-                   batch_size=8)
+from tests.harness.fakes import Exploding, Recorder, WantsSource
 
 
 def test_batches_hold_exactly_what_the_protocol_allows(spec: RunSpec, tiny_root: Path, tiny_gt: Path, tmp_path: Path) -> None:
@@ -75,35 +39,20 @@ def test_batches_hold_exactly_what_the_protocol_allows(spec: RunSpec, tiny_root:
     assert validate_predictions([out], load_gt(tiny_gt)).ok
 
 
-def test_same_seed_same_bytes_resume_and_shards(spec: RunSpec, tmp_path: Path) -> None:
+def test_same_seed_same_bytes_and_resume(spec: RunSpec, tmp_path: Path, small_parts: None) -> None:
     a = run_predictor(load_predictor("constant-velocity"), spec, tmp_path / "a.parquet", "cv", progress=False)
     b = run_predictor(load_predictor("constant-velocity"), spec, tmp_path / "b.parquet", "cv", progress=False)
     assert a.read_bytes() == b.read_bytes()
-
-    import spvtp_bench.harness.runner as runner
-
-    old = runner.PART_SIZE
-    runner.PART_SIZE = 16
-    try:
-        straight = run_predictor(Recorder(), spec, tmp_path / "s.parquet", "rec", progress=False)
-        with pytest.raises(KeyboardInterrupt):
-            run_predictor(Exploding(after=3), spec, tmp_path / "r.parquet", "rec", progress=False)
-        assert (tmp_path / "r.parquet.partial").is_dir() and not (tmp_path / "r.parquet").exists()
-        resumed_rec = Recorder()
-        resumed = run_predictor(resumed_rec, spec, tmp_path / "r.parquet", "rec", progress=False)
-        assert resumed.read_bytes() == straight.read_bytes()
-        assert sum(len(x) for x in resumed_rec.batches) < 69  # finished parts were not redone
-        shards = []
-        for i in range(3):
-            s = RunSpec(**{**spec.__dict__, "shard": (i, 3)})
-            shards.append(run_predictor(Recorder(), s, tmp_path / f"shard{i}.parquet", "rec", progress=False))
-        r = CliRunner().invoke(main, ["merge", *map(str, shards), "--out", str(tmp_path / "m.parquet")])
-        assert r.exit_code == 0, r.output
-        assert (tmp_path / "m.parquet").read_bytes() == straight.read_bytes()
-        r = CliRunner().invoke(main, ["merge", str(shards[0]), str(shards[0]), "--out", str(tmp_path / "m2.parquet")])
-        assert r.exit_code == 2 and "more than one file" in r.output
-    finally:
-        runner.PART_SIZE = old
+    n = len(EgoSPTDataset(spec.data_root, manifest=spec.manifest, split="val", frames=False))
+    straight = run_predictor(Recorder(), spec, tmp_path / "s.parquet", "rec", progress=False)
+    with pytest.raises(KeyboardInterrupt):
+        run_predictor(Exploding(after=3), spec, tmp_path / "r.parquet", "rec", progress=False)
+    assert (tmp_path / "r.parquet.partial").is_dir() and not (tmp_path / "r.parquet").exists()
+    resumed_rec = Recorder()
+    resumed = run_predictor(resumed_rec, spec, tmp_path / "r.parquet", "rec", progress=False)
+    assert resumed.read_bytes() == straight.read_bytes()
+    assert sum(len(x) for x in resumed_rec.batches) == n - 16  # the finished part (16 samples) was not redone
+    assert not (tmp_path / "r.parquet.partial").exists()
 
 
 def test_predict_cli_forms_and_errors(tiny_root: Path, tiny_manifest_path: Path, tiny_gt: Path, tmp_path: Path) -> None:
@@ -161,10 +110,6 @@ def test_parse_shard(monkeypatch: pytest.MonkeyPatch) -> None:
             parse_shard(bad)
 
 
-class WantsSource(Recorder):
-    wants_source_first_frame = True
-
-
 def test_source_resolution_first_frame_on_request(spec: RunSpec, tmp_path: Path) -> None:
     from spvtp_bench.data.video import probe_video
 
@@ -180,3 +125,51 @@ def test_source_resolution_first_frame_on_request(spec: RunSpec, tmp_path: Path)
     plain = Recorder()
     run_predictor(plain, s, tmp_path / "q.parquet", "w", progress=False)
     assert plain.batches[0].first_frame_source is None
+
+
+@pytest.mark.parametrize("seed", [3])
+def test_the_first_frame_shows_the_intervened_prompt_of_the_run_seed(seed: int, spec: RunSpec, tmp_path: Path) -> None:
+    """Under swap, shuffle and jitter the rendered boxes are the coordinates the batch carries, drawn with this
+    run's seed: re-rendering the carried coordinates on the raw first frame gives the same pixels."""
+    from spvtp_bench.data.dataset import EpisodeReader
+    from spvtp_bench.data.video import resize_rgb
+    from spvtp_bench.harness.prompts import PromptConditioner, render_boxes
+    from spvtp_bench.harness.runner import open_validation
+
+    prepared = open_validation(spec)
+    ds, protocol = prepared
+    boxes = {str(e.key): e.annotation.normalised() for e in ds.episodes}
+    episode_of = {r.sample_id: ds.episodes[r.episode] for r in ds.samples}
+    pick = list(range(0, len(ds), 9))  # every episode, a few samples each
+
+    def seen(condition: str, s: int) -> dict[str, tuple[SampleBatch, int]]:
+        rec = WantsSource()
+        run = RunSpec(**{**spec.__dict__, "condition": condition, "seed": s})
+        run_predictor(rec, run, tmp_path / f"{condition}-{s}.parquet", "w", progress=False, prepared=prepared)
+        return {sid: (b, i) for b in rec.batches for i, sid in enumerate(b.sample_ids)}
+
+    for condition in ("swap", "shuffle-object", "shuffle-target", "jitter-0.10"):
+        got, base = seen(condition, seed), seen(condition, 0)
+        expected = PromptConditioner(boxes, protocol["protocol_id"], seed)
+        moved = 0
+        for k in pick:
+            sid = ds.samples[k].sample_id
+            ep = episode_of[sid]
+            b, i = got[sid]
+            want = expected.prompts(condition, sid, str(ep.key))
+            np.testing.assert_allclose(b.prompt_object[i], want.object_box, atol=1e-6)  # the run seed's prompt
+            np.testing.assert_allclose(b.prompt_target[i], want.target_box, atol=1e-6)
+            correct_obj, correct_tgt = boxes[str(ep.key)]
+            if condition == "swap":
+                np.testing.assert_allclose(b.prompt_object[i], correct_tgt, atol=1e-6)
+            moved += not np.allclose(b.prompt_target[i], correct_tgt) or not np.allclose(b.prompt_object[i], correct_obj)
+            raw = EpisodeReader(ep, ds.config).first_frame_source_resolution()
+            drawn = render_boxes(raw, tuple(map(float, b.prompt_object[i])), tuple(map(float, b.prompt_target[i])))
+            src = b.first_frame_source[i][: raw.shape[0], : raw.shape[1]]  # type: ignore[index]
+            np.testing.assert_array_equal(src, drawn)
+            np.testing.assert_array_equal(b.first_frame[i], resize_rgb(drawn, ds.config.image_size, ds.config.resize))
+        assert moved == len(pick), condition  # every checked prompt is intervened
+        if condition != "swap":  # swap has no randomness; the others change with the seed
+            differs = [not np.array_equal(got[sid][0].first_frame[got[sid][1]], base[sid][0].first_frame[base[sid][1]])
+                       for sid in (ds.samples[k].sample_id for k in pick)]
+            assert any(differs), condition

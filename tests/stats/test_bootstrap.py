@@ -10,11 +10,13 @@ from spvtp_bench.stats.seeds import mean_std_over_seeds
 
 
 def fake_values(rng: np.random.Generator, S: int, E: int, K: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A and B share an episode effect and each has one of its own, so A - B keeps an episode effect (the
+    part of the variance that only an episode-level resampling sees)."""
     sizes = rng.integers(2, 9, size=E)
     ep = np.repeat(np.arange(E), sizes)
-    ep_effect = rng.normal(0, 1, (E, K))[ep]
-    a = ep_effect + rng.normal(0, 0.5, (S, len(ep), K)) + 0.3
-    b = ep_effect + rng.normal(0, 0.5, (S, len(ep), K))
+    shared = rng.normal(0, 1, (E, K))[ep]
+    a = shared + rng.normal(0, 0.4, (E, K))[ep] + rng.normal(0, 0.5, (S, len(ep), K)) + 0.3
+    b = shared + rng.normal(0, 0.2, (E, K))[ep] + rng.normal(0, 0.5, (S, len(ep), K))
     return a, b, ep
 
 
@@ -83,3 +85,28 @@ def test_seed_mean_and_sample_std() -> None:
     assert std["x"] == pytest.approx(np.std([1, 2, 6], ddof=1))
     assert mean["n_samples"] == 5 and std["n_samples"] is None
     assert mean_std_over_seeds([{"x": 1.0}])[1]["x"] is None
+
+
+def test_resamples_validation_episodes_not_samples() -> None:
+    """With A - B driven by per-episode effects, the interval has the spread of a mean over resampled episodes;
+    resampling samples (ignoring the episodes) would give a far narrower one."""
+    rng = np.random.default_rng(5)
+    E, S = 40, 2
+    sizes = rng.integers(3, 12, size=E)
+    ep = np.repeat(np.arange(E), sizes)
+    d_e = rng.normal(0, 1.0, E)
+    a = (d_e[ep] + rng.normal(0, 0.05, (S, len(ep))))[..., None]
+    b = np.zeros_like(a)
+    res = paired_bootstrap(a, b, ep, n_resamples=4000, seed=0)
+    # independent reference: episodes drawn with replacement, sample-weighted mean of their effects
+    r = np.random.default_rng(99)
+    draws = r.integers(0, E, (4000, E))
+    ref = (d_e[draws] * sizes[draws]).sum(1) / sizes[draws].sum(1)
+    lo, hi = np.percentile(ref, [2.5, 97.5])
+    width = hi - lo
+    assert abs(res.lo[0] - lo) < 0.15 * width and abs(res.hi[0] - hi) < 0.15 * width, (res.lo, res.hi, lo, hi)
+    # what a sample-level bootstrap would give: much narrower, so the test above tells the two apart
+    flat = a[0, :, 0]
+    boot = flat[r.integers(0, len(flat), (2000, len(flat)))].mean(1)
+    sample_width = np.subtract(*np.percentile(boot, [97.5, 2.5]))
+    assert res.hi[0] - res.lo[0] > 1.5 * sample_width
