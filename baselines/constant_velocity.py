@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from spvtp_bench.geometry import matrix_from_rot6d, rot6d_from_matrix, se3_inverse
@@ -18,6 +20,10 @@ class ConstantVelocity:
 
     def __init__(self, horizon: int = 16) -> None:
         self.horizon = horizon
+
+    def setup(self, context: Any) -> None:
+        """Predict the protocol's horizon (``--horizon`` of the run), not the constructor's default."""
+        self.horizon = int(context.config.horizon)
 
     def predict(self, batch: SampleBatch) -> np.ndarray:
         g = batch.current_gripper_hint_m

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from spvtp_bench.harness.api import SampleBatch
@@ -16,6 +18,10 @@ class ZeroMotion:
 
     def __init__(self, horizon: int = 16) -> None:
         self.horizon = horizon
+
+    def setup(self, context: Any) -> None:
+        """Predict the protocol's horizon (``--horizon`` of the run), not the constructor's default."""
+        self.horizon = int(context.config.horizon)
 
     def predict(self, batch: SampleBatch) -> np.ndarray:
         return hold_chunk(batch.current_gripper_hint_m, self.horizon)

@@ -394,11 +394,13 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     va, vb = aligned(cva), aligned(cvb)
     res = paired_bootstrap(va, vb, ep_idx, n_resamples=resamples, seed=seed)
 
-    def as_metrics(r: Any) -> dict[str, Any]:
+    def as_metrics(r: Any, few_episodes: bool) -> dict[str, Any]:
+        # an interval over fewer than MIN_EPISODES episodes (flagged) is never called significant: with one or two
+        # episodes the resampled interval collapses onto the point estimate
         return {k: {"delta": float(r.point[j]), "ci_low": float(r.lo[j]), "ci_high": float(r.hi[j]),
-                    "excludes_zero": bool(r.excludes_zero[j])} for j, k in enumerate(VALUE_KEYS)}
+                    "excludes_zero": bool(r.excludes_zero[j]) and not few_episodes} for j, k in enumerate(VALUE_KEYS)}
 
-    metrics = as_metrics(res)
+    metrics = as_metrics(res, False)  # the overall interval: refused when few unless the user asked for it, then flagged
     group_results: dict[str, Any] = {}
     for name, mask in (groups(gt) if groups is not None else {}).items():
         sel = np.asarray(mask, dtype=bool)[common]
@@ -407,8 +409,9 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
             continue
         _, g_ep = np.unique(ep_idx[sel], return_inverse=True)
         g_res = paired_bootstrap(va[:, sel], vb[:, sel], g_ep, n_resamples=resamples, seed=seed)
+        g_few = bool(g_ep.max() + 1 < MIN_EPISODES)
         group_results[name] = {"n_samples": int(sel.sum()), "n_episodes": int(g_ep.max() + 1),
-                               "few_episodes": bool(g_ep.max() + 1 < MIN_EPISODES), "metrics": as_metrics(g_res)}
+                               "few_episodes": g_few, "metrics": as_metrics(g_res, g_few)}
     n_total = len(gt.sample_ids)
     warnings = []
     if few:

@@ -385,3 +385,26 @@ def test_plain_pyarrow_example_of_the_contract_doc_runs(tiny_gt: Path, tmp_path:
     s = json.loads((tmp_path / "eval/all/summary.json").read_text())
     assert s["seeds"] == [42] and s["model"] == "my-model"
     assert pq.read_schema(tmp_path / "predictions.parquet").field("actions").type.list_size == 160
+
+
+def test_a_group_over_too_few_episodes_is_never_called_significant(tiny_gt: Path, tmp_path: Path) -> None:
+    """One episode: every resample is that episode, the interval collapses onto the point and would exclude zero."""
+    from spvtp_bench.scoring import compare
+
+    gt = load_gt(tiny_gt)
+    a = write_predictions(tmp_path / "a" / "s0.parquet", gt.sample_ids, noisy(tiny_gt, 0, 0.01), gt.protocol_id, "good",
+                          seed=0)
+    b = write_predictions(tmp_path / "b" / "s0.parquet", gt.sample_ids, noisy(tiny_gt, 0, 0.3), gt.protocol_id, "bad",
+                          seed=0)
+    episodes = np.asarray(gt.episode_keys)
+
+    def groups(g: object) -> dict[str, np.ndarray]:
+        return {"one-episode": episodes == episodes[0], "all": np.ones(len(episodes), bool)}
+
+    res = compare(a, b, gt_dir=tiny_gt, resamples=1000, allow_few_episodes=True, groups=groups)
+    one = res["groups"]["one-episode"]
+    fde = one["metrics"]["fde_cm"]
+    assert one["n_episodes"] == 1 and one["few_episodes"]
+    assert fde["ci_low"] == fde["ci_high"] == fde["delta"] < 0  # collapsed ...
+    assert not fde["excludes_zero"]  # ... and therefore not significant
+    assert res["metrics"]["fde_cm"]["excludes_zero"]  # the overall interval the user asked for keeps its verdict

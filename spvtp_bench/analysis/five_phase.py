@@ -175,8 +175,13 @@ def segment_five_phase(gripper_m: FloatArray, positions_m: FloatArray,
     M = len(g)
     if p.shape != (M, 3):
         raise ValueError(f"positions must be ({M}, 3) like the gripper widths, got {p.shape}")
+    if M < 1:
+        raise ValueError("an episode needs at least one step")
     if M < 5 * params.min_phase_steps:
-        raise ValueError(f"an episode needs at least {5 * params.min_phase_steps} steps for five phases, got {M}")
+        # too short for min_phase_steps per phase (only with unusual --stride/--horizon): the fixed fallback with as
+        # many steps per phase as fit (M // 5, possibly 0: a phase may then be empty)
+        b, adj = enforce_order(list(fallback_boundaries(M, params)), M, M // 5)
+        return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
     if M < params.min_steps:
         b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
         return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)

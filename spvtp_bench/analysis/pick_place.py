@@ -34,6 +34,7 @@ Changing any rule or constant changes ``PICK_PLACE_VERSION``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -44,7 +45,7 @@ from .signals import first_run_start, median, median_filter, moving_average, per
 
 PICK_PLACE_VERSION = 1
 CONFIDENCE_PARTS = ("prominence", "low_speed", "agreement", "amplitude", "order")
-FALLBACK_REASONS = ("gripper_flat", "no_closing", "no_reopening", "order")
+FALLBACK_REASONS = ("gripper_flat", "no_closing", "no_reopening", "order", "too_short")
 
 
 @dataclass(frozen=True)
@@ -158,8 +159,12 @@ def detect_pick_place(gripper_m: FloatArray, positions_m: FloatArray,
     M = len(g)
     if p.shape != (M, 3):
         raise ValueError(f"positions must be ({M}, 3) like the gripper widths, got {p.shape}")
-    if M < 5:
-        raise ValueError(f"an episode needs at least 5 steps for contact detection, got {M}")
+    if M < 1:
+        raise ValueError("an episode needs at least one step")
+    if M < 5:  # too short for basins (only with unusual --stride/--horizon): fixed progress points, zero confidence
+        pick, apex, place = (int(math.floor(f * (M - 1) + 0.5)) for f in (0.3, 0.5, 0.8))
+        return PickPlaceResult(M, pick, place, apex, "position", "too_short", 0.0, False,
+                               dict.fromkeys(CONFIDENCE_PARTS, 0.0))
     y = moving_average(p, params.position_smooth)[:, 1]
     v = speed_per_step(p, params.speed_smooth)
     w = median_filter(g, params.gripper_median)

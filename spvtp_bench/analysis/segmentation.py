@@ -199,7 +199,7 @@ def _check_bundle(gt: Any) -> None:
     for key, e in gt.episodes.items():
         m = len(e.get("frame_index", ()))
         shapes_ok = (np.shape(e.get("positions")) == (m, 3) and np.shape(e.get("gripper_m")) == (m,))
-        if not shapes_ok or m < 5:
+        if not shapes_ok or m < 1:
             raise SubmissionError(f"episode {key} lacks per-step positions, gripper widths or frame indices "
                                   f"({m} steps)", where=str(gt.directory),
                                   fix="rebuild the bundle with `spvtp-bench gt` (phase labels need episodes.parquet)")

@@ -141,8 +141,20 @@ def test_too_short_uses_the_fixed_boundaries() -> None:
     r = segment_five_phase(g, pos)
     assert (r.path, r.reason) == ("fallback", "too_short")
     assert r.boundaries == tuple(half_up(x * 26) for x in (0.28, 0.38, 0.52, 0.78)) == (7, 10, 14, 20)
-    with pytest.raises(ValueError, match="at least 10 steps"):
-        segment_five_phase(g[:8], pos[:8])
+    with pytest.raises(ValueError, match="at least one step"):
+        segment_five_phase(g[:0], pos[:0])
+
+
+@pytest.mark.parametrize("M", range(1, 10))
+def test_episodes_too_short_for_two_steps_per_phase_still_segment(M: int) -> None:
+    """Unusual --stride/--horizon give episodes of under 10 steps: the fallback, never an exception."""
+    g = gripper_profile(M=27, close=(9, 11), release=(20, 22))[:M]
+    pos = path_from_increments(np.full(26, 0.01))[:M]
+    r = segment_five_phase(g, pos)
+    assert (r.path, r.reason) == ("fallback", "too_short")
+    b = r.boundaries
+    assert 0 <= b[0] <= b[1] <= b[2] <= b[3] <= M
+    assert min(np.diff([0, *b, M])) >= M // 5
 
 
 def test_transport_lift_is_five_percent_with_a_two_step_minimum() -> None:

@@ -106,3 +106,12 @@ def test_contacts_near_the_synthetic_truth() -> None:
     assert np.abs(errs).max() <= 15 and np.median(np.abs(errs)) <= 3
     assert np.mean(np.abs(apex) <= 15) >= 0.97
     assert np.mean(high[True]) >= 0.9 and np.mean(high[False]) <= 0.5  # defects are mostly low-confidence
+
+
+@pytest.mark.parametrize("M", range(1, 5))
+def test_episodes_under_five_steps_get_fixed_points_and_zero_confidence(M: int) -> None:
+    g = gripper_profile(M=27, close=(9, 11), release=(20, 22))[:M]
+    pos = np.cumsum(np.full((M, 3), 0.01), axis=0)
+    r = detect_pick_place(g, pos)
+    assert (r.path, r.reason, r.confidence, r.high_confidence) == ("position", "too_short", 0.0, False)
+    assert 0 <= r.pick_step <= r.apex_step <= r.place_step <= M - 1

@@ -143,3 +143,23 @@ def test_cache_dir_expands_tilde(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
     monkeypatch.chdir(tmp_path)
     cache = FrameCache("~/c")
     assert cache.directory == tmp_path / "c" / "frames" and not (tmp_path / "~").exists()
+
+
+@pytest.mark.parametrize("landscape", [True, False], ids=["wide", "tall"])
+def test_center_crop_takes_the_centre_square(landscape: bool) -> None:
+    """Three bands (red | green | blue) along the long side: the centre square is the green band only."""
+    from spvtp_bench.data.video import resize_rgb
+
+    img = np.zeros((64, 192, 3), np.uint8)
+    img[:, :64, 0] = 255
+    img[:, 64:128, 1] = 255
+    img[:, 128:, 2] = 255
+    if not landscape:
+        img = np.ascontiguousarray(img.transpose(1, 0, 2))
+    crop = resize_rgb(img, 32, "center_crop").astype(int)
+    assert crop.shape == (32, 32, 3)
+    inner = crop[2:-2, 2:-2]  # away from the resampling filter's reach across the crop edge
+    assert (inner[..., 1] > 200).all() and (inner[..., 0] < 40).all() and (inner[..., 2] < 40).all()
+    squash = resize_rgb(img, 32, "squash").astype(int)
+    red_side = squash[:, :8] if landscape else squash[:8, :]
+    assert (red_side[..., 0] > 200).mean() > 0.5  # the squash keeps all three bands

@@ -180,3 +180,17 @@ def test_synthetic_prompts_matter(tiny_root: Path, tiny_manifest_path: Path, tin
     assert correct < 0.85 * fde[("nearest-neighbour", "correct")]
     assert correct < 0.8 * fde[("prompt-retrieval", "swap")]
     assert correct < 0.8 * fde[("prompt-retrieval", "shuffle-target")]
+
+
+@pytest.mark.parametrize("name", SIMPLE_BASELINES)
+def test_baselines_predict_the_protocols_horizon(name: str, tiny_root: Path, tiny_manifest_path: Path,
+                                                 tmp_path: Path) -> None:
+    """`predict --horizon 4` must get (B, 4, 10) chunks from every baseline, not the default 16."""
+    out = tmp_path / "p.parquet"
+    r = CliRunner().invoke(main, ["predict", "--predictor", name, "--data-root", str(tiny_root), "--manifest",
+                                  str(tiny_manifest_path), "--quiet", "--cache-dir", str(tmp_path / "c"), "--horizon",
+                                  "4", "--limit", "12", "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    import pyarrow.parquet as pq
+
+    assert len(pq.read_table(out).column("actions")[0]) == 4 * 10
