@@ -68,6 +68,22 @@ def test_position_only_fallback(gripper: dict, reason: str) -> None:
     assert r.parts["agreement"] == 0.0  # nothing to agree with on the fallback path
 
 
+def test_a_chattering_gripper_has_no_sustained_closing() -> None:
+    """Two steps closed, two open, over and over: amplitude enough, but never closed for closed_steps in a row."""
+    g = np.where((np.arange(M) // 2) % 2 == 0, 0.08, 0.012)
+    r = detect_pick_place(g, pick_place_path())
+    assert (r.path, r.reason) == ("position", "no_closing")
+    assert 15 <= r.pick_step <= 20 and 40 <= r.place_step <= 44 and r.apex_step == 30
+
+
+def test_gripper_contacts_out_of_order_fall_back_to_position() -> None:
+    """Closing at 16..18 and reopening right after (19..21): both gripper contacts refine into the pick basin,
+    so pick < apex < place fails and the position-only contacts are used."""
+    r = detect_pick_place(gripper_profile(M=M, close=(16, 18), release=(19, 21)), pick_place_path())
+    assert (r.path, r.reason) == ("position", "order")
+    assert r.pick_step < r.apex_step == 30 < r.place_step
+
+
 def test_confidence_drops_with_a_weak_gripper_and_a_shallow_transport() -> None:
     pos = pick_place_path()
     strong = detect_pick_place(gripper_profile(M=M, close=(16, 18), release=(41, 43)), pos)
