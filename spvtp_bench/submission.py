@@ -618,6 +618,17 @@ def read_protocol_id(path: str | Path) -> str | None:
     return v.decode() if v else None
 
 
+#: the value rules of the contract: (validation code, what is wrong, how to fix it), as ``contract_masks`` keys them
+CONTRACT_RULES = (
+    ("non_finite", "actions contain NaN or Inf (as float32)",
+     "return finite values within float32 range, and replace non-finite outputs before writing"),
+    ("degenerate_rotation", "6D rotation with a near-zero or near-collinear half",
+     "predict two non-parallel, non-zero 3-vectors per step (first two rows of R)"),
+    ("gripper_out_of_range", f"gripper width outside [0, {GRIPPER_MAX_M}] m",
+     f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]"),
+)
+
+
 def contract_masks(actions: np.ndarray) -> dict[str, np.ndarray]:
     """Which chunks break the value rules of the contract, per validation code.
 
@@ -785,13 +796,7 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
             continue
         conds = np.asarray(conds_list, dtype=object)
         masks = contract_masks(acts)
-        for code, what, fix in (
-            ("non_finite", "actions contain NaN or Inf (as float32)", "replace non-finite outputs before writing"),
-            ("degenerate_rotation", "6D rotation with a near-zero or near-collinear half",
-             "predict two non-parallel, non-zero 3-vectors per step (first two rows of R)"),
-            ("gripper_out_of_range", f"gripper width outside [0, {GRIPPER_MAX_M}] m",
-             f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]"),
-        ):
+        for code, what, fix in CONTRACT_RULES:
             m = masks[code]
             if m.any():
                 issues.append(Issue(code, what, fix, f, int(m.sum()), _examples(sids[m])))
@@ -866,16 +871,9 @@ def check_actions_batch(actions: np.ndarray, sample_ids: Sequence[str]) -> None:
         SubmissionError: ``non_finite``, ``degenerate_rotation`` or ``gripper_out_of_range``.
     """
     acts = np.asarray(actions)
-    masks = contract_masks(acts)  # the very masks validate uses
-    finite, degenerate, gripper_bad = ~masks["non_finite"], masks["degenerate_rotation"], masks["gripper_out_of_range"]
-    for code, bad, what, fix in (
-        ("non_finite", ~finite, "actions contain NaN or Inf (as float32)",
-         "return finite values within float32 range"),
-        ("degenerate_rotation", degenerate, "6D rotation with a near-zero or near-collinear half",
-         "predict two non-parallel, non-zero 3-vectors per step (first two rows of R)"),
-        ("gripper_out_of_range", gripper_bad, f"gripper width outside [0, {GRIPPER_MAX_M}] m",
-         f"predict widths in meters and clip to [0, {GRIPPER_MAX_M}]"),
-    ):
+    masks = contract_masks(acts)  # the very masks and messages validate uses
+    for code, what, fix in CONTRACT_RULES:
+        bad = masks[code]
         if bad.any():
             first = int(np.flatnonzero(bad)[0])
             raise SubmissionError(f"[{code}] {what} ({int(bad.sum())} of {len(acts)} samples of the batch)",

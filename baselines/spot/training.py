@@ -154,7 +154,7 @@ def train(job: TrainJob) -> TrainResult:
     from tqdm import tqdm
 
     from spvtp_bench.data.frames import default_cache_dir
-    from spvtp_bench.submission import gt_content
+    from spvtp_bench.submission import dataset_protocol_id
 
     from .backbone import state_sha256
     from .features import FeatureStore, TokenMemo, build_features, cache_identity, default_feature_dir
@@ -177,7 +177,7 @@ def train(job: TrainJob) -> TrainResult:
     run_dir = Path(job.out)
 
     val = HarnessSamples(str(job.data_root), manifest, "val", cfg.variant, sc, frame_cache)
-    protocol_id = gt_content(val.ds)["protocol"]["protocol_id"]
+    protocol_id = dataset_protocol_id(val.ds)
     data = HarnessSamples(str(job.data_root), manifest, "train", cfg.variant, sc, frame_cache, protocol_id)
 
     torch.manual_seed(job.seed)

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..data.config import SampleConfig
 from ..errors import ConfigError, SubmissionError
-from ..submission import DEFAULT_CONDITION, gt_content, write_predictions
+from ..submission import DEFAULT_CONDITION, dataset_protocol_id, write_predictions
 from .api import PredictorContext, SampleBatch, check_output, ensure_setup, predict_batch, reset_predictor
 from .first_frame import FirstFrames
 from .prompts import PromptConditioner, check_condition, check_variant, coordinate_prompts
@@ -132,12 +132,13 @@ class BatchBuilder:
 
 
 def open_validation(spec: RunSpec) -> tuple[Any, dict[str, Any]]:
-    """The validation dataset (with frames) and the protocol it defines."""
+    """The validation dataset (with frames) and the protocol it defines (``{"protocol_id": ...}``; the id comes
+    from the source data, so no target is computed)."""
     from ..data.dataset import EgoSPTDataset
 
     ds = EgoSPTDataset(spec.data_root, manifest=spec.manifest, split="val", config=spec.config or SampleConfig(),
                        cache_dir=spec.cache_dir)
-    return ds, gt_content(ds)["protocol"]
+    return ds, {"protocol_id": dataset_protocol_id(ds)}
 
 
 def make_context(spec: RunSpec, ds: Any, protocol_id: str) -> PredictorContext:
