@@ -55,7 +55,7 @@ def test_readme_blocks_are_the_rendering_of_the_committed_results() -> None:
     """Regenerate with: spvtp-bench reference --scale small --work /tmp/ref-small --readme-only --readme README.md"""
     in_readme = reference.read_blocks(README.read_text(encoding="utf-8"))
     expected = reference.readme_blocks(REFERENCE)
-    assert {"reference-small", "interventions-small", "stats-small"} <= set(expected)
+    assert {"reference-small", "interventions-small", "stats-small", "spot-small", "spot-finding-small"} <= set(expected)
     assert set(in_readme) == set(expected)
     for name, text in expected.items():
         assert in_readme[name] == text, f"README block {name!r} is stale"

@@ -112,3 +112,66 @@ def presets_command() -> None:
         m, t = preset(name)
         out[name] = {"model": m.to_dict(), "train": t.to_dict()}
     click.echo(json.dumps(out, indent=2, sort_keys=True))
+
+
+def _parse_run(text: str) -> tuple[str, tuple[int, ...]]:
+    variant, sep, seeds = text.partition(":")
+    if not sep or variant not in VARIANTS:
+        raise ConfigError(f"--run {text!r} is not VARIANT:SEED[,SEED...]", fix="write e.g. --run none:42,0,1")
+    try:
+        return variant, tuple(int(s) for s in seeds.split(","))
+    except ValueError:
+        raise ConfigError(f"--run {text!r}: seeds must be integers", fix="write e.g. --run none:42,0,1") from None
+
+
+@command.command("reference")
+@click.option("--scale", type=click.Choice(["tiny", "small", "full"]), default="small", show_default=True)
+@click.option("--work", type=click.Path(file_okay=False), default=None,
+              help="Scratch folder for data, caches, runs and predictions (finished stages are reused).")
+@click.option("--jobs", default=1, show_default=True, help="Trainings run at the same time.")
+@click.option("--threads", default=1, show_default=True, help="Torch threads per training.")
+@click.option("--feature-threads", default=2, show_default=True, help="Torch threads of the feature-cache builds.")
+@click.option("--run", "runs", multiple=True, help="VARIANT:SEED[,SEED...] (repeatable; default: the section-4 runs).")
+@click.option("--preset", default="cpu", show_default=True)
+@click.option("--set", "settings", multiple=True, help="Config override key=value for every run (repeatable).")
+@click.option("--resamples", default=10_000, show_default=True, help="Bootstrap resamples of the compares.")
+@click.option("--allow-few-episodes", is_flag=True, help="Pass --allow-few-episodes to the compares (tiny scale).")
+@click.option("--width", type=int, default=None, help="Video width of the synthetic data (as `synth --width`).")
+@click.option("--height", type=int, default=None, help="Video height of the synthetic data (as `synth --height`).")
+@click.option("--reference-root", type=click.Path(file_okay=False), default=None,
+              help="Where synthetic-<scale>/spot/ is written (default: the repository's reference_results/).")
+@click.option("--readme", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Also rewrite this README's generated blocks (the SPOT blocks quote synthetic-small).")
+@click.option("--readme-only", is_flag=True, help="Only rewrite the README blocks; run nothing.")
+@click.option("--collect-only", is_flag=True, help="Write the reference folder from --work's outputs; run nothing.")
+@click.option("--dry-run", is_flag=True, help="Print the commands and exit.")
+def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, ...], readme: str | None,
+                      readme_only: bool, collect_only: bool, dry_run: bool, reference_root: str | None,
+                      **kw: Any) -> None:
+    """Run SPOT's reference runs (train, predict, score, compare, interventions) and write
+    reference_results/synthetic-SCALE/spot/ with the exact commands."""
+    from ..reporting import reference, spot_reference
+
+    o = spot_reference.Options(scale=scale, runs=tuple(_parse_run(r) for r in runs) or spot_reference.RUNS,
+                               settings=tuple(kw.pop("settings")), **kw)
+    spot_reference.check_options(o)
+    if jobs < 1:
+        raise ConfigError("--jobs must be >= 1", fix="pass --jobs 2")
+    if readme_only and (collect_only or dry_run):
+        raise ConfigError("--readme-only runs nothing: it goes with neither --collect-only nor --dry-run",
+                          fix="pass one of them")
+    root = reference_root or reference.REFERENCE_ROOT
+    if dry_run:
+        click.echo(spot_reference.commands_text(o))
+        return
+    if not readme_only:
+        if work is None:
+            raise ConfigError("--work is required to run or collect", fix="pass --work /tmp/spot-ref")
+        if collect_only:
+            dest = spot_reference.collect(o, work, root)
+        else:
+            dest = spot_reference.regenerate(o, work, jobs, root, echo=click.echo)
+        click.echo(f"wrote {dest}")
+    if readme or readme_only:
+        names = reference.update_readme(readme or reference.README, reference_root=root)
+        click.echo(f"rewrote README blocks: {', '.join(names) or 'none'}")

@@ -1140,7 +1140,9 @@ class Matcher:
                 return res
         if model == "SPOT" and "variant" in r.source and not any(k in r.source for k in _SETTINGS):
             hits = [res for res in self.results if res.variant == r.source["variant"] and res.compare is None]
-            if len(hits) > 1:
+            cond = str(r.source.get("condition", "correct"))
+            hits.sort(key=lambda res: cond not in res.conditions)  # stable: those with the row's condition first
+            if len(hits) > 1 and cond in hits[1].conditions:
                 self.notes.append(f"several results have variant {r.source['variant']}: used {hits[0].name}")
             if hits:
                 return hits[0]

@@ -174,6 +174,9 @@ def readme_blocks(reference_root: str | Path = REFERENCE_ROOT) -> dict[str, str]
             blocks[f"stats-{scale}"] = stats_sentence(folder)
         if (folder / "interventions" / f"{INTERVENTION_MODEL}.json").is_file():
             blocks[f"interventions-{scale}"] = intervention_sentence(folder)
+    from .spot_reference import spot_blocks
+
+    blocks.update(spot_blocks(reference_root))
     return blocks
 
 

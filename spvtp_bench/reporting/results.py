@@ -240,6 +240,12 @@ def known_synthetic_protocols(reference_root: str = str(REFERENCE_ROOT)) -> froz
     return frozenset(ids)
 
 
+def _shown(path: Path, reference_root: str | Path) -> str:
+    """``path`` relative to the repository when it is inside it (so tables do not name this machine)."""
+    base = Path(reference_root).parent
+    return str(path.relative_to(base)) if path.is_relative_to(base) else str(path)
+
+
 def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> tuple[list[Results], list[str]]:
     """The synthetic reference rows of one scale (the simple baselines, and SPOT once its folder exists), and
     notes on what is not there."""
@@ -266,14 +272,19 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
     else:
         for sub in sorted(spot.iterdir(), key=lambda p: natural_key(p.name)):
             if sub.is_dir() and (sub / "all" / "summary.json").is_file():
-                out.append(load_score_folder(sub, f"SPOT ({sub.name})", str(sub), origin))
+                out.append(load_score_folder(sub, f"SPOT ({sub.name})", _shown(sub, reference_root), origin))
             elif sub.suffix == ".json":
                 doc = _read_json(sub)
                 if doc.get("schema") == SUMMARY_SCHEMA:
                     out.append(Results(name=f"SPOT ({sub.stem})", path=str(sub), kind="score",
                                        summaries={"all": doc}, origin=origin))
-    notes.append(f"reference rows ({origin}) hold the all scope of one seed: no per-scene, phase, pick/place or "
-                 "bootstrap rows")
+        for f in sorted((spot / "interventions").glob("*.json"), key=lambda p: natural_key(p.name)):
+            doc = _read_json(f)  # one checkpoint under every prompt condition: the intervention tables' rows
+            if doc.get("schema") == SUMMARY_SCHEMA:
+                out.append(Results(name=f"SPOT ({f.stem}, interventions)", path=_shown(f, reference_root), kind="score",
+                                   summaries={"all": doc}, origin=origin))
+    notes.append(f"the simple baselines' reference rows ({origin}) hold the all scope of one seed: no per-scene, "
+                 "phase, pick/place or bootstrap rows")
     return out, notes
 
 

@@ -204,6 +204,21 @@ def test_condition_claims_read_one_folders_conditions(tmp_path: Path) -> None:
     assert check([str(path)], "pi-shuffle-raises-fde")["verdict"] == cl.NOT_REPRODUCED  # target below object
 
 
+def test_a_condition_row_prefers_the_results_that_hold_its_condition(tmp_path: Path) -> None:
+    """A model's correct-prompt folder over seeds and its interventions folder share a variant: the
+    intervention claims read the one that has the conditions, the correct-prompt claims the first given."""
+    seeds, _ = fake_score_folder(tmp_path / "seeds", "vision_bbox_and_bbox")
+    conds = {"correct": 0.0, "shuffle-object": 1.0, "shuffle-target": 2.0, "swap": 3.0}
+    iv, _ = fake_score_folder(tmp_path / "iv", "vision_bbox_and_bbox", conds, seeds=(42,))
+    r = check([str(seeds), str(iv)], "pi-shuffle-raises-fde")
+    assert r["verdict"] == cl.REPRODUCED and len(r["intervals"]) == 3
+    m = cl.Matcher([load_results(str(seeds)), load_results(str(iv))])
+    t = cl.load_paper_table("prompt-interventions")
+    assert m.for_row(t, None, "Object/target swap").path == str(iv) and not m.notes
+    assert m.for_row(t, None, "Correct BBox + visual").path == str(seeds)
+    assert m.notes == [f"several results have variant vision_bbox_and_bbox: used {Path(seeds).name}"]
+
+
 def test_mixed_protocols_are_refused(tmp_path: Path) -> None:
     a, _ = fake_score_folder(tmp_path / "a", "none")
     b, _ = fake_score_folder(tmp_path / "b", "vision_bbox_and_bbox", protocol_id="e" * 64)

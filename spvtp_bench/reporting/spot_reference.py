@@ -1,0 +1,633 @@
+"""SPOT's reference runs on a synthetic scale (issue "SPOT", section 4), from the code, with the exact commands.
+
+:func:`plan` lists every command, in order, as the argument lists ``spvtp-bench`` is run with; :func:`run_plan`
+runs them (each in its own process, the trainings ``jobs`` at a time), skipping a stage whose output is already
+complete, so an interrupted regeneration resumes where it stopped (a training resumes from its newest checkpoint);
+:func:`collect` writes ``reference_results/synthetic-<scale>/spot/`` from the outputs; :func:`spot_blocks` renders
+the README's SPOT blocks from the committed JSON. Nothing here imports torch: the commands do.
+
+The committed folder::
+
+    spot/
+      commands.md                      the commands, verbatim (``$W`` is the scratch folder)
+      runs.json                        each training run: configuration hash, steps, final loss, last validation
+      <variant>/                       `spvtp-bench score` of the variant's per-seed predictions (no per-sample
+        all/summary.json ...           parquet): all/ and per-scene summaries, phases/, pick_place/
+      compare/<a>-vs-<b>.json          `spvtp-bench compare --out` (hierarchical paired bootstrap, phase groups)
+      interventions/<variant>-s<seed>.json   the all/summary.json of the checkpoint under every condition
+      claims.md                        `spvtp-bench claims` on these results: which of the paper's claims hold here
+      timing.json                      wall-clock seconds of each stage, for the record
+
+Regenerate (about an hour on a 2-core machine, see CONTRIBUTING.md)::
+
+    spvtp-bench spot reference --scale small --work /tmp/spot-ref --jobs 2 --readme README.md
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from functools import partial
+from itertools import takewhile
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from ..io import atomic_write_json, atomic_write_text
+from .reference import PROTOCOLS_ROOT, REFERENCE_ROOT, scale_dir
+
+#: the runs of section 4: (variant, seeds)
+RUNS: tuple[tuple[str, tuple[int, ...]], ...] = (
+    ("vision_bbox_and_bbox", (42, 0, 1)),
+    ("none", (42, 0, 1)),
+    ("bbox", (42,)),
+    ("vision_bbox", (42,)),
+    ("target_only", (42,)),
+)
+PROMPTED, UNPROMPTED = "vision_bbox_and_bbox", "none"
+#: the interventions run on this (variant, seed) checkpoint
+INTERVENTION_RUN = (PROMPTED, 42)
+#: the simple baseline the prompted model is bootstrapped against (the best of them, predicted for every seed)
+BASELINE = "prompt-retrieval"
+#: the paired bootstraps: (A, B), A - B
+COMPARES = ((PROMPTED, UNPROMPTED), (PROMPTED, BASELINE))
+#: the README table's order and labels
+VARIANT_LABELS = {
+    "vision_bbox_and_bbox": "SPOT, BBox + visual (`vision_bbox_and_bbox`)",
+    "bbox": "SPOT, BBox (`bbox`)",
+    "vision_bbox": "SPOT, visual prompt (`vision_bbox`)",
+    "target_only": "SPOT, target only (`target_only`)",
+    "none": "SPOT, no prompt (`none`)",
+}
+PHASE_ORDER = ("approach", "pre_grasp", "grasp", "transport", "placement")
+W = "{W}"  # the scratch folder in a command's arguments; shown as $W in commands.md
+
+
+@dataclass(frozen=True)
+class Step:
+    """One command of the plan.
+
+    Attributes:
+        stage: what it does (synth, gt, features, train, predict, score, compare, interventions).
+        args: its ``spvtp-bench`` arguments, ``{W}`` standing for the scratch folder.
+        done_when: the file that shows it is complete (None: always run; a training is done when its newest
+            checkpoint says finished).
+        name: a short unique name (its log file's).
+    """
+
+    stage: str
+    args: tuple[str, ...]
+    done_when: str | None = None
+    name: str = ""
+
+    @property
+    def parallel(self) -> bool:
+        return self.stage == "train"
+
+    def argv(self, work: Path) -> list[str]:
+        return [a.replace(W, str(work)) for a in self.args]
+
+    def out(self, work: Path) -> Path | None:
+        """The ``--out`` path, if any."""
+        argv = self.argv(work)
+        return Path(argv[argv.index("--out") + 1]) if "--out" in argv else None
+
+    def shown(self) -> str:
+        """The command as typed in a shell with ``$W`` set."""
+        return "spvtp-bench " + " ".join(f'"{a.replace(W, "$W")}"' if W in a else shlex.quote(a) for a in self.args)
+
+
+@dataclass(frozen=True)
+class Options:
+    """What the plan runs with. The defaults are the committed reference runs; tests shrink them."""
+
+    scale: str = "small"
+    runs: tuple[tuple[str, tuple[int, ...]], ...] = RUNS
+    preset: str = "cpu"
+    settings: tuple[str, ...] = ()
+    threads: int = 1
+    feature_threads: int = 2
+    resamples: int = 10_000
+    allow_few_episodes: bool = False
+    width: int | None = None
+    height: int | None = None
+
+
+def run_name(variant: str, seed: int) -> str:
+    return f"{variant}-s{seed}"
+
+
+def _variants(o: Options) -> list[str]:
+    return [v for v, _ in o.runs]
+
+
+def _seeds(o: Options, variant: str) -> tuple[int, ...]:
+    return dict(o.runs)[variant]
+
+
+def check_options(o: Options) -> None:
+    """Refuse a plan that could not give the finding's comparisons, in one line."""
+    variants = _variants(o)
+    if len(set(variants)) != len(variants):
+        raise ConfigError("a variant is listed twice in the runs", fix="list each variant once with its seeds")
+    for v, seeds in o.runs:
+        if not seeds or len(set(seeds)) != len(seeds):
+            raise ConfigError(f"the seeds of {v} ({', '.join(map(str, seeds))}) are empty or repeat",
+                              fix="give each variant distinct seeds, e.g. --run none:42,0,1")
+    for v in (PROMPTED, UNPROMPTED):
+        if v not in variants:
+            raise ConfigError(f"the runs must include {v!r} (the finding compares {PROMPTED} with {UNPROMPTED})",
+                              fix=f"add --run {v}:42")
+    if set(_seeds(o, PROMPTED)) != set(_seeds(o, UNPROMPTED)):
+        raise ConfigError(f"{PROMPTED} and {UNPROMPTED} need the same seeds to be paired",
+                          fix="give both the same seed list")
+    if INTERVENTION_RUN[1] not in _seeds(o, PROMPTED):
+        raise ConfigError(f"the interventions run on {run_name(*INTERVENTION_RUN)}, which is not in the runs",
+                          fix=f"include seed {INTERVENTION_RUN[1]} for {PROMPTED}")
+    if o.threads < 1 or o.feature_threads < 1 or o.resamples < 1:
+        raise ConfigError("threads and resamples must be >= 1", fix="pass --threads 1")
+
+
+def _pred(variant: str, seed: int) -> str:
+    return f"{W}/preds/{variant}/seed{seed}.parquet"
+
+
+def plan(o: Options = Options()) -> list[Step]:
+    """Every command of the reference runs, in order: data, ground truth, features, trainings, predictions,
+    scores, paired bootstraps, interventions."""
+    from ..harness.prompts import CONDITIONS
+
+    check_options(o)
+    data = f"{W}/egospt-{o.scale}"
+    manifest = f"{PROTOCOLS_ROOT.name}/synthetic-{o.scale}/split_manifest.json"
+    common = ("--data-root", data, "--manifest", manifest)
+    model = ("--preset", o.preset, *[x for s in o.settings for x in ("--set", s)])
+    size = (*(("--width", str(o.width)) if o.width else ()), *(("--height", str(o.height)) if o.height else ()))
+    # the ground truth is passed to every score and compare: the user's registry is left alone
+    steps = [Step("synth", ("synth", data, "--scale", o.scale, "--seed", "0", *size), f"{data}/synth_truth.json",
+                  "synth"),
+             Step("gt", ("gt", data, "--manifest", manifest, "--out", f"{W}/gt", "--no-register"),
+                  f"{W}/gt/protocol.json", "gt")]
+    for v in _variants(o):
+        steps.append(Step("features", ("spot", "features", *common, "--variant", v, *model, "--threads",
+                                       str(o.feature_threads), "--quiet"), name=f"features-{v}"))
+    for v, seeds in o.runs:
+        for s in seeds:
+            steps.append(Step("train", ("spot", "train", *common, "--variant", v, "--seed", str(s), *model,
+                                        "--threads", str(o.threads), "--quiet", "--out", f"{W}/runs/{run_name(v, s)}",
+                                        "--resume"), name=f"train-{run_name(v, s)}"))
+    for v, seeds in o.runs:
+        for s in seeds:
+            steps.append(Step("predict", ("predict", "--predictor", "spot", "--predictor-arg",
+                                          f"checkpoint={W}/runs/{v}-s{{seed}}", *common, "--variant", v, "--seed",
+                                          str(s), "--quiet", "--out", _pred(v, s)), _pred(v, s),
+                              f"predict-{run_name(v, s)}"))
+    for s in _seeds(o, PROMPTED):
+        steps.append(Step("predict", ("predict", "--predictor", BASELINE, *common, "--variant", PROMPTED, "--seed",
+                                      str(s), "--quiet", "--out", _pred(BASELINE, s)), _pred(BASELINE, s),
+                          f"predict-{BASELINE}-s{s}"))
+    for v, seeds in o.runs:  # the planned files, never whatever else a reused folder holds
+        steps.append(Step("score", ("score", *[_pred(v, s) for s in seeds], "--gt", f"{W}/gt", "--out",
+                                    f"{W}/eval/{v}"), name=f"score-{v}"))
+    boot = ("--resamples", str(o.resamples), *(("--allow-few-episodes",) if o.allow_few_episodes else ()))
+    for a, b in COMPARES:
+        steps.append(Step("compare", ("compare", f"{W}/preds/{a}", f"{W}/preds/{b}", "--gt", f"{W}/gt", *boot,
+                                      "--out", f"{W}/compare/{a}-vs-{b}.json"), name=f"compare-{a}-vs-{b}"))
+    v, s = INTERVENTION_RUN
+    iv = f"{W}/interventions/{run_name(v, s)}"
+    steps.append(Step("interventions", ("interventions", "--predictor", "spot", "--predictor-arg",
+                                        f"checkpoint={W}/runs/{v}-s{{seed}}", *common, "--variant", v, "--seed",
+                                        str(s), "--quiet", "--out", iv), f"{iv}/{CONDITIONS[-1]}.parquet",
+                      f"interventions-{run_name(v, s)}"))
+    steps.append(Step("score", ("score", iv, "--gt", f"{W}/gt", "--out", f"{iv}-eval"),
+                      name=f"score-interventions-{run_name(v, s)}"))
+    # the paper's claims on these results: each variant's folder stands for its row, the interventions for theirs
+    results = [x for v in _variants(o) for x in ("--results", f"{W}/eval/{v}")]
+    steps.append(Step("claims", ("claims", *results, "--results", f"{iv}-eval", "--resamples", str(o.resamples),
+                                 "--format", "markdown", "--out", f"{W}/claims.md"), name="claims"))
+    return steps
+
+
+def reference_command(o: Options) -> str:
+    """The ``spvtp-bench spot reference`` line that runs ``o``'s plan."""
+    d = Options()
+    parts = ["spvtp-bench spot reference", f"--scale {o.scale}", "--work $W", "--jobs 2"]
+    if o.runs != d.runs:
+        parts += [f"--run {v}:{','.join(map(str, seeds))}" for v, seeds in o.runs]
+    if o.preset != d.preset:
+        parts.append(f"--preset {o.preset}")
+    parts += [f"--set {shlex.quote(s)}" for s in o.settings]
+    for name in ("threads", "feature_threads", "resamples", "width", "height"):
+        if getattr(o, name) != getattr(d, name):
+            parts.append(f"--{name.replace('_', '-')} {getattr(o, name)}")
+    if o.allow_few_episodes:
+        parts.append("--allow-few-episodes")
+    return " ".join(parts)
+
+
+def commands_text(o: Options = Options()) -> str:
+    """``commands.md``: the plan as a shell session."""
+    lines = [f"# SPOT reference runs on synthetic-{o.scale}", "",
+             f"Run from the repository root; `$W` is any scratch folder. `{reference_command(o)}` runs exactly these "
+             "commands (the trainings two at a time), skips those whose output is complete and then writes this "
+             "folder.", "", "```bash", "export W=/tmp/spot-ref",
+             "export SPVTP_CACHE_DIR=$W/cache   # frame and feature caches"]
+    stage = None
+    for step in plan(o):
+        if step.stage != stage:
+            lines.append(f"# {step.stage}")
+            stage = step.stage
+        lines.append(step.shown())
+    lines += ["```", ""]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# running
+
+
+def _finished_run(run_dir: Path) -> Path | None:
+    """The newest checkpoint of a finished training run, else None."""
+    ck = sorted((run_dir / "checkpoints").glob("step-*/state.json"))
+    if not ck:
+        return None
+    try:
+        return ck[-1].parent if json.loads(ck[-1].read_text(encoding="utf-8")).get("finished") else None
+    except (OSError, ValueError):
+        return None
+
+
+def _same_stage(stage: str, step: Step) -> bool:
+    return step.stage == stage
+
+
+@dataclass
+class Runner:
+    """Runs plan steps as ``spvtp-bench`` processes from the repository root, with the scratch caches."""
+
+    work: Path
+    jobs: int = 1
+    echo: Callable[[str], None] = print
+    cwd: Path = field(default_factory=lambda: PROTOCOLS_ROOT.parent)
+    timing: dict[str, float] = field(default_factory=dict)
+
+    def env(self) -> dict[str, str]:
+        return {**os.environ, "SPVTP_CACHE_DIR": str(self.work / "cache"), "PYTHONUNBUFFERED": "1"}
+
+    def done(self, step: Step) -> str | None:
+        """Why ``step`` need not run, or None."""
+        out = step.out(self.work)
+        if step.stage == "train" and out is not None:
+            ck = _finished_run(out)
+            return f"finished at {ck.name}" if ck is not None else None
+        if step.done_when is None:
+            return None
+        path = Path(step.done_when.replace(W, str(self.work)))
+        if not path.is_file():
+            return None
+        run = next((a.removeprefix("checkpoint=") for a in step.argv(self.work) if a.startswith("checkpoint=")), None)
+        if run is not None:  # SPOT's predictions are stale once their checkpoint is newer
+            argv = step.argv(self.work)
+            ck = _finished_run(Path(run.replace("{seed}", argv[argv.index("--seed") + 1])))
+            if ck is None or path.stat().st_mtime < ck.stat().st_mtime:
+                return None
+        return str(path)
+
+    def run_one(self, step: Step) -> None:
+        argv = step.argv(self.work)
+        log = self.work / "logs" / f"{step.name or step.stage}.log"
+        out = step.out(self.work)
+        if step.stage == "score" and out is not None:  # rewritten whole, never half-kept
+            shutil.rmtree(out, ignore_errors=True)
+        t0 = time.perf_counter()
+        with open(log, "w", encoding="utf-8") as fh:
+            proc = subprocess.run([sys.executable, "-m", "spvtp_bench", *argv], cwd=self.cwd, env=self.env(),
+                                  stdout=fh, stderr=subprocess.STDOUT, check=False)
+        self.timing[step.stage] = self.timing.get(step.stage, 0.0) + time.perf_counter() - t0
+        if proc.returncode != 0:
+            tail = [x.strip() for x in log.read_text(encoding="utf-8", errors="replace").splitlines() if x.strip()][-2:]
+            raise ConfigError(f"`{step.shown()}` failed (exit {proc.returncode}): {' | '.join(tail)}",
+                              where=str(log), fix="read the log, fix the cause and rerun: finished stages are kept")
+
+    def _one(self, step: Step) -> None:
+        why = self.done(step)
+        if why is not None:
+            self.echo(f"{step.name or step.stage}: done already ({why})")
+            return
+        self.echo(f"$ {step.shown()}")
+        self.run_one(step)
+
+    def _parallel(self, group: list[Step]) -> None:
+        """Run ``group`` ``jobs`` at a time; after a failure start no more, let the running ones finish, report all."""
+        todo = [s for s in group if self.done(s) is None]
+        for s in group:
+            if s not in todo:
+                self.echo(f"{s.name}: done already ({self.done(s)})")
+        self.echo(f"{group[0].stage}: {len(todo)} run(s), {self.jobs} at a time")
+        stop = threading.Event()
+        failures: list[str] = []
+
+        def guarded(step: Step) -> None:
+            if stop.is_set():
+                return
+            try:
+                self._one(step)
+            except Exception as exc:
+                stop.set()  # set in the worker, before it can take the next queued step
+                failures.append(str(exc))
+
+        with ThreadPoolExecutor(max_workers=max(1, self.jobs)) as pool:
+            list(pool.map(guarded, todo))
+        if failures:
+            raise ConfigError(f"{len(failures)} training(s) failed: " + "; ".join(failures),
+                              fix="fix the cause and rerun: finished trainings are kept, the others resume")
+
+    def run(self, steps: Sequence[Step]) -> None:
+        (self.work / "logs").mkdir(parents=True, exist_ok=True)
+        i = 0
+        while i < len(steps):
+            stage = steps[i].stage
+            if steps[i].parallel:
+                group = list(takewhile(partial(_same_stage, stage), steps[i:]))
+                t0 = time.perf_counter()
+                self._parallel(group)
+                self.timing[stage + "_wall"] = time.perf_counter() - t0
+                i += len(group)
+            else:
+                self._one(steps[i])
+                i += 1
+
+
+def run_plan(o: Options, work: str | Path, jobs: int = 1, echo: Callable[[str], None] = print) -> dict[str, float]:
+    """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run in ``work``."""
+    work = Path(work).expanduser().resolve()
+    runner = Runner(work, jobs, echo)
+    path = work / "timing.json"
+    try:
+        before = {k: float(v) for k, v in json.loads(path.read_text(encoding="utf-8")).items()}
+    except (OSError, ValueError, TypeError, AttributeError):
+        before = {}
+    try:
+        runner.run(plan(o))
+    finally:
+        total = {k: before.get(k, 0.0) + runner.timing.get(k, 0.0) for k in sorted({*before, *runner.timing})}
+        atomic_write_json(path, total)
+    return total
+
+
+# ----------------------------------------------------------------------------------------------------------
+# collecting
+
+
+def _scrub(obj: Any, roots: Sequence[tuple[str, str]]) -> Any:
+    """``obj`` with machine paths (keys and values) replaced by their placeholders (``$W`` for the scratch
+    folder), so the committed files do not name this machine."""
+    if isinstance(obj, str):
+        for path, placeholder in roots:
+            obj = obj.replace(path, placeholder)
+        return obj
+    if isinstance(obj, list):
+        return [_scrub(x, roots) for x in obj]
+    if isinstance(obj, dict):
+        return {_scrub(k, roots): _scrub(v, roots) for k, v in obj.items()}
+    return obj
+
+
+def _roots(work: Path) -> list[tuple[str, str]]:
+    roots = {str(work): "$W", str(work.resolve()): "$W", str(PROTOCOLS_ROOT.parent): "$REPO"}
+    data = next(work.glob("egospt-*"), None)
+    if data is not None and data.is_symlink():
+        roots[str(data.resolve())] = f"$W/{data.name}"
+    return sorted(roots.items(), key=lambda kv: -len(kv[0]))  # longest first: a path inside another
+
+
+def _read(path: Path, what: str) -> Any:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"no {what}", where=str(path), fix="rerun `spvtp-bench spot reference` with the same "
+                          "options: it runs what is missing") from None
+    except ValueError as exc:
+        raise ConfigError(f"unreadable {what} ({exc})", where=str(path), fix="delete it and rerun") from None
+
+
+def _run_record(run_dir: Path) -> dict[str, Any]:
+    from ..io import sha256_bytes
+
+    run = _read(run_dir / "run.json", "training run")
+    ck = _finished_run(run_dir)
+    if ck is None:
+        raise ConfigError("the training run has not finished", where=str(run_dir),
+                          fix="rerun `spvtp-bench spot reference`: the training resumes")
+    state = _read(ck / "state.json", "checkpoint state")
+    by_epoch = {}  # a resumed run may validate an epoch twice: the last one stands
+    for line in (run_dir / "val.jsonl").read_text(encoding="utf-8").splitlines():
+        if line.strip():
+            r = json.loads(line)
+            by_epoch[r["epoch"]] = r
+    val = [by_epoch[e] for e in sorted(by_epoch)]
+    return {"variant": run["data"]["variant"], "seed": run["seed"], "protocol_id": run["data"]["protocol_id"],
+            "config_sha256": sha256_bytes(json.dumps({"model": run["model"], "train": run["train"]},
+                                                     sort_keys=True).encode()),
+            "global_step": state["global_step"], "final_loss": state.get("last_loss"),
+            # for the record: run.json is written when the run starts, the final state when it ends (a resumed
+            # run's pause included)
+            "wall_s": round((ck / "state.json").stat().st_mtime - (run_dir / "run.json").stat().st_mtime, 1),
+            "n_train_samples": run["data"]["n_train_samples"],
+            "validation": [{"epoch": r["epoch"], "n_samples": r["n_samples"], "fde_cm": r["all"]["fde_cm"],
+                            "pos_l2_cm": r["all"]["pos_l2_cm"]} for r in val]}
+
+
+def _checked(doc: dict[str, Any], seeds: Sequence[int], path: Path) -> dict[str, Any]:
+    if sorted(doc.get("seeds") or []) != sorted(seeds):
+        raise ConfigError(f"holds seeds {doc.get('seeds')}, the plan {sorted(seeds)}", where=str(path),
+                          fix="rerun `spvtp-bench spot reference` with the options that made this folder")
+    return doc
+
+
+def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
+            timing: dict[str, float] | None = None) -> Path:
+    """Write ``reference_results/synthetic-<scale>/spot/`` from the outputs of the plan in ``work``.
+
+    Every input is checked before anything is written; the folder is built aside and swapped in whole."""
+    import tempfile
+
+    check_options(o)
+    work = Path(work).expanduser()
+    if not work.is_dir():
+        raise ConfigError("the work folder does not exist", where=str(work),
+                          fix="pass the --work folder of an earlier `spvtp-bench spot reference`")
+    roots = _roots(work)
+    files: dict[str, Any] = {}  # relative path -> JSON document
+    runs = [_run_record(work / "runs" / run_name(v, s)) for v, seeds in o.runs for s in seeds]
+    for v, seeds in o.runs:
+        ev = work / "eval" / v
+        _checked(_read(ev / "all" / "summary.json", f"scores of {v}"), seeds, ev)
+        for f in sorted(ev.rglob("summary.json")):  # the results; segmentation.json is the ground truth's
+            files[f"{v}/{f.relative_to(ev).as_posix()}"] = _read(f, "score output")
+    for a, b in COMPARES:
+        f = work / "compare" / f"{a}-vs-{b}.json"
+        files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, PROMPTED), f)
+    name = run_name(*INTERVENTION_RUN)
+    f = work / "interventions" / f"{name}-eval" / "all" / "summary.json"
+    files[f"interventions/{name}.json"] = _checked(_read(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
+    files["runs.json"] = {"preset": o.preset, "settings": list(o.settings), "runs": runs}
+    try:
+        claims = (work / "claims.md").read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError("no claims report", where=str(work / "claims.md"),
+                          fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing") from None
+    if timing is None:
+        try:
+            timing = json.loads((work / "timing.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            timing = {}
+    files["timing.json"] = {**{k: round(float(v), 1) for k, v in sorted((timing or {}).items())},
+                            "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
+                                    "runs; for the record, not compared by any test"}
+
+    dest = scale_dir(o.scale, reference_root) / "spot"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".spot-new-", dir=dest.parent))
+    old = dest.with_name(f".spot-old-{os.getpid()}")
+    try:
+        for rel, doc in files.items():
+            atomic_write_json(tmp / rel, _scrub(doc, roots))
+        atomic_write_text(tmp / "commands.md", commands_text(o))
+        atomic_write_text(tmp / "claims.md", _scrub(claims, roots))
+        if dest.exists():
+            dest.rename(old)
+        tmp.rename(dest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
+    return dest
+
+
+def regenerate(o: Options, work: str | Path, jobs: int = 1, reference_root: str | Path = REFERENCE_ROOT,
+               echo: Callable[[str], None] = print) -> Path:
+    """Run the plan in ``work``, then write the reference folder; returns it."""
+    timing = run_plan(o, work, jobs, echo)
+    return collect(o, work, reference_root, timing)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the README's SPOT blocks
+
+COLUMNS = [("pos_l2_cm", "Pos.L2 cm", 2), ("fde_cm", "FDE cm", 2), ("rot_geo_deg", "Rot.geo deg", 2),
+           ("grip_l1_mm", "Grip.L1 mm", 2), ("s10_pct", "S@10 %", 1), ("combined10_pct", "C@10 %", 1)]
+
+
+def load_spot(folder: Path) -> dict[str, Any]:
+    """The committed SPOT summaries of a scale folder: variants, compares, interventions, runs."""
+    spot = folder / "spot"
+    out: dict[str, Any] = {"variants": {}, "compare": {}, "interventions": {}}
+    for v in VARIANT_LABELS:
+        f = spot / v / "all" / "summary.json"
+        if f.is_file():
+            out["variants"][v] = json.loads(f.read_text(encoding="utf-8"))
+    for f in sorted((spot / "compare").glob("*.json")):
+        out["compare"][f.stem] = json.loads(f.read_text(encoding="utf-8"))
+    for f in sorted((spot / "interventions").glob("*.json")):
+        out["interventions"][f.stem] = json.loads(f.read_text(encoding="utf-8"))
+    out["runs"] = json.loads((spot / "runs.json").read_text(encoding="utf-8")) if (spot / "runs.json").is_file() else None
+    return out
+
+
+def _cell(m: dict[str, float], sd: dict[str, float] | None, key: str, d: int) -> str:
+    if sd and sd.get(key) is not None:
+        return f"{m[key]:.{d}f} ± {sd[key]:.{d}f}"
+    return f"{m[key]:.{d}f}"
+
+
+def spot_table(folder: Path) -> str:
+    """The README's SPOT table: each variant (mean ± std over seeds) and the best simple baseline."""
+    s = load_spot(folder)
+    if not s["variants"]:
+        raise ConfigError(f"no SPOT reference summaries in {folder / 'spot'}", fix="run `spvtp-bench spot reference`")
+    lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
+             "|---|---|" + "---|" * len(COLUMNS)]
+    for v, label in VARIANT_LABELS.items():
+        if v in s["variants"]:
+            doc = s["variants"][v]
+            seeds = ", ".join(str(x) for x in doc["seeds"])
+            lines.append(f"| {label} | {seeds} | " + " | ".join(_cell(doc["metrics"], doc.get("metrics_std"), k, d)
+                                                           for k, _, d in COLUMNS) + " |")
+    base = folder / f"{BASELINE}.json"
+    if base.is_file():
+        doc = json.loads(base.read_text(encoding="utf-8"))
+        lines.append(f"| {BASELINE} (best simple baseline) | {', '.join(str(x) for x in doc['seeds'])} | "
+                     + " | ".join(_cell(doc["metrics"], None, k, d) for k, _, d in COLUMNS) + " |")
+    any_doc = next(iter(s["variants"].values()))
+    head = (f"{any_doc['metrics']['n_samples']:,} validation samples, protocol `{any_doc['protocol_id'][:12]}`, "
+            f"correct prompt, `{s['runs']['preset'] if s['runs'] else '?'}` preset, randomly initialised backbone; "
+            "mean ± standard deviation over seeds:")
+    return head + "\n\n" + "\n".join(lines)
+
+
+def _delta(c: dict[str, Any], key: str, scale: float = 1.0, unit: str = " cm") -> str:
+    r = c["metrics"][key]
+    return (f"{r['delta'] * scale:+.2f}{unit} [{r['ci_low'] * scale:+.2f}, {r['ci_high'] * scale:+.2f}]")
+
+
+def spot_finding(folder: Path) -> str:
+    """The README's sentences on the finding: the paired bootstraps and the interventions."""
+    s = load_spot(folder)
+    parts = []
+    key = f"{PROMPTED}-vs-{UNPROMPTED}"
+    if key in s["compare"]:
+        c = s["compare"][key]
+        r = c["metrics"]["fde_cm"]
+        verdict = "excludes zero" if r["excludes_zero"] else "does NOT exclude zero"
+        parts.append(f"Prompted minus no-prompt SPOT: FDE {_delta(c, 'fde_cm')} (95% interval, {verdict}), "
+                     f"Pos.L2 {_delta(c, 'pos_l2_cm')}, C@10 {_delta(c, 'combined10_pct', unit=' points')}, "
+                     f"hierarchical paired bootstrap over seeds {', '.join(str(x) for x in c.get('seeds', []))} and "
+                     f"{c['n_episodes']} validation episodes.")
+        groups = c.get("groups") or {}
+        phase = {g.split("/", 1)[1]: v for g, v in groups.items() if g.startswith("phase/") and v.get("metrics")}
+        if phase:
+            best = min(phase, key=lambda g: phase[g]["metrics"]["fde_cm"]["delta"])
+            parts.append("By phase (chunk endpoint): " + ", ".join(
+                f"{g.replace('_', '-')} {phase[g]['metrics']['fde_cm']['delta']:+.2f} cm" for g in PHASE_ORDER if g in phase) +
+                f"; the largest reduction is in {best.replace('_', '-')}.")
+    key = f"{PROMPTED}-vs-{BASELINE}"
+    if key in s["compare"]:
+        c = s["compare"][key]
+        parts.append(f"Prompted SPOT minus {BASELINE} (the same seeds): FDE {_delta(c, 'fde_cm')}, C@10 "
+                     f"{_delta(c, 'combined10_pct', unit=' points')}.")
+    name = run_name(*INTERVENTION_RUN)
+    if name in s["interventions"]:
+        fde = {k: v["metrics"]["fde_cm"] for k, v in s["interventions"][name]["per_condition"].items()}
+
+        def pct(k: str) -> str:
+            return f"{100 * (fde[k] / fde['correct'] - 1):+.0f}%"
+
+        parts.append(f"Interventions on the seed-{INTERVENTION_RUN[1]} checkpoint: FDE {fde['correct']:.2f} cm with "
+                     f"the correct prompt; {pct('shuffle-object')} with a shuffled object, {pct('shuffle-target')} "
+                     f"with a shuffled target, {pct('swap')} with object and target swapped, "
+                     + "/".join(pct(f"jitter-{f}") for f in ("0.02", "0.05", "0.10", "0.20"))
+                     + " under 2/5/10/20% jitter, "
+                     + "/".join(pct(f"scale-{f}") for f in ("0.8", "0.9", "1.1", "1.2"))
+                     + f" under 0.8/0.9/1.1/1.2 scaling, {pct('missing-object')} without the object and "
+                     f"{pct('missing-target')} without the target.")
+    return " ".join(parts)
+
+
+def spot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[str] = ("small",)) -> dict[str, str]:
+    """The README's SPOT blocks, by name, from the committed JSON (none before the folder exists)."""
+    blocks = {}
+    for scale in scales:
+        folder = scale_dir(scale, reference_root)
+        if (folder / "spot" / "runs.json").is_file():
+            blocks[f"spot-{scale}"] = spot_table(folder)
+            blocks[f"spot-finding-{scale}"] = spot_finding(folder)
+    return blocks

@@ -1,0 +1,73 @@
+"""``spvtp-bench spot reference`` end to end on the tiny scale with a test-sized SPOT: every command of the plan
+runs as its own process, and the folder it writes is what the README and the tables read."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("timm")
+pytest.importorskip("diffusers")
+pytest.importorskip("accelerate")
+
+from click.testing import CliRunner  # noqa: E402
+
+from spvtp_bench.cli import main  # noqa: E402
+from spvtp_bench.reporting import spot_reference as sr  # noqa: E402
+from spvtp_bench.reporting.results import reference_results  # noqa: E402
+
+MICRO = ['backbone_kwargs={"depth": 1, "embed_dim": 48, "num_heads": 2}', "backbone_image_size=28", "dim=32",
+         "fusion_layers=1", "fusion_heads=2", "decoder_layers=1", "decoder_heads=2", "global_batch=8", "epochs=1",
+         "warmup_steps=0", "val_batches=1", "val_every=1"]
+
+
+def test_reference_plan_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path, private_store: Path) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "egospt-tiny").symlink_to(tiny_root)  # the session's synthetic data: the synth stage is skipped
+    ref = tmp_path / "ref"
+    (ref / "synthetic-tiny").mkdir(parents=True)
+    args = ["spot", "reference", "--scale", "tiny", "--work", str(work), "--run", "vision_bbox_and_bbox:42",
+            "--run", "none:42", "--jobs", "2", "--resamples", "1000", "--allow-few-episodes",
+            "--reference-root", str(ref), *[x for s in MICRO for x in ("--set", s)]]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    assert "synth: done already" in r.output
+    dest = ref / "synthetic-tiny" / "spot"
+    runs = json.loads((dest / "runs.json").read_text())
+    assert [(x["variant"], x["seed"]) for x in runs["runs"]] == [("vision_bbox_and_bbox", 42), ("none", 42)]
+    assert all(x["global_step"] > 0 and x["validation"] for x in runs["runs"])
+    assert runs["settings"] == MICRO
+    for v in ("vision_bbox_and_bbox", "none"):
+        s = json.loads((dest / v / "all" / "summary.json").read_text())
+        assert s["variant"] == v and s["seeds"] == [42] and s["predictor_options"] == {
+            "checkpoint": f"$W/runs/{v}-s{{seed}}"}
+        assert (dest / v / "phases" / "summary.json").is_file() and not list((dest / v).rglob("*.parquet"))
+    c = json.loads((dest / "compare" / "vision_bbox_and_bbox-vs-none.json").read_text())
+    assert c["difference"] == "A - B" and c["seeds"] == [42] and c["few_episodes"]
+    claims = (dest / "claims.md").read_text()
+    assert "pb-bbv-lowers-pos-fde" in claims and str(work) not in claims
+    iv = json.loads((dest / "interventions" / "vision_bbox_and_bbox-s42.json").read_text())
+    assert len(iv["per_condition"]) == 14
+    o = sr.Options(scale="tiny", runs=(("vision_bbox_and_bbox", (42,)), ("none", (42,))), settings=tuple(MICRO),
+                   resamples=1000, allow_few_episodes=True)
+    assert (dest / "commands.md").read_text() == sr.commands_text(o)
+
+    # the committed layout is what the tables read: one SPOT row per variant
+    rows, _ = reference_results("tiny", ref)
+    assert {x.name for x in rows} >= {"SPOT (vision_bbox_and_bbox)", "SPOT (none)",
+                                      "SPOT (vision_bbox_and_bbox-s42, interventions)"}
+    assert len(next(x for x in rows if x.name.endswith("interventions)")).conditions) == 14
+    table = sr.spot_table(ref / "synthetic-tiny")
+    assert "SPOT, BBox + visual" in table and "SPOT, no prompt" in table
+    assert "Prompted minus no-prompt SPOT: FDE" in sr.spot_finding(ref / "synthetic-tiny")
+
+    # collecting again from the same outputs gives the same bytes (timing aside)
+    before = {p.relative_to(dest): p.read_bytes() for p in dest.rglob("*") if p.is_file() and p.name != "timing.json"}
+    r = CliRunner().invoke(main, [*args, "--collect-only"])
+    assert r.exit_code == 0, r.output
+    after = {p.relative_to(dest): p.read_bytes() for p in dest.rglob("*") if p.is_file() and p.name != "timing.json"}
+    assert after == before

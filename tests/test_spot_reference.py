@@ -1,0 +1,294 @@
+"""SPOT's committed reference runs: the plan is the committed commands, and the committed results show the finding.
+
+The end-to-end run of the plan (tiny scale, a test-sized SPOT) is ``tests/spot/test_spot_reference_run.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from click.testing import CliRunner
+
+from spvtp_bench.cli import main
+from spvtp_bench.errors import ConfigError
+from spvtp_bench.reporting import spot_reference as sr
+from spvtp_bench.reporting.reference import TABLE_LABELS
+
+REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
+SPOT = REFERENCE / "synthetic-small" / "spot"
+
+
+def _load(rel: str) -> Any:
+    return json.loads((SPOT / rel).read_text(encoding="utf-8"))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the plan
+
+
+def test_plan_holds_the_section_4_runs() -> None:
+    steps = sr.plan()
+    trained = sorted((a[a.index("--variant") + 1], int(a[a.index("--seed") + 1]))
+                     for a in (s.args for s in steps if s.stage == "train"))
+    assert trained == sorted([("vision_bbox_and_bbox", 42), ("vision_bbox_and_bbox", 0), ("vision_bbox_and_bbox", 1),
+                              ("none", 42), ("none", 0), ("none", 1), ("bbox", 42), ("vision_bbox", 42),
+                              ("target_only", 42)])
+    for s in steps:
+        if s.stage == "train":
+            assert s.args[s.args.index("--preset") + 1] == "cpu" and "--resume" in s.args and s.parallel
+    predicted = [s for s in steps if s.stage == "predict" and "spot" in s.args]
+    assert len(predicted) == 9 and all(s.done_when and s.done_when.endswith(".parquet") for s in predicted)
+    stages = [s.stage for s in steps]
+
+    def first(stage: str) -> int:
+        return stages.index(stage)
+
+    def last(stage: str) -> int:
+        return len(stages) - 1 - stages[::-1].index(stage)
+
+    # every training before any prediction, every prediction before scoring and bootstrapping
+    assert last("features") < first("train") and last("train") < first("predict")
+    assert last("predict") < first("score") and last("predict") < first("compare")
+    assert first("interventions") < last("score") < first("claims") == len(steps) - 1
+    assert len({s.name for s in steps}) == len(steps)  # one log file each
+    gt = next(s for s in steps if s.stage == "gt")
+    assert "--no-register" in gt.args  # the user's ground-truth registry is left alone
+    for s in steps:
+        if s.stage in ("score", "compare"):
+            assert s.args[s.args.index("--gt") + 1] == "{W}/gt"
+    score = next(s for s in steps if s.name == "score-vision_bbox_and_bbox")
+    assert [a for a in score.args if a.endswith(".parquet")] == [
+        "{W}/preds/vision_bbox_and_bbox/seed42.parquet", "{W}/preds/vision_bbox_and_bbox/seed0.parquet",
+        "{W}/preds/vision_bbox_and_bbox/seed1.parquet"]
+    compares = [s.args[1:3] for s in steps if s.stage == "compare"]
+    assert compares == [("{W}/preds/vision_bbox_and_bbox", "{W}/preds/none"),
+                        ("{W}/preds/vision_bbox_and_bbox", "{W}/preds/prompt-retrieval")]
+    iv = next(s for s in steps if s.stage == "interventions")
+    assert iv.args[iv.args.index("--seed") + 1] == "42" and "checkpoint={W}/runs/vision_bbox_and_bbox-s{seed}" in iv.args
+
+
+def test_shown_commands_parse_back_to_the_arguments(tmp_path: Path) -> None:
+    work = tmp_path / "w k"  # a space: the quoting must hold
+    for step in sr.plan():
+        line = step.shown().replace("$W", str(work))
+        assert shlex.split(line) == ["spvtp-bench", *step.argv(work)], line
+
+
+def test_committed_commands_are_the_plan() -> None:
+    """Regenerate with: spvtp-bench spot reference --scale small --work /tmp/spot-ref --jobs 2 --readme README.md"""
+    assert (SPOT / "commands.md").read_text(encoding="utf-8") == sr.commands_text()
+    runs = _load("runs.json")
+    assert runs["preset"] == "cpu" and runs["settings"] == []
+    assert sorted((r["variant"], r["seed"]) for r in runs["runs"]) == sorted(
+        (v, s) for v, seeds in sr.RUNS for s in seeds)
+
+
+@pytest.mark.parametrize("runs, message", [
+    ((("vision_bbox_and_bbox", (42,)),), "must include 'none'"),
+    ((("vision_bbox_and_bbox", (42, 0)), ("none", (42,))), "need the same seeds"),
+    ((("vision_bbox_and_bbox", (0,)), ("none", (0,))), "interventions run on vision_bbox_and_bbox-s42"),
+    ((("none", (42,)), ("none", (0,)), ("vision_bbox_and_bbox", (42,))), "listed twice"),
+    ((("vision_bbox_and_bbox", (42, 42)), ("none", (42, 42))), "empty or repeat"),
+    ((("vision_bbox_and_bbox", (42,)), ("none", (42,)), ("bbox", ())), "empty or repeat"),
+])
+def test_bad_plans_are_refused(runs: Any, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        sr.plan(sr.Options(runs=runs))
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--run", "nonsense:1", "--dry-run"], "is not VARIANT:SEED"),
+    (["--run", "none:a", "--dry-run"], "seeds must be integers"),
+    (["--run", "none:42", "--dry-run"], "must include 'vision_bbox_and_bbox'"),
+    (["--jobs", "0"], "--jobs must be >= 1"),
+    (["--threads", "0", "--dry-run"], "threads and resamples must be >= 1"),
+    (["--run", "none:42,42", "--dry-run"], "empty or repeat"),
+    (["--readme-only", "--collect-only"], "goes with neither"),
+    (["--readme", "/nonexistent/README.md", "--readme-only"], "does not exist"),
+    ([], "--work is required"),
+    (["--collect-only", "--work", "/nonexistent/spot-ref"], "the work folder does not exist"),
+])
+def test_cli_refuses_bad_options_in_one_line(args: list[str], message: str) -> None:
+    r = CliRunner().invoke(main, ["spot", "reference", *args])
+    assert r.exit_code == 2 and message in r.output and "Traceback" not in r.output, r.output
+
+
+def test_dry_run_prints_the_commands() -> None:
+    r = CliRunner().invoke(main, ["spot", "reference", "--dry-run"])
+    assert r.exit_code == 0 and r.output == sr.commands_text() + "\n"
+
+
+def test_runner_skips_finished_stages_and_reports_failures(tmp_path: Path) -> None:
+    done = tmp_path / "done.txt"
+    done.write_text("x")
+    lines: list[str] = []
+    runner = sr.Runner(tmp_path, echo=lines.append)
+    runner.run([sr.Step("synth", ("synth", "{W}/never-written"), "{W}/done.txt", "synth")])
+    assert lines == [f"synth: done already ({done})"] and not (tmp_path / "never-written").exists()
+    with pytest.raises(ConfigError, match=r"failed \(exit 2\).*No such option '--no-such-option'"):
+        runner.run([sr.Step("score", ("score", "--no-such-option"), name="score-x")])
+    assert "No such option" in (tmp_path / "logs" / "score-x.log").read_text()
+
+
+def _finished(run_dir: Path, step: int = 10) -> Path:
+    ck = run_dir / "checkpoints" / f"step-{step:08d}"
+    ck.mkdir(parents=True)
+    (ck / "state.json").write_text(json.dumps({"finished": True, "global_step": step}))
+    return ck
+
+
+def test_a_training_is_done_when_its_newest_checkpoint_is_finished(tmp_path: Path) -> None:
+    runner = sr.Runner(tmp_path)
+    train = sr.Step("train", ("spot", "train", "--out", "{W}/runs/none-s42", "--resume"), name="t")
+    assert runner.done(train) is None
+    ck = _finished(tmp_path / "runs" / "none-s42", 10)
+    assert runner.done(train) == "finished at step-00000010"
+    later = tmp_path / "runs" / "none-s42" / "checkpoints" / "step-00000020"
+    later.mkdir()
+    (later / "state.json").write_text(json.dumps({"finished": False}))
+    assert runner.done(train) is None  # resumed past the finished one: not done
+    # a SPOT prediction older than its checkpoint is made again
+    pred = sr.Step("predict", ("predict", "--predictor-arg", "checkpoint={W}/runs/none-s{seed}", "--seed", "42",
+                               "--out", "{W}/preds/none/seed42.parquet"), "{W}/preds/none/seed42.parquet", "p")
+    out = tmp_path / "preds" / "none" / "seed42.parquet"
+    out.parent.mkdir(parents=True)
+    out.write_bytes(b"x")
+    assert runner.done(pred) is None  # its run is not finished
+    shutil.rmtree(later)
+    os.utime(ck, (out.stat().st_mtime + 10, out.stat().st_mtime + 10))
+    assert runner.done(pred) is None  # the checkpoint is newer
+    os.utime(ck, (out.stat().st_mtime - 10, out.stat().st_mtime - 10))
+    assert runner.done(pred) == str(out)
+
+
+def test_a_failed_training_starts_no_more_and_reports_every_failure(tmp_path: Path) -> None:
+    started: list[str] = []
+
+    class Failing(sr.Runner):
+        def run_one(self, step: sr.Step) -> None:
+            started.append(step.name)
+            time.sleep(0.05)
+            raise ConfigError(f"{step.name} broke")
+
+    steps = [sr.Step("train", ("spot", "train", "--out", f"{{W}}/runs/r{i}"), name=f"r{i}") for i in range(6)]
+    with pytest.raises(ConfigError, match=r"2 training\(s\) failed: r\d broke; r\d broke"):
+        Failing(tmp_path, jobs=2, echo=lambda _: None).run(steps)
+    assert sorted(started) == ["r0", "r1"]  # the two running ones finished; the queued four never started
+
+
+def test_collect_refuses_missing_outputs_and_keeps_the_old_folder(tmp_path: Path) -> None:
+    ref = tmp_path / "ref"
+    old = ref / "synthetic-small" / "spot"
+    old.mkdir(parents=True)
+    (old / "runs.json").write_text("{}")
+    work = tmp_path / "work"
+    _finished(work / "runs" / "vision_bbox_and_bbox-s42")  # no run.json: the first input missing
+    with pytest.raises(ConfigError, match="no training run"):
+        sr.collect(sr.Options(), work, ref)
+    assert (old / "runs.json").read_text() == "{}"
+    assert sorted(p.name for p in (ref / "synthetic-small").iterdir()) == ["spot"]  # nothing half-written beside
+
+
+def test_scrub_replaces_machine_paths_in_keys_and_values(tmp_path: Path) -> None:
+    work = tmp_path / "work"
+    work.mkdir()
+    data = tmp_path / "elsewhere" / "tiny"
+    data.mkdir(parents=True)
+    (work / "egospt-tiny").symlink_to(data)
+    doc = {"checkpoint": f"{work}/runs/x-s{{seed}}", f"{work}/k": [f"{data}/scene1", "plain"],
+           "repo": str(sr.PROTOCOLS_ROOT.parent / "protocols")}
+    assert sr._scrub(doc, sr._roots(work)) == {"checkpoint": "$W/runs/x-s{seed}", "$W/k": ["$W/egospt-tiny/scene1", "plain"],
+                                               "repo": "$REPO/protocols"}
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the committed results
+
+
+def test_committed_folder_is_complete() -> None:
+    for v, seeds in sr.RUNS:
+        s = _load(f"{v}/all/summary.json")
+        assert s["variant"] == v and s["seeds"] == sorted(seeds) and s["model"] == f"spot-{v}"
+        for part in ("phases/summary.json", "pick_place/summary.json"):
+            assert (SPOT / v / part).is_file()
+        assert "$W/runs/" in json.dumps(s)  # the scratch folder is scrubbed, the option kept
+    for f in SPOT.rglob("*"):
+        if f.is_file():
+            text = f.read_text(encoding="utf-8").replace("export W=/tmp/spot-ref", "")  # commands.md's example
+            for machine in ("/tmp/", "/root/", "/home/", str(REFERENCE.parent)):
+                assert machine not in text, (f, machine)
+    protocol = json.loads((REFERENCE / "synthetic-small" / "prompt-retrieval.json").read_text())["protocol_id"]
+    assert {r["protocol_id"] for r in _load("runs.json")["runs"]} == {protocol}
+    assert all(r["global_step"] > 0 and r["validation"] for r in _load("runs.json")["runs"])
+
+
+def test_committed_results_show_the_finding() -> None:
+    """Section 4 of the SPOT issue: what must hold on synthetic-small."""
+    prompted = _load("vision_bbox_and_bbox/all/summary.json")["metrics"]
+    unprompted = _load("none/all/summary.json")["metrics"]
+    assert prompted["fde_cm"] < unprompted["fde_cm"]
+    c = _load("compare/vision_bbox_and_bbox-vs-none.json")
+    r = c["metrics"]["fde_cm"]
+    assert r["delta"] < 0 and r["ci_high"] < 0 and r["excludes_zero"]
+    assert c["seeds"] == [0, 1, 42]
+    for base in TABLE_LABELS:
+        m = json.loads((REFERENCE / "synthetic-small" / f"{base}.json").read_text())["metrics"]
+        assert prompted["fde_cm"] < m["fde_cm"], base
+        assert prompted["combined10_pct"] > m["combined10_pct"], base
+    vs_best = _load("compare/vision_bbox_and_bbox-vs-prompt-retrieval.json")["metrics"]["fde_cm"]
+    assert vs_best["ci_high"] < 0
+    fde = {k: v["metrics"]["fde_cm"] for k, v in _load("interventions/vision_bbox_and_bbox-s42.json")["per_condition"].items()}
+    assert len(fde) == 14
+    assert fde["shuffle-object"] > fde["correct"] and fde["shuffle-target"] > fde["correct"]
+    # swap raises FDE more than the shuffled object but less than the shuffled target here: the README's
+    # "SPOT's reference runs" explains why (the swapped target sits where the hand already is)
+    assert fde["shuffle-object"] < fde["swap"] < fde["shuffle-target"]
+
+
+def test_committed_claims_report_checks_the_papers_prompting_claims() -> None:
+    text = (SPOT / "claims.md").read_text(encoding="utf-8")
+    for cid in ("pb-bbv-lowers-pos-fde", "abstract-prompting-reduces-errors", "pi-shuffle-raises-fde"):
+        assert cid in text
+    row = next(x for x in text.splitlines() if "pb-bbv-lowers-pos-fde" in x)
+    assert row.split("|")[2].strip() == "reproduced"
+
+
+def test_paper_tables_take_the_spot_reference_rows() -> None:
+    from spvtp_bench.reporting.paper_tables import make_tables
+
+    prompting, interventions, phases = make_tables(["baseline-results", "prompt-interventions", "phase-analysis"],
+                                                   reference="small")
+
+    def ref_rows(view: Any) -> dict[str, Any]:
+        return {r.name: r for p in view.parts for g in p.groups for r in g.rows if r.origin == "reference synthetic-small"}
+
+    rows = ref_rows(prompting)
+    assert {f"SPOT ({v})" for v, _ in sr.RUNS} <= set(rows)
+    fde = _load("vision_bbox_and_bbox/all/summary.json")["metrics"]["fde_cm"]
+    col = [c.metrics for c in prompting.parts[0].columns].index(("fde_cm",))
+    assert rows["SPOT (vision_bbox_and_bbox)"].cells[col][0].value == pytest.approx(fde)
+    iv = ref_rows(interventions)
+    swap = _load("interventions/vision_bbox_and_bbox-s42.json")["per_condition"]["swap"]["metrics"]
+    row = iv["SPOT (vision_bbox_and_bbox-s42, interventions), role swap"]
+    assert row.cells[[c.metrics for c in interventions.parts[0].columns].index(("fde_cm",))][0].value == \
+        pytest.approx(swap["fde_cm"])
+    assert {f"SPOT ({v})" for v, _ in sr.RUNS} <= set(ref_rows(phases))  # the score folders carry phases/
+    assert not any("/work/" in n or "/tmp/" in n for n in prompting.notes + interventions.notes)
+
+
+def test_spot_blocks_render_the_committed_results() -> None:
+    blocks = sr.spot_blocks(REFERENCE)
+    assert set(blocks) == {"spot-small", "spot-finding-small"}
+    table = blocks["spot-small"]
+    prompted = _load("vision_bbox_and_bbox/all/summary.json")
+    assert f"{prompted['metrics']['fde_cm']:.2f} ± {prompted['metrics_std']['fde_cm']:.2f}" in table
+    assert len([x for x in table.splitlines() if x.startswith("| SPOT")]) == len(sr.RUNS)
+    r = _load("compare/vision_bbox_and_bbox-vs-none.json")["metrics"]["fde_cm"]
+    assert f"FDE {r['delta']:+.2f} cm [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}]" in blocks["spot-finding-small"]
