@@ -16,8 +16,9 @@ Every ablation of the paper is one value: ``head`` (``flow``, ``diffusion``), ``
   model learns faster from unit-scale inputs), global batch 64 with lr 3e-4 and a 100-step warmup
   (more steps from a small data set), 20 epochs (~1,600 steps on synthetic-small), validation every 5 epochs on
   4 batches, no loader workers (the feature cache makes loading trivial), fp32 (2-core CPUs have no fast bf16).
-  Measured on the 2-core machine (busy with other jobs, 1 thread): the one-off cache build ~3.5 min
-  (5,432 frames, shared by every seed and variant), then ~140 training samples/s, ~12 min per seed.
+  Measured on the 2-core machine (1 thread): the one-off cache build ~2 min quiet, ~3.5 min under load
+  (5,392 frames, shared by every seed and variant), then ~140 training samples/s, 11-13 min per seed with two
+  seeds training side by side.
 """
 
 from __future__ import annotations
