@@ -140,8 +140,13 @@ def _pct(fde: dict[str, float], c: str) -> str:
 
 def intervention_sentence(folder: Path) -> str:
     """The README's sentence on prompt-retrieval's FDE change under each intervention."""
-    s = json.loads((folder / "interventions" / f"{INTERVENTION_MODEL}.json").read_text())
-    fde = {c: v["metrics"]["fde_cm"] for c, v in s["per_condition"].items()}
+    return intervention_changes(json.loads((folder / "interventions" / f"{INTERVENTION_MODEL}.json").read_text()))
+
+
+def intervention_changes(summary: dict[str, Any]) -> str:
+    """One model's FDE under the correct prompt and its change under every intervention, from an
+    ``all/summary.json`` holding every condition."""
+    fde = {c: v["metrics"]["fde_cm"] for c, v in summary["per_condition"].items()}
     jit = "/".join(_pct(fde, f"jitter-{f}") for f in ("0.02", "0.05", "0.10", "0.20"))
     scl = "/".join(_pct(fde, f"scale-{f}") for f in ("0.8", "0.9", "1.1", "1.2"))
     return (f"FDE {fde['correct']:.2f} cm with the correct prompt; {_pct(fde, 'shuffle-object')} with a shuffled "

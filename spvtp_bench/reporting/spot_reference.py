@@ -41,9 +41,10 @@ from itertools import takewhile
 from pathlib import Path
 from typing import Any
 
+from ..analysis.five_phase import PHASES
 from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text
-from .reference import PROTOCOLS_ROOT, REFERENCE_ROOT, scale_dir
+from .reference import PROTOCOLS_ROOT, REFERENCE_ROOT, intervention_changes, scale_dir
 
 #: the runs of section 4: (variant, seeds)
 RUNS: tuple[tuple[str, tuple[int, ...]], ...] = (
@@ -68,7 +69,6 @@ VARIANT_LABELS = {
     "target_only": "SPOT, target only (`target_only`)",
     "none": "SPOT, no prompt (`none`)",
 }
-PHASE_ORDER = ("approach", "pre_grasp", "grasp", "transport", "placement")
 W = "{W}"  # the scratch folder in a command's arguments; shown as $W in commands.md
 
 
@@ -294,9 +294,9 @@ class Runner:
         path = Path(step.done_when.replace(W, str(self.work)))
         if not path.is_file():
             return None
-        run = next((a.removeprefix("checkpoint=") for a in step.argv(self.work) if a.startswith("checkpoint=")), None)
+        argv = step.argv(self.work)
+        run = next((a.removeprefix("checkpoint=") for a in argv if a.startswith("checkpoint=")), None)
         if run is not None:  # SPOT's predictions are stale once their checkpoint is newer
-            argv = step.argv(self.work)
             ck = _finished_run(Path(run.replace("{seed}", argv[argv.index("--seed") + 1])))
             if ck is None or path.stat().st_mtime < ck.stat().st_mtime:
                 return None
@@ -323,15 +323,21 @@ class Runner:
         if why is not None:
             self.echo(f"{step.name or step.stage}: done already ({why})")
             return
+        self._start(step)
+
+    def _start(self, step: Step) -> None:
         self.echo(f"$ {step.shown()}")
         self.run_one(step)
 
     def _parallel(self, group: list[Step]) -> None:
         """Run ``group`` ``jobs`` at a time; after a failure start no more, let the running ones finish, report all."""
-        todo = [s for s in group if self.done(s) is None]
+        todo = []
         for s in group:
-            if s not in todo:
-                self.echo(f"{s.name}: done already ({self.done(s)})")
+            why = self.done(s)
+            if why is None:
+                todo.append(s)
+            else:
+                self.echo(f"{s.name}: done already ({why})")
         self.echo(f"{group[0].stage}: {len(todo)} run(s), {self.jobs} at a time")
         stop = threading.Event()
         failures: list[str] = []
@@ -340,7 +346,7 @@ class Runner:
             if stop.is_set():
                 return
             try:
-                self._one(step)
+                self._start(step)
             except Exception as exc:
                 stop.set()  # set in the worker, before it can take the next queued step
                 failures.append(str(exc))
@@ -371,17 +377,21 @@ def run_plan(o: Options, work: str | Path, jobs: int = 1, echo: Callable[[str], 
     """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run in ``work``."""
     work = Path(work).expanduser().resolve()
     runner = Runner(work, jobs, echo)
-    path = work / "timing.json"
-    try:
-        before = {k: float(v) for k, v in json.loads(path.read_text(encoding="utf-8")).items()}
-    except (OSError, ValueError, TypeError, AttributeError):
-        before = {}
+    before = _timing(work)
     try:
         runner.run(plan(o))
     finally:
         total = {k: before.get(k, 0.0) + runner.timing.get(k, 0.0) for k in sorted({*before, *runner.timing})}
-        atomic_write_json(path, total)
+        atomic_write_json(work / "timing.json", total)
     return total
+
+
+def _timing(work: Path) -> dict[str, float]:
+    """The seconds per stage that the earlier runs of the plan in ``work`` took (none yet: empty)."""
+    try:
+        return {k: float(v) for k, v in json.loads((work / "timing.json").read_text(encoding="utf-8")).items()}
+    except (OSError, ValueError, TypeError, AttributeError):
+        return {}
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -487,11 +497,8 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         raise ConfigError("no claims report", where=str(work / "claims.md"),
                           fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing") from None
     if timing is None:
-        try:
-            timing = json.loads((work / "timing.json").read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            timing = {}
-    files["timing.json"] = {**{k: round(float(v), 1) for k, v in sorted((timing or {}).items())},
+        timing = _timing(work)
+    files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
                             "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
                                     "runs; for the record, not compared by any test"}
 
@@ -597,7 +604,7 @@ def spot_finding(folder: Path) -> str:
         if phase:
             best = min(phase, key=lambda g: phase[g]["metrics"]["fde_cm"]["delta"])
             parts.append("By phase (chunk endpoint): " + ", ".join(
-                f"{g.replace('_', '-')} {phase[g]['metrics']['fde_cm']['delta']:+.2f} cm" for g in PHASE_ORDER if g in phase) +
+                f"{g.replace('_', '-')} {phase[g]['metrics']['fde_cm']['delta']:+.2f} cm" for g in PHASES if g in phase) +
                 f"; the largest reduction is in {best.replace('_', '-')}.")
     key = f"{PROMPTED}-vs-{BASELINE}"
     if key in s["compare"]:
@@ -606,19 +613,8 @@ def spot_finding(folder: Path) -> str:
                      f"{_delta(c, 'combined10_pct', unit=' points')}.")
     name = run_name(*INTERVENTION_RUN)
     if name in s["interventions"]:
-        fde = {k: v["metrics"]["fde_cm"] for k, v in s["interventions"][name]["per_condition"].items()}
-
-        def pct(k: str) -> str:
-            return f"{100 * (fde[k] / fde['correct'] - 1):+.0f}%"
-
-        parts.append(f"Interventions on the seed-{INTERVENTION_RUN[1]} checkpoint: FDE {fde['correct']:.2f} cm with "
-                     f"the correct prompt; {pct('shuffle-object')} with a shuffled object, {pct('shuffle-target')} "
-                     f"with a shuffled target, {pct('swap')} with object and target swapped, "
-                     + "/".join(pct(f"jitter-{f}") for f in ("0.02", "0.05", "0.10", "0.20"))
-                     + " under 2/5/10/20% jitter, "
-                     + "/".join(pct(f"scale-{f}") for f in ("0.8", "0.9", "1.1", "1.2"))
-                     + f" under 0.8/0.9/1.1/1.2 scaling, {pct('missing-object')} without the object and "
-                     f"{pct('missing-target')} without the target.")
+        parts.append(f"Interventions on the seed-{INTERVENTION_RUN[1]} checkpoint: "
+                     f"{intervention_changes(s['interventions'][name])}")
     return " ".join(parts)
 
 
