@@ -192,3 +192,27 @@ def stable_int(*parts: object) -> int:
     """A 64-bit integer derived from `parts` by sha256: seeds that never depend on call order."""
     digest = hashlib.sha256("\x1f".join(str(p) for p in parts).encode("utf-8")).digest()
     return int.from_bytes(digest[:8], "little")
+
+
+def protected_root(path: str | os.PathLike[str]) -> Path | None:
+    """The ground-truth bundle or EgoSPT data root that ``path`` lies in (or is), else None.
+
+    No command writes there: a bundle is hashed as a whole and a data root is the user's recording.
+    A ground-truth bundle is a folder holding ``protocol.json`` and ``samples.parquet``; a data root holds
+    ``annotations_merged.json``.
+    """
+    p = Path(os.path.abspath(Path(path).expanduser()))
+    for d in [p, *p.parents]:
+        if d.is_dir() and (((d / "protocol.json").is_file() and (d / "samples.parquet").is_file())
+                           or (d / "annotations_merged.json").is_file()):
+            return d
+    return None
+
+
+def refuse_protected_output(path: str | os.PathLike[str], what: str = "output") -> None:
+    """Raise ``OutputError`` when ``path`` would write into a ground-truth bundle or a data root."""
+    root = protected_root(path)
+    if root is not None:
+        kind = "an EgoSPT data root" if (root / "annotations_merged.json").is_file() else "a ground-truth bundle"
+        raise OutputError(f"refusing to write the {what} into {kind} ({root})", where=str(Path(path).expanduser()),
+                          fix="choose an output path outside it")
