@@ -56,9 +56,11 @@ def main() -> None:
         for variant in ("bbox", "vision_bbox_and_bbox"):
             spec.variant = variant
             best = 0.0
-            for rep in range(3):
+            for rep in range(5):  # best of 5: one run is ~0.1-0.3 s, so a busy machine shows in single runs
                 t0 = time.perf_counter()
-                run_predictor(load_predictor("zero-motion"), spec, work / f"z{rep}.parquet", "z", progress=False, prepared=prepared)
+                # one file per run: predict refuses to overwrite another run's predictions
+                run_predictor(load_predictor("zero-motion"), spec, work / f"z-{variant}-{rep}.parquet", "z",
+                              progress=False, prepared=prepared)
                 best = max(best, n / (time.perf_counter() - t0))
             print(f"zero-motion, {variant}: {best:,.0f} samples/s over {n} samples (goal >= 2,000)")
         spec.variant = "bbox"

@@ -7,6 +7,9 @@ Usage: python benchmarks/bench_phases.py [--scale small] [--chunks 10024] [--rep
   five-phase boundary errors against the true boundaries (median, 90th percentile and max of |error|, median
   signed error, in strided steps), detector-vs-fallback counts and whether the fallback takes exactly the
   defective recordings, contact and apex errors in raw frames, and high-confidence episodes versus the rest;
+- readings: where the appendix is loose (``protocols/phases.md``, "Readings"), what the other reading would
+  change on the same episodes: fallbacks, episodes whose boundaries move, and chunk endpoints (t in [4, M - 16),
+  endpoint t + 16) whose phase changes, over every episode and over the frozen manifest's validation split;
 - speed: ``score`` of one seed over ``--chunks`` chunks (the paper's 10,024, from synthetic full-scale episodes,
   257 or so) without and with every phase output (five phases, pick/place, horizon curves, their files), in the
   same run; validation of a predictions file, scoring and writing are timed, loading the bundle is not (the
@@ -88,6 +91,91 @@ def accuracy(scale: str) -> None:
                 print(f"    {k:5s} {stats(a)}  within 15: {np.mean(np.abs(a) <= 15):.1%}")
 
 
+def _order_on(phases: tuple[int, ...]):  # type: ignore[no-untyped-def]
+    """``enforce_order`` keeping ``min_steps`` only in the given phases (the others only ordered)."""
+
+    def enforce(b: list[int], n_steps: int, min_steps: int = 2) -> tuple[tuple[int, int, int, int], bool]:
+        need = [min_steps if k in phases else 0 for k in range(5)]  # phase k = [b_k, b_k+1), b_0 = 0, b_5 = M
+        out = list(b)
+        out[0] = max(out[0], need[0])
+        for k in range(1, 4):
+            out[k] = max(out[k], out[k - 1] + need[k])
+        out[3] = min(out[3], n_steps - need[4])
+        for k in range(2, -1, -1):
+            out[k] = min(out[k], out[k + 1] - need[k + 1])
+        return (out[0], out[1], out[2], out[3]), out != list(b)
+
+    return enforce
+
+
+def readings(scale: str) -> None:
+    """The other reading of each loose place in the appendix, against the protocol's, on the same episodes."""
+    import dataclasses
+    import json
+
+    from spvtp_bench.analysis import five_phase
+
+    eps = simulated(scale)
+    manifest = Path(__file__).resolve().parents[1] / "protocols" / f"synthetic-{scale}" / "split_manifest.json"
+    val = set(json.loads(manifest.read_text())["val"]["episodes"]) if manifest.is_file() else set()
+    P = five_phase.DEFAULT_FIVE_PHASE
+
+    def run(params=P):  # type: ignore[no-untyped-def]
+        return [five_phase.segment_five_phase(e["gripper_m"], e["poses"][:, :3, 3], params) for e in eps]
+
+    base = run()
+    H, K = 16, 4
+
+    def compare(other: list) -> str:  # type: ignore[type-arg]
+        parts = []
+        for name, keep in (("all", lambda k: True), ("val", lambda k: k in val)):
+            if name == "val" and not val:
+                continue
+            n_end = n_changed = n_moved = n_fb = n_eps = n_defect = 0
+            for e, x, y in zip(eps, base, other):
+                if not keep(e["key"]):
+                    continue
+                end = np.arange(K, x.n_steps - H) + H
+                n_changed += int(np.sum(x.phases()[end] != y.phases()[end]))
+                n_end += len(end)
+                n_moved += x.boundaries != y.boundaries
+                n_fb += y.path == "fallback"
+                n_defect += y.path == "detector" and e["truth"]["defect"] is not None
+                n_eps += 1
+            parts.append(f"{name} {n_eps}: fallback {n_fb} (detector on {n_defect} defective recordings), boundaries "
+                         f"moved in {n_moved}, endpoints changing phase {n_changed}/{n_end} = "
+                         f"{100 * n_changed / max(n_end, 1):.1f}%")
+        return "; ".join(parts)
+
+    n_fb = sum(r.path == "fallback" for r in base)
+    print(f"readings on synthetic-{scale} (the protocol's: fallback {n_fb}; order rule moved a boundary in "
+          f"{sum(r.adjusted for r in base)} episodes)")
+    print("  neighbourhoods as windows of 5 and 7 steps (+-2 / +-3) instead of +-5 / +-7:\n    "
+          + compare(run(dataclasses.replace(P, pregrasp_radius=2, placement_radius=3))))
+    print("  no 0.05 per step minimum on the late derivative (any positive one):\n    "
+          + compare(run(dataclasses.replace(P, derivative_min=float(np.nextafter(0.0, 1.0))))))
+    import math
+    import types
+
+    half_up = types.SimpleNamespace(ceil=lambda x: math.floor(x + 0.5), floor=math.floor, isfinite=math.isfinite)
+    n_open = sum(max(5, math.ceil(0.12 * r.n_steps)) != max(5, math.floor(0.12 * r.n_steps + 0.5)) for r in base)
+    try:
+        five_phase.math = half_up  # type: ignore[assignment]  # five_phase calls math.ceil only for this window
+        other = run()
+    finally:
+        five_phase.math = math
+    print(f"  open-level window of 12% of M rounded half up instead of up (a different window in {n_open}):\n    "
+          + compare(other))
+    original = five_phase.enforce_order
+    try:
+        five_phase.enforce_order = _order_on((1, 2, 4))  # type: ignore[assignment]
+        other = run()
+    finally:
+        five_phase.enforce_order = original
+    print("  two steps only in Pre-grasp, Grasp/occl. and Placement (Approach, Transport only ordered):\n    "
+          + compare(other))
+
+
 def bundle(n_chunks: int):  # type: ignore[no-untyped-def]
     """An in-memory ground truth of ``n_chunks`` chunks from synthetic full-scale episodes (every 11th)."""
     from spvtp_bench.geometry import actions_from_relative, relative_pose
@@ -163,6 +251,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     accuracy(args.scale)
+    readings(args.scale)
     speed(args.chunks, args.repeats)
 
 

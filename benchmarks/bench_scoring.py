@@ -3,8 +3,9 @@
 Usage: python benchmarks/bench_scoring.py [--gt GT_DIR]
 
 With ``--gt`` the targets, episodes and scenes are those of a real ground-truth bundle (for example the
-paper-size synthetic protocol: ``spvtp-bench gt`` on ``synth --scale full``), and the predictions are the
-targets plus seeded noise; without it, a simulated protocol of the paper's size.
+paper-size synthetic protocol, built in seconds without rendering video: ``spvtp-bench gt --synthetic full
+--width 128 --height 72 --manifest protocols/synthetic-full/split_manifest.json --out /tmp/gt-full``), and the
+predictions are the targets plus seeded noise; without it, a simulated protocol of the paper's size.
 
 - scoring 10,024 chunks (the paper's validation size), all metrics overall and per scene, against a
   straightforward per-sample Python loop (goal: >= 50x);

@@ -91,8 +91,9 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
     protocol = build_gt(root, manifest, out / "gt", register=False)
     kept = register_gt(str(protocol["protocol_id"]), out / "gt", replace=False)  # never re-point silently
     if kept is not None:
-        echo(f"      protocol {protocol['protocol_id'][:16]} stays registered to {kept} (not re-pointed to {out / 'gt'}; "
-             f"`spvtp-bench gt ... --out {out / 'gt'}` would re-point it)")
+        echo(f"      this protocol's ground truth was already registered on this machine, at {kept}: `score` without "
+             f"--gt keeps finding that copy (the same protocol id, so the same bundle); this run's copy is "
+             f"{out / 'gt'} (the registry is $SPVTP_HOME/gt_registry.json, shared by every user of $SPVTP_HOME)")
     timing["gt_s"] = time.perf_counter() - t1
     echo(f"[4/6] ground truth: {protocol['n_samples']} validation samples, protocol {protocol['protocol_id'][:16]}")
     spec = RunSpec(data_root=str(root), manifest=manifest, variant=variant, cache_dir=str(out / "cache"))

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import __version__
 from .errors import ConfigError, SubmissionError
-from .io import atomic_path, atomic_write_json, check_output_path, ensure_dir
+from .io import atomic_path, atomic_write_json, check_output_path, ensure_dir, refuse_protected_output
 from .metrics.core import (
     METRIC_KEYS,
     VALUE_KEYS,
@@ -41,6 +41,7 @@ from .submission import (
     read_protocol_id,
     validate_predictions,
 )
+from .values import quote
 
 SUMMARY_SCHEMA = "spvtp-summary"
 SUMMARY_VERSION = 2
@@ -48,6 +49,8 @@ SUMMARY_VERSION = 2
 STD_NOTE = "a ± b: mean and sample standard deviation (ddof = 1) over seeds; no ± with one seed"
 #: ``compare`` refuses fewer resamples than this (the paper uses 10,000)
 MIN_RESAMPLES = 1000
+#: ... and more than this: the resample draws are held in memory (about 12 bytes per resample and episode)
+MAX_RESAMPLES = 1_000_000
 #: ``compare`` refuses (unless told to flag instead) an interval over fewer validation episodes than this:
 #: with a handful of episodes the percentile interval of an episode bootstrap is too narrow to trust
 MIN_EPISODES = 10
@@ -234,7 +237,7 @@ def score(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: st
     ``spvtp-bench score`` runs.
     """
     if out is not None:
-        check_output_path(out, folder=True)  # fail before the work, not after it
+        check_score_output(out)  # fail before the work, not after it
     files = expand_paths(paths, out=out)
     gt = resolve_gt(list(files), gt_dir)
     result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced)
@@ -245,6 +248,27 @@ def score(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: st
 
 # ----------------------------------------------------------------------------------------------------------
 # score outputs
+
+
+def check_score_output(out: str | Path) -> Path:
+    """Check, before any work, that ``score`` may write its output folder ``out``.
+
+    Raises:
+        OutputError: ``out`` lies in a ground-truth bundle or an EgoSPT data root (no command writes there),
+            or cannot be written.
+    """
+    refuse_protected_output(out, "score outputs")
+    return check_output_path(out, folder=True)
+
+
+def check_compare_output(out: str | Path) -> Path:
+    """Check, before any work, that ``compare`` may write its JSON report to the file ``out``.
+
+    Raises:
+        OutputError: ``out`` lies in a ground-truth bundle or a data root, or cannot be written.
+    """
+    refuse_protected_output(out, "comparison report")
+    return check_output_path(out, folder=False)
 
 #: provenance columns at the end of every metrics.csv row
 PROVENANCE_COLUMNS = ("model", "variant", "protocol_id", "tool_version")
@@ -328,12 +352,28 @@ def write_outputs(out: Path, result: ScoreResult) -> None:
 
 
 def check_bootstrap_options(resamples: int, seed: int) -> None:
-    """Refuse a bootstrap that is too small to give a 95% interval, or a seed numpy cannot take."""
-    if resamples < MIN_RESAMPLES:
-        raise ConfigError(f"--resamples {resamples} is below the minimum of {MIN_RESAMPLES} for a 95% interval",
+    """Refuse a bootstrap that is too small to give a 95% interval or too large to hold in memory, or a seed
+    numpy cannot take."""
+    if isinstance(resamples, bool) or not isinstance(resamples, (int, np.integer)):
+        raise ConfigError(f"--resamples must be an integer, got {quote(resamples, 60)}",
                           fix=f"pass --resamples {MIN_RESAMPLES} or more (the paper uses 10000)")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ConfigError(f"--seed must be an integer, got {quote(seed, 60)}", fix="pass e.g. --seed 0")
+    if resamples < MIN_RESAMPLES:
+        raise ConfigError(f"--resamples {quote(resamples, 40)} is below the minimum of {MIN_RESAMPLES} for a 95% "
+                          "interval", fix=f"pass --resamples {MIN_RESAMPLES} or more (the paper uses 10000)")
+    if resamples > MAX_RESAMPLES:
+        raise ConfigError(f"--resamples {quote(resamples, 40)} is above the maximum of {MAX_RESAMPLES:,} (the draws "
+                          "are held in memory)", fix=f"pass --resamples between {MIN_RESAMPLES} and {MAX_RESAMPLES} "
+                          "(the paper uses 10000)")
     if seed < 0:
-        raise ConfigError(f"--seed {seed} is negative; bootstrap seeds are integers >= 0", fix="pass e.g. --seed 0")
+        raise ConfigError(f"--seed {quote(seed, 40)} is negative; bootstrap seeds are integers >= 0",
+                          fix="pass e.g. --seed 0")
+
+
+def _unsigned_zero(x: Any) -> float:
+    """``float(x)`` with a negative zero made positive, so no report shows ``-0.00`` for an exact zero."""
+    return float(x) + 0.0
 
 
 def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resamples: int = 10_000, seed: int = 0,
@@ -355,7 +395,7 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     """
     check_bootstrap_options(resamples, seed)
     if out is not None:
-        check_output_path(out, folder=False)
+        check_compare_output(out)
     files_a, files_b = expand_paths([a]), expand_paths([b])
     gt = resolve_gt(list(files_a), gt_dir)
     pa_, pb_ = validated(files_a, gt, allow_partial), validated(files_b, gt, allow_partial)
@@ -395,9 +435,11 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     res = paired_bootstrap(va, vb, ep_idx, n_resamples=resamples, seed=seed)
 
     def as_metrics(r: Any, few_episodes: bool) -> dict[str, Any]:
-        # an interval over fewer than MIN_EPISODES episodes (flagged) is never called significant: with one or two
-        # episodes the resampled interval collapses onto the point estimate
-        return {k: {"delta": float(r.point[j]), "ci_low": float(r.lo[j]), "ci_high": float(r.hi[j]),
+        # a group over fewer than MIN_EPISODES episodes (flagged) is never called significant: with one or two
+        # episodes the resampled interval collapses onto the point estimate; a zero-width interval never is
+        # (BootstrapResult.excludes_zero), the overall one included
+        return {k: {"delta": _unsigned_zero(r.point[j]), "ci_low": _unsigned_zero(r.lo[j]),
+                    "ci_high": _unsigned_zero(r.hi[j]), "zero_width": bool(r.zero_width[j]),
                     "excludes_zero": bool(r.excludes_zero[j]) and not few_episodes} for j, k in enumerate(VALUE_KEYS)}
 
     metrics = as_metrics(res, False)  # the overall interval: refused when few unless the user asked for it, then flagged
@@ -419,6 +461,10 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
                         "not trustworthy")
     if len(common) < n_total:
         warnings.append(f"partial: compared on {len(common)} of {n_total} samples (those both A and B cover)")
+    flat = [k for k, m in metrics.items() if m["zero_width"] and (m["ci_low"] > 0 or m["ci_high"] < 0)]
+    if flat:
+        warnings.append(f"zero-width interval for {', '.join(flat)}: every resample gave the same difference (e.g. one "
+                        "episode under one seed), so it is never marked as excluding zero")
     result = {
         "tool_version": __version__, "protocol_id": gt.protocol_id,
         "model_a": pa_.model, "model_b": pb_.model, "variant_a": pa_.variant, "variant_b": pb_.variant,

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import __version__
 from .data.config import SampleConfig
-from .errors import DataError, SubmissionError
+from .errors import ConfigError, DataError, SubmissionError
 from .geometry import rot6d_is_degenerate
 from .io import (
     atomic_path,
@@ -32,6 +32,7 @@ from .io import (
     sha256_bytes,
 )
 from .metrics.core import DEFAULT_THRESHOLDS
+from .values import QUOTE_LIMIT, check_text, control_characters, quote
 
 GT_FORMAT = "spvtp-gt-bundle"
 GT_VERSION = 2
@@ -44,6 +45,10 @@ META_NOTES = "spvtp.notes"
 META_TOOL = "spvtp.tool_version"
 META_VARIANT = "spvtp.variant"
 META_PREDICTOR_OPTIONS = "spvtp.predictor_options"
+#: the longest value each text metadata key may hold (characters); no value may hold a control character
+#: (``values.control_characters``: NUL, newline, U+2028, bidi overrides ...). Refused as ``bad_text``.
+META_TEXT_LIMITS = {META_PROTOCOL: 200, META_MODEL: 200, META_VARIANT: 200, META_TOOL: 200, META_NOTES: 10_000,
+                    META_PREDICTOR_OPTIONS: 10_000}
 STORE_ENV = "SPVTP_HOME"
 REGISTRY_FILE = "gt_registry.json"
 
@@ -153,7 +158,7 @@ def lookup_gt(protocol_id: str) -> Path:
     gt = _read_registry(path).get(protocol_id)
     if gt is None:
         raise SubmissionError(
-            f"no ground-truth bundle is registered for protocol {protocol_id[:16]}...",
+            f"no ground-truth bundle is registered for protocol {_short(protocol_id[:16])}...",
             where=str(path),
             fix="pass --gt GT_DIR, or build it with `spvtp-bench gt DATA_ROOT --manifest M --out GT_DIR`",
         )
@@ -379,13 +384,20 @@ def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig
 
     ``register`` points the local registry's entry for this protocol at ``out`` (``register_gt``).
     """
-    import pyarrow.parquet as pq
-
     from .data.dataset import EgoSPTDataset
 
-    cfg = cfg or SampleConfig()
     check_output_path(out, folder=True)  # an unwritable folder fails before the work
-    c = gt_content(EgoSPTDataset(root, manifest=manifest, split="val", config=cfg, frames=False))
+    return write_gt(EgoSPTDataset(root, manifest=manifest, split="val", config=cfg or SampleConfig(), frames=False),
+                    out, register)
+
+
+def write_gt(ds: Any, out: str | Path, register: bool = True) -> dict[str, Any]:
+    """Write the bundle of a validation-split dataset (read from a data root, or simulated without video by
+    ``synth.simulated_index``); returns ``protocol.json``."""
+    import pyarrow.parquet as pq
+
+    check_output_path(out, folder=True)
+    c = gt_content(ds)
     out = ensure_dir(out)
     protocol = c["protocol"]
     for table, name in ((c["samples_table"], "samples.parquet"), (c["episodes_table"], "episodes.parquet")):
@@ -496,6 +508,17 @@ def write_predictions(
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    try:  # refuse here what validate would refuse as bad_text
+        for key, value in ((META_MODEL, model), (META_NOTES, notes), (META_VARIANT, variant)):
+            if value is not None:
+                _check_meta_text(key, value if key != META_VARIANT else str(value))
+        if predictor_options is not None:
+            _check_meta_text(META_PREDICTOR_OPTIONS, canonical_json(predictor_options).decode(), predictor_options)
+        if condition is not None:
+            for c in {condition} if isinstance(condition, str) else {str(c) for c in condition}:
+                check_text("condition", c)
+    except ConfigError as exc:
+        raise SubmissionError(f"[bad_text] {exc.what}", where=str(path), fix=exc.fix) from None
     acts = np.asarray(actions, dtype=np.float32)
     if acts.ndim != 3 or acts.shape[2] != ACTION_DIM or acts.shape[0] != len(sample_ids):
         raise SubmissionError(f"actions must be (N, H, 10) with N = {len(sample_ids)} ids, got {acts.shape}",
@@ -557,6 +580,8 @@ class Predictions:
     files: list[str]
     variant: str | None = None
     predictor_options: dict[str, Any] | None = None
+    #: what validation merged rather than refused (``ValidationReport.notes``)
+    notes: list[str] = field(default_factory=list)
 
     @property
     def conditions(self) -> list[str]:
@@ -578,6 +603,8 @@ class ValidationReport:
     issues: list[Issue]
     predictions: Predictions | None
     coverage: dict[str, dict[str, Any]] = field(default_factory=dict)
+    #: what validation merged rather than refused: identical rows of one (condition, seed) in two files
+    notes: list[str] = field(default_factory=list)
 
     @property
     def ok(self) -> bool:
@@ -585,7 +612,7 @@ class ValidationReport:
 
     def to_dict(self) -> dict[str, Any]:
         return {"ok": self.ok, "n_issues": len(self.issues), "issues": [i.to_dict() for i in self.issues],
-                "coverage": self.coverage}
+                "coverage": self.coverage, "notes": self.notes}
 
 
 def _metadata_validator() -> Any:
@@ -603,7 +630,63 @@ def _factorize(values: np.ndarray) -> tuple[np.ndarray, list[str]]:
 
 
 def _examples(ids: np.ndarray | list[str], k: int = 5) -> list[str]:
-    return [str(x) for x in list(ids)[:k]]
+    return [_short(x) for x in list(ids)[:k]]
+
+
+def _short(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``value`` as message text: as it is when short and printable, else ``values.quote`` (repr, cut to
+    ``limit`` characters), so no message repeats a long or multi-line value."""
+    text = str(value)
+    if len(text) <= limit and not control_characters(text):
+        return text
+    return quote(text, limit)
+
+
+def _strings_of(obj: Any) -> Iterator[str]:
+    """Every string (keys included) inside a JSON value."""
+    if isinstance(obj, str):
+        yield obj
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            yield str(k)
+            yield from _strings_of(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _strings_of(v)
+
+
+def _check_meta_text(key: str, text: str, decoded: Any = None) -> None:
+    """Refuse a metadata value that is too long for its key or holds a control character.
+
+    ``decoded``: the JSON value ``text`` encodes (predictor options), whose strings are checked too.
+
+    Raises:
+        ConfigError: what is wrong with the value (``values.check_text``).
+    """
+    limit = META_TEXT_LIMITS.get(key, QUOTE_LIMIT)
+    check_text(key, text, max_len=limit)
+    for part in _strings_of(decoded):
+        if control_characters(part):
+            check_text(f"a string of {key}", part, max_len=limit)
+
+
+def _text_issue(meta: dict[str, str], f: str) -> tuple[str, Issue] | None:
+    """``bad_text``: the first spvtp text metadata value that is too long or holds a control character, and its
+    key."""
+    for key in META_TEXT_LIMITS:
+        if key not in meta:
+            continue
+        decoded = None
+        if key == META_PREDICTOR_OPTIONS:
+            with contextlib.suppress(ValueError):
+                decoded = json.loads(meta[key])
+        try:
+            _check_meta_text(key, meta[key], decoded)
+        except ConfigError as exc:
+            return key, Issue("bad_text", f"schema metadata: {exc.what}",
+                              f"write {key} as one line of at most {META_TEXT_LIMITS[key]:,} printable characters",
+                              f)
+    return None
 
 
 def read_protocol_id(path: str | Path) -> str | None:
@@ -666,8 +749,11 @@ def _condition_issue(conds: list[Any], sids: np.ndarray, f: str) -> Issue | None
     bad = np.isin(arr.astype(str), names)
     hints = []
     for n in names[:3]:
-        close = [k for k in KNOWN_CONDITIONS if k == n.lower().strip()] or difflib.get_close_matches(n, KNOWN_CONDITIONS, 1)
-        hints.append(f"{n!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        close = ([k for k in KNOWN_CONDITIONS if k == n.lower().strip()]
+                 or (difflib.get_close_matches(n, KNOWN_CONDITIONS, 1) if len(n) <= QUOTE_LIMIT else []))
+        hints.append(quote(n, 80) + (f" (did you mean {close[0]!r}?)" if close else ""))
+    if len(names) > 3:
+        hints.append(f"and {len(names) - 3} more")
     return Issue("unknown_condition", f"unknown condition name(s) {', '.join(hints)}; names are case-sensitive",
                  f"use one of {', '.join(KNOWN_CONDITIONS)}", f, int(bad.sum()), _examples(sids[bad]))
 
@@ -687,9 +773,10 @@ def _metadata_clash(files_meta: list[tuple[str, dict[str, str]]]) -> list[Issue]
         values = {f: m.get(key) for f, m in files_meta if key in m or key != META_MODEL}
         distinct = sorted({"(not recorded)" if v is None else v for v in values.values()})
         if len(distinct) > 1:
-            per_file = "; ".join(f"{Path(f).name}: {'(not recorded)' if v is None else v}" for f, v in list(values.items())[:4])
-            issues.append(Issue(code, f"files name different {what}: {', '.join(distinct)} ({per_file})", fix,
-                                files_meta[0][0]))
+            per_file = "; ".join(f"{_short(Path(f).name)}: {'(not recorded)' if v is None else _short(v, 80)}"
+                                 for f, v in list(values.items())[:4])
+            shown = ", ".join(_short(v, 80) for v in distinct[:4]) + (f" and {len(distinct) - 4} more" if len(distinct) > 4 else "")
+            issues.append(Issue(code, f"files name different {what}: {shown} ({per_file})", fix, files_meta[0][0]))
     return issues
 
 
@@ -705,25 +792,30 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
     collected: dict[tuple[str, int | None], list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     files_meta: list[tuple[str, dict[str, str]]] = []
     n_rows = 0
-    for path in paths:
+    for pos, path in enumerate(paths):
         f = str(path)
         try:
             table = pq.read_table(path)
         except Exception as exc:
-            issues.append(Issue("not_parquet", f"cannot be read as parquet ({type(exc).__name__}: {exc})",
+            issues.append(Issue("not_parquet", f"cannot be read as parquet ({type(exc).__name__}: {_short(exc)})",
                                 "write the file with spvtp_bench.submission.write_predictions", f))
             continue
         meta = {k.decode(errors="replace"): v.decode(errors="replace") for k, v in (table.schema.metadata or {}).items()}
+        text_issue = _text_issue(meta, f)
+        if text_issue is not None:
+            issues.append(text_issue[1])
         pid = meta.get(META_PROTOCOL)
         if pid is None:
             issues.append(Issue("protocol_mismatch", f"schema metadata lacks {META_PROTOCOL}",
                                 f"set {META_PROTOCOL} to the bundle's protocol_id ({gt.protocol_id[:16]}...)", f))
         elif pid != gt.protocol_id:
-            issues.append(Issue("protocol_mismatch", f"protocol id {pid[:16]}... is not the ground truth's {gt.protocol_id[:16]}...",
+            issues.append(Issue("protocol_mismatch", f"protocol id {_short(pid[:16])}... is not the ground truth's {gt.protocol_id[:16]}...",
                                 "predict on the samples of this protocol, or score against the matching --gt", f))
-        meta_errors = [e for e in _metadata_validator().iter_errors(meta) if META_PROTOCOL not in str(e.message)]
+        # a value already refused as bad_text is not reported again by the schema (its maxLength)
+        meta_errors = [e for e in _metadata_validator().iter_errors(meta) if META_PROTOCOL not in str(e.message)
+                       and not (text_issue is not None and list(e.path)[:1] == [text_issue[0]])]
         if meta_errors:
-            issues.append(Issue("missing_metadata", f"schema metadata: {meta_errors[0].message}",
+            issues.append(Issue("missing_metadata", f"schema metadata: {_short(meta_errors[0].message, 2 * QUOTE_LIMIT)}",
                                 f"set {META_MODEL} to your model's name (see predictions-metadata.schema.json)", f))
         if META_PREDICTOR_OPTIONS in meta:
             try:
@@ -808,7 +900,7 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
             for sv in np.unique(seed_vals[in_cond]):
                 sel = in_cond & (seed_vals == sv)
                 key = (str(cname), int(sv) if has_seed else None)
-                collected.setdefault(key, []).append((sids[sel], acts[sel], np.full(int(sel.sum()), f, dtype=object)))
+                collected.setdefault(key, []).append((sids[sel], acts[sel], np.full(int(sel.sum()), pos, np.int64)))
 
     clash = _metadata_clash(files_meta)
     if clash:  # the grouping below would only report consequences of the clash (duplicate ids)
@@ -818,27 +910,32 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
                             str(paths[0]) if paths else "-"))
     groups: dict[tuple[str, int | None], tuple[np.ndarray, np.ndarray]] = {}
     coverage: dict[str, dict[str, Any]] = {}
+    notes: list[str] = []
     for key, parts in sorted(collected.items(), key=lambda kv: str(kv[0])):
         sids = np.concatenate([p[0] for p in parts])
         acts = np.concatenate([p[1] for p in parts])
-        files = np.concatenate([p[2] for p in parts])
+        file_pos = np.concatenate([p[2] for p in parts])
         label = f"condition={key[0]}, seed={key[1]}"
-        uniq, first, counts = np.unique(sids.astype(str), return_index=True, return_counts=True)
+        uniq, first, inverse, counts = np.unique(sids.astype(str), return_index=True, return_inverse=True,
+                                                 return_counts=True)
         if (counts > 1).any():
-            issues.append(Issue("duplicate_ids", f"sample ids repeated within {label}", "keep one row per sample id",
-                                str(files[0]), int((counts > 1).sum()), _examples(uniq[counts > 1])))
+            dup_issues, dup_notes = _duplicates(uniq, first, inverse.reshape(-1), acts, file_pos,
+                                                [str(p) for p in paths], label)
+            issues += dup_issues
+            notes += dup_notes
+        first_file = str(paths[int(file_pos[0])])
         rows = np.array([index.get(s, -1) for s in uniq.tolist()], dtype=np.int64)
         extra = rows < 0
         if extra.any():
             issues.append(Issue("extra_ids", f"sample ids not in the ground truth ({label})",
-                                "predict exactly the validation samples of the bundle (samples.parquet)", str(files[0]),
+                                "predict exactly the validation samples of the bundle (samples.parquet)", first_file,
                                 int(extra.sum()), _examples(uniq[extra])))
         covered = np.zeros(len(gt.sample_ids), bool)
         covered[rows[~extra]] = True
         n_missing = int((~covered).sum())
         if n_missing and not allow_partial:
             issues.append(Issue("missing_ids", f"{n_missing} of {len(covered)} ground-truth samples have no prediction ({label})",
-                                "predict every sample, or pass --allow-partial to score a subset", str(files[0]),
+                                "predict every sample, or pass --allow-partial to score a subset", first_file,
                                 n_missing, _examples(gt.sample_ids[~covered])))
         keep = ~extra
         groups[key] = (rows[keep], acts[first][keep])
@@ -850,8 +947,48 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
         meta0 = files_meta[0][1] if files_meta else {}
         opts = meta0.get(META_PREDICTOR_OPTIONS)
         preds = Predictions(meta0.get(META_MODEL, "unknown"), gt.protocol_id, groups, [str(p) for p in paths],
-                            variant=meta0.get(META_VARIANT), predictor_options=json.loads(opts) if opts else None)
-    return ValidationReport(issues, preds, coverage)
+                            variant=meta0.get(META_VARIANT), predictor_options=json.loads(opts) if opts else None,
+                            notes=notes)
+    return ValidationReport(issues, preds, coverage, notes)
+
+
+def _duplicates(uniq: np.ndarray, first: np.ndarray, inverse: np.ndarray, acts: np.ndarray, file_pos: np.ndarray,
+                names: list[str], label: str) -> tuple[list[Issue], list[str]]:
+    """Judge the repeated sample ids of one (condition, seed): refusals, and notes on what was merged.
+
+    Rows of one model, seed and condition that repeat in another file with exactly the same values are one
+    result (``interventions`` writes ``correct.parquet`` beside a ``seed0.parquet`` of the same run): they are
+    counted once and noted. An id repeated inside one file, or with different values in two files, is
+    ``duplicate_ids``, naming the files.
+
+    Args:
+        uniq, first, inverse: ``np.unique`` of the (n,) sample ids.
+        acts: (n, H, 10) the rows' actions; file_pos: (n,) each row's position in ``names``.
+    """
+    n_files = max(len(names), 1)
+    pair, pair_counts = np.unique(inverse.astype(np.int64) * n_files + file_pos, return_counts=True)
+    within = np.unique(pair[pair_counts > 1] // n_files)
+    if len(within):
+        f = names[int(file_pos[np.flatnonzero(inverse == within[0])[0]])]
+        return [Issue("duplicate_ids", f"sample ids repeated inside one file ({label})", "keep one row per sample id",
+                      f, len(within), _examples(uniq[within]))], []
+    repeat = np.ones(len(inverse), bool)
+    repeat[first] = False  # every row but the first of its id
+    differ = repeat & (acts != acts[first[inverse]]).reshape(len(inverse), -1).any(axis=1)
+    if differ.any():
+        bad_ids = np.unique(inverse[differ])
+        row = int(np.flatnonzero(differ)[0])
+        fa, fb = names[int(file_pos[first[inverse[row]]])], names[int(file_pos[row])]
+        drop = f"drop {_short(Path(fb).name)} or {_short(Path(fa).name)} (keep the one you mean to score)"
+        # the message ends with "within <label>", as the leaderboard's fix-writer reads it
+        return [Issue("duplicate_ids", f"sample ids predicted twice with different values, in {_short(fa)} and "
+                      f"{_short(fb)}, within {label}", f"each (condition, seed) is one result: {drop}", fb,
+                      len(bad_ids), _examples(uniq[bad_ids]))], []
+    pairs, n_rows = np.unique(np.stack([file_pos[first[inverse[repeat]]], file_pos[repeat]], axis=1), axis=0,
+                              return_counts=True)
+    notes = [f"{_short(names[int(b)])} repeats {int(n)} rows of {_short(names[int(a)])} with identical values "
+             f"({label}): counted once" for (a, b), n in zip(pairs, n_rows)]
+    return [], notes
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -274,12 +274,15 @@ def test_compare_two_conditions_of_one_model_and_save_the_report(tiny_gt: Path, 
     (["--seed", "-1"], "--seed -1 is negative"),
     (["--resamples", "500"], "--resamples 500 is below the minimum of 1000"),
     (["--resamples", "999"], "pass --resamples 1000 or more"),
-], ids=["negative-seed", "few-resamples", "resamples-edge"])
+    (["--resamples", "99999999999999999999"], "--resamples 99999999999999999999 is above the maximum of 1,000,000"),
+    (["--resamples", "1000001"], "pass --resamples between 1000 and 1000000"),
+], ids=["negative-seed", "few-resamples", "resamples-edge", "resamples-huge", "resamples-above-max"])
 def test_compare_option_errors(tiny_gt: Path, tmp_path: Path, option: list[str], message: str) -> None:
     gt = load_gt(tiny_gt)
     p = write_predictions(tmp_path / "p.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m")
     code, out = run("compare", str(p), str(p), "--gt", str(tiny_gt), *option)
     assert code == 2 and message in out and "Traceback" not in out, out
+    assert len(out.strip().splitlines()) == 1, out  # one line
 
 
 def test_compare_accepts_the_minimum_resamples(tiny_gt: Path, tmp_path: Path) -> None:
@@ -408,3 +411,109 @@ def test_a_group_over_too_few_episodes_is_never_called_significant(tiny_gt: Path
     assert fde["ci_low"] == fde["ci_high"] == fde["delta"] < 0  # collapsed ...
     assert not fde["excludes_zero"]  # ... and therefore not significant
     assert res["metrics"]["fde_cm"]["excludes_zero"]  # the overall interval the user asked for keeps its verdict
+
+
+def test_the_largest_bootstrap_is_accepted_by_the_range_check() -> None:
+    from spvtp_bench.scoring import MAX_RESAMPLES, MIN_RESAMPLES, check_bootstrap_options
+
+    check_bootstrap_options(MIN_RESAMPLES, 0)
+    check_bootstrap_options(MAX_RESAMPLES, 99999999999999999999)  # numpy seeds any integer >= 0
+
+
+# ----------------------------------------------------------------------------------------------------------
+# no command writes into a ground-truth bundle or a data root
+
+
+def _tree(d: Path) -> dict[str, bytes]:
+    return {str(f.relative_to(d)): f.read_bytes() for f in sorted(d.rglob("*")) if f.is_file()}
+
+
+@pytest.mark.parametrize("where", ["bundle", "inside-bundle", "data-root"])
+def test_score_and_compare_never_write_into_a_bundle_or_a_data_root(tiny_gt: Path, tmp_path: Path, where: str) -> None:
+    import shutil
+
+    from spvtp_bench.analysis.report import compare_with_phases, score_with_phases
+    from spvtp_bench.errors import OutputError
+    from spvtp_bench.scoring import compare, score
+
+    gt_copy = tmp_path / "gt_copy"
+    shutil.copytree(tiny_gt, gt_copy)
+    root = tmp_path / "root"
+    root.mkdir()
+    (root / "annotations_merged.json").write_text("{}")
+    protected = {"bundle": gt_copy, "inside-bundle": gt_copy, "data-root": root}[where]
+    out = {"bundle": gt_copy, "inside-bundle": gt_copy / "eval", "data-root": root / "eval"}[where]
+    before = _tree(protected)
+    gt = load_gt(tiny_gt)
+    a = write_predictions(tmp_path / "a.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "a", seed=0)
+    b = write_predictions(tmp_path / "b.parquet", gt.sample_ids, noisy(tiny_gt, 1), gt.protocol_id, "b", seed=0)
+    code, text = run("score", str(a), "--gt", str(tiny_gt), "--out", str(out))
+    kind = "an EgoSPT data root" if where == "data-root" else "a ground-truth bundle"
+    assert code == 2 and f"refusing to write the score outputs into {kind}" in text and "Traceback" not in text, text
+    code, text = run("compare", str(a), str(b), "--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes",
+                     "--out", str(out / "report.json"))
+    assert code == 2 and f"refusing to write the comparison report into {kind}" in text, text
+    code, text = run("compare", str(a), str(b), "--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes",
+                     "--no-phases", "--out", str(out / "report.json"))
+    assert code == 2 and "refusing to write the comparison report" in text, text
+    for call in (lambda: score([a], gt_dir=tiny_gt, out=out), lambda: score_with_phases([a], gt_dir=tiny_gt, out=out),
+                 lambda: compare(a, b, gt_dir=tiny_gt, resamples=1000, allow_few_episodes=True, out=out / "r.json"),
+                 lambda: compare_with_phases(a, b, gt_dir=tiny_gt, resamples=1000, allow_few_episodes=True,
+                                             out=out / "r.json")):
+        with pytest.raises(OutputError, match="refusing to write"):
+            call()
+    assert _tree(protected) == before
+    if where != "data-root":
+        load_gt(gt_copy)  # still a whole bundle
+
+
+# ----------------------------------------------------------------------------------------------------------
+# intervals that say nothing are never significant
+
+
+def test_a_zero_width_interval_is_never_significant(tiny_gt: Path, tmp_path: Path) -> None:
+    """One shared episode under one seed: every resample is the same draw, so the interval is [d, d]."""
+    gt = load_gt(tiny_gt)
+    keys = np.asarray(gt.episode_keys).astype(str)
+    one = keys == keys[0]
+    a = write_predictions(tmp_path / "a.parquet", gt.sample_ids[one], noisy(tiny_gt, 0, 0.01)[one], gt.protocol_id,
+                          "good", seed=0)
+    b = write_predictions(tmp_path / "b.parquet", gt.sample_ids[one], noisy(tiny_gt, 0, 0.3)[one], gt.protocol_id,
+                          "bad", seed=0)
+    args = ["compare", str(a), str(b), "--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes",
+            "--allow-partial"]
+    code, out = run(*args, "--json")
+    assert code == 0, out
+    res = json.loads(out)
+    fde = res["metrics"]["fde_cm"]
+    assert res["n_episodes"] == 1 and fde["ci_low"] == fde["ci_high"] == fde["delta"] < 0
+    assert fde["zero_width"] and not fde["excludes_zero"]
+    assert not any(m["excludes_zero"] for m in res["metrics"].values())
+    assert any("zero-width interval for" in w and "fde_cm" in w for w in res["warnings"])
+    code, table = run(*args, "--no-phases")
+    assert code == 0 and "WARNING: zero-width interval" in table and "never marked as excluding zero" in table
+    fde_row = next(line for line in table.splitlines() if line.startswith("dFDE"))
+    assert not fde_row.rstrip().endswith("*"), fde_row
+
+
+def test_compare_never_prints_a_negative_zero(tiny_gt: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A bootstrap that returns -0.0 (a difference of exact zeros taken the other way round) prints +0.0000."""
+    import spvtp_bench.scoring as scoring
+    from spvtp_bench.stats.bootstrap import BootstrapResult
+
+    real = scoring.paired_bootstrap
+
+    def negative_zeros(*args: object, **kw: object) -> BootstrapResult:
+        r = real(*args, **kw)  # type: ignore[arg-type]
+        neg = np.full_like(r.point, -0.0)
+        return BootstrapResult(neg, neg.copy(), neg.copy(), r.samples)
+
+    monkeypatch.setattr(scoring, "paired_bootstrap", negative_zeros)
+    gt = load_gt(tiny_gt)
+    a = write_predictions(tmp_path / "a.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "a", seed=0)
+    b = write_predictions(tmp_path / "b.parquet", gt.sample_ids, noisy(tiny_gt, 1), gt.protocol_id, "b", seed=0)
+    code, out = run("compare", str(a), str(b), "--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes")
+    assert code == 0, out
+    assert "-0.0" not in out and "+0.0000" in out and "[+0.00, +0.00]" in out  # the table and the groups
+    res = scoring.compare(a, b, gt_dir=tiny_gt, resamples=1000, allow_few_episodes=True)
+    assert all(np.copysign(1.0, v) > 0 for m in res["metrics"].values() for v in (m["delta"], m["ci_low"], m["ci_high"]))

@@ -238,16 +238,30 @@ EDITS = [
     ("episodes.parquet", "gripper_m", _flip_first_value),
     ("episodes.parquet", "frame_index", lambda v: [[x + 1 for x in v[0]], *v[1:]]),
     ("episodes.parquet", "scene", lambda v: ["scene9"] + v[1:]),
+    ("episodes.parquet", "task", lambda v: ["other_task"] + v[1:]),
+    ("episodes.parquet", "episode_key", lambda v: [v[1], v[0]] + v[2:]),  # two episodes' data swap keys
+    ("episodes.parquet", "n_steps", lambda v: [v[0] - 1] + v[1:]),
 ]
 
 
 @pytest.mark.parametrize("name, column, fn", EDITS, ids=[f"{n.split('.')[0]}.{c}" for n, c, _ in EDITS])
 def test_every_hashed_column_is_recomputed_on_load(tiny_gt: Path, tmp_path: Path, name: str, column: str,
                                                    fn: Callable[[list], list]) -> None:
+    """The content hash itself refuses the edit ("edited or damaged bundle"), not a later reshape that happens to
+    fail: a hash that skipped n_steps would still refuse an edited n_steps, with another message."""
     bad = copy_bundle(tiny_gt, tmp_path)
     edit_column(bad / name, column, fn)
-    with pytest.raises(SubmissionError, match="does not match protocol.json"):
+    with pytest.raises(SubmissionError, match=r"does not match protocol.json \(edited or damaged bundle\)"):
         load_gt(bad)
+
+
+def test_the_tampering_list_covers_every_column_of_the_bundle(tiny_gt: Path) -> None:
+    """A column added to the bundle without an edit above (and so, maybe, without a hash) fails here."""
+    from spvtp_bench.submission import EPISODE_COLUMNS, SAMPLE_COLUMNS
+
+    for name, hashed in (("samples.parquet", SAMPLE_COLUMNS), ("episodes.parquet", EPISODE_COLUMNS)):
+        assert set(pq.read_schema(tiny_gt / name).names) == set(hashed), name
+        assert {c for n, c, _ in EDITS if n == name} == set(hashed), name
 
 
 @pytest.mark.parametrize("field, value", [("scenes", ["scene1"]), ("n_samples", 1), ("history", 3),
@@ -506,3 +520,143 @@ def test_variants_are_refused_by_name_not_as_duplicates(tiny_gt: Path, tmp_path:
     assert codes_of([bad], tiny_gt) == ["missing_metadata"]
     r = CliRunner().invoke(main, ["score", *map(str, files), "--gt", str(tiny_gt), "--out", str(tmp_path / "o")])
     assert r.exit_code == 2 and "variant_mismatch" in r.output and "duplicate" not in r.output
+
+
+# ----------------------------------------------------------------------------------------------------------
+# text metadata: one printable line of bounded length, and messages that never repeat a long value
+
+BAD_TEXT = [
+    ("spvtp.model", "zz\n\\input{/etc/passwd}\n%"),
+    ("spvtp.model", "nul\x00byte"),
+    ("spvtp.model", "tab\tname"),
+    ("spvtp.model", "line\u2028separator"),
+    ("spvtp.model", "bidi\u202eoverride"),
+    ("spvtp.model", "m" * 201),
+    ("spvtp.variant", "bbox\n"),
+    ("spvtp.notes", "two\nlines"),
+    ("spvtp.notes", "n" * 10_001),
+    ("spvtp.predictor_options", '{"path":"a\\nb"}'),  # a newline inside one of the options (JSON-escaped)
+    ("spvtp.tool_version", "0.1\r"),
+]
+
+
+@pytest.mark.parametrize("key, value", BAD_TEXT, ids=[f"{k.split('.')[1]}-{i}" for i, (k, _) in enumerate(BAD_TEXT)])
+def test_control_characters_and_long_text_in_metadata_are_refused(tiny_gt: Path, tmp_path: Path, key: str,
+                                                                  value: str) -> None:
+    p = with_metadata(good_file(tiny_gt, tmp_path / "p.parquet"), **{key: value})
+    report = validate_predictions([p], load_gt(tiny_gt))
+    assert [i.code for i in report.issues] == ["bad_text"], report.issues
+    assert key in report.issues[0].message and "\n" not in report.issues[0].line()
+    r = CliRunner().invoke(main, ["validate", str(p), "--gt", str(tiny_gt)])
+    assert r.exit_code == 1 and "[bad_text]" in r.output and value not in r.output
+    r = CliRunner().invoke(main, ["score", str(p), "--gt", str(tiny_gt), "--out", str(tmp_path / "out")])
+    assert r.exit_code == 2 and "bad_text" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "out" / "all" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("key, value", [("spvtp.model", "m" * 200), ("spvtp.model", "modèle ü 模型"),
+                                        ("spvtp.notes", "n" * 10_000), ("spvtp.notes", '{"seed": 0, "variant": "bbox"}')],
+                         ids=["model-at-limit", "model-unicode", "notes-at-limit", "runner-notes"])
+def test_printable_text_up_to_the_limit_is_accepted(tiny_gt: Path, tmp_path: Path, key: str, value: str) -> None:
+    p = with_metadata(good_file(tiny_gt, tmp_path / "p.parquet"), **{key: value})
+    assert codes_of([p], tiny_gt) == []
+
+
+@pytest.mark.parametrize("kw", [{"model": "a\nb"}, {"notes": "x\x00y"}, {"model": "m" * 201},
+                                {"predictor_options": {"k": "a\u2029b"}}, {"condition": "correct\n"}],
+                         ids=["model-newline", "notes-nul", "model-long", "options", "condition"])
+def test_write_predictions_refuses_what_validate_refuses_as_bad_text(tiny_gt: Path, tmp_path: Path,
+                                                                      kw: dict[str, object]) -> None:
+    gt = load_gt(tiny_gt)
+    kw = {"model": "m", **kw}
+    with pytest.raises(SubmissionError, match=r"\[bad_text\]"):
+        write_predictions(tmp_path / "x.parquet", gt.sample_ids, gt.actions, gt.protocol_id, **kw)  # type: ignore[arg-type]
+    assert not (tmp_path / "x.parquet").exists()
+
+
+def test_no_validation_message_repeats_a_long_value(tiny_gt: Path, tmp_path: Path) -> None:
+    """A 1 MB model name, condition and sample id: every message quotes at most ~200 characters of each."""
+    gt = load_gt(tiny_gt)
+    huge = "x" * 1_000_000
+    a = with_metadata(good_file(tiny_gt, tmp_path / "a.parquet", seed=0), **{"spvtp.model": huge + "a"})
+    b = with_metadata(good_file(tiny_gt, tmp_path / "b.parquet", seed=0), **{"spvtp.model": huge + "b",
+                                                                              "spvtp.variant": huge})
+    c = write_predictions(tmp_path / "c.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m", condition="correct")
+
+    def f(t: pa.Table) -> pa.Table:
+        ids = t.column("sample_id").to_pylist()
+        ids[0] = huge
+        conds = ["correct"] * t.num_rows
+        conds[1] = "y" * 1_000_000
+        t = t.set_column(0, "sample_id", pa.array(ids, pa.string()))
+        return t.set_column(t.column_names.index("condition"), "condition", pa.array(conds, pa.string()))
+
+    rewrite(c, f)
+    for paths in ([a, b], [a], [c]):
+        report = validate_predictions(paths, gt)
+        assert report.issues
+        for issue in report.issues:
+            assert len(issue.line()) < 2_000, (issue.code, len(issue.line()))
+    c2 = write_predictions(tmp_path / "c2.parquet", gt.sample_ids, gt.actions, gt.protocol_id, "m")
+    rewrite(c2, lambda t: t.set_column(0, "sample_id", pa.array([huge, *t.column("sample_id").to_pylist()[1:]])))
+    (extra,) = [i for i in validate_predictions([c2], gt).issues if i.code == "extra_ids"]
+    assert extra.examples[0].startswith("'xxx") and "more characters" in extra.examples[0]
+    r = CliRunner().invoke(main, ["score", str(a), str(b), "--gt", str(tiny_gt), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2 and len(r.output) < 3_000
+
+
+# ----------------------------------------------------------------------------------------------------------
+# one result, two files: interventions' correct.parquet beside seed0.parquet
+
+
+def test_identical_rows_in_two_files_are_one_result(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    d = tmp_path / "preds"
+    acts = gt.actions.astype(np.float64) + 0.001
+    seed0 = write_predictions(d / "seed0.parquet", gt.sample_ids, acts, gt.protocol_id, "ridge", seed=0,
+                              condition="correct", variant="bbox")
+    correct = write_predictions(d / "correct.parquet", gt.sample_ids, acts, gt.protocol_id, "ridge", seed=0,
+                                condition="correct", variant="bbox", notes='{"condition": "correct"}')
+    swap = write_predictions(d / "swap.parquet", gt.sample_ids, acts + 0.01, gt.protocol_id, "ridge", seed=0,
+                             condition="swap", variant="bbox")
+    report = validate_predictions([correct, seed0, swap], gt)
+    assert report.ok, report.issues
+    assert report.notes == [f"{seed0} repeats {len(gt.sample_ids)} rows of {correct} with identical values "
+                            "(condition=correct, seed=0): counted once"]
+    r = CliRunner().invoke(main, ["validate", str(d), "--gt", str(tiny_gt)])
+    assert r.exit_code == 0 and "counted once" in r.output, r.output
+    r = CliRunner().invoke(main, ["score", str(d), "--gt", str(tiny_gt), "--out", str(tmp_path / "both"), "--no-phases"])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["score", str(seed0), str(swap), "--gt", str(tiny_gt), "--out", str(tmp_path / "one"),
+                                  "--no-phases"])
+    both = json.loads((tmp_path / "both" / "all" / "summary.json").read_text())
+    one = json.loads((tmp_path / "one" / "all" / "summary.json").read_text())
+    assert both["per_condition"] == one["per_condition"] and both["seeds"] == [0]
+
+
+def test_different_rows_in_two_files_name_the_files_to_choose_from(tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    acts = gt.actions.astype(np.float64)
+    seed0 = write_predictions(tmp_path / "seed0.parquet", gt.sample_ids, acts, gt.protocol_id, "ridge", seed=0)
+    acts2 = acts.copy()
+    acts2[3, 0, 0] += 0.01
+    correct = write_predictions(tmp_path / "correct.parquet", gt.sample_ids, acts2, gt.protocol_id, "ridge", seed=0)
+    (issue,) = validate_predictions([seed0, correct], gt).issues
+    assert issue.code == "duplicate_ids" and issue.count == 1 and issue.examples == [gt.sample_ids[3]]
+    assert f"in {seed0} and {correct}, within condition=correct, seed=0" in issue.message
+    assert "drop correct.parquet or seed0.parquet" in issue.fix and issue.file == str(correct)
+    other_seed = write_predictions(tmp_path / "seed1.parquet", gt.sample_ids, acts2, gt.protocol_id, "ridge", seed=1)
+    assert validate_predictions([seed0, other_seed], gt).ok  # another seed is another result
+
+
+def test_every_validation_code_is_documented() -> None:
+    """A code that ``validate`` can report (``bad_text`` say) has a row in protocols/predictions.md's table."""
+    import re
+
+    import spvtp_bench.submission as submission
+
+    source = Path(submission.__file__).read_text()
+    codes = set(re.findall(r'Issue\(\s*"([a-z_]+)"', source)) | {c for c, _, _ in submission.CONTRACT_RULES}
+    doc = (Path(__file__).resolve().parents[1] / "protocols" / "predictions.md").read_text()
+    documented = set(re.findall(r"^\| `([a-z_]+)` \|", doc, flags=re.M))
+    assert "bad_text" in codes and codes <= documented, sorted(codes - documented)

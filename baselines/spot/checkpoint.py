@@ -6,26 +6,41 @@
                                config), seed, backbone weights identity: a resumed run must match it exactly
     backbone.safetensors       the frozen backbone's weights (a trainable one lives in each checkpoint)
     checkpoints/step-00000420/ model.safetensors (policy weights, action normalisation included),
-                               training_state.pt (optimiser, scheduler, RNG), state.json (position, sha256
-                               of both files, finished flag); written to a temporary folder and renamed
+                               training_state.safetensors + training_state.json (optimiser, scheduler and
+                               RNG state: tensors in safetensors, the rest in JSON), state.json (position,
+                               sha256 of every file, finished flag); written to a temporary folder and renamed
     checkpoints/latest         name of the newest checkpoint
     log.jsonl, val.jsonl       training loss and validation metrics (overall and per scene)
+
+Nothing in a run folder is ever unpickled: weights and tensors are safetensors, everything else JSON, both
+checked against the run's configuration before a model is built. Run folders written by spvtp-bench 0.2 hold a pickled
+``training_state.pt``; it is refused with the command that re-saves it (``spvtp-bench spot migrate RUN``, which
+reads it with torch's restricted ``weights_only=True`` loader: tensors and plain containers only).
+
+The sha256 list in ``state.json`` sits beside the files it covers, so it detects damage (a truncated copy, a
+flipped bit), not tampering: whoever can edit a file can edit its digest too. Safety never rests on it; it rests
+on the formats, which hold data only.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 from pathlib import Path
 from typing import Any
 
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.io import atomic_write_json, atomic_write_text, sha256_file
+from spvtp_bench.io import atomic_write_json, atomic_write_text, default_file_mode, sha256_file
+from spvtp_bench.values import quote
 
 RUN_FORMAT = "spot-run"
 MODEL_FILE = "model.safetensors"
-STATE_FILE = "training_state.pt"
+STATE_TENSORS = "training_state.safetensors"
+STATE_JSON = "training_state.json"
+#: the pickled training state of run folders written by spvtp-bench 0.2: never loaded, only migrated
+LEGACY_STATE_FILE = "training_state.pt"
 
 
 def _backbone_prefix() -> str:
@@ -36,18 +51,89 @@ def checkpoints_dir(run_dir: Path) -> Path:
     return run_dir / "checkpoints"
 
 
+#: what ``run.json`` must hold (checked before anything is built from it); the model and training sections are
+#: then checked field by field by ``SpotConfig`` / ``TrainConfig``, whose ranges bound every size
+RUN_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "required": ["format", "version", "model", "train", "seed", "data", "backbone"],
+    "properties": {
+        "format": {"const": RUN_FORMAT},
+        "version": {"const": 1},
+        "model": {"type": "object"},
+        "train": {"type": "object"},
+        "seed": {"type": "integer", "minimum": 0},
+        "data": {
+            "type": "object",
+            "required": ["protocol_id", "variant", "sample_config"],
+            "properties": {"protocol_id": {"type": "string", "pattern": "^[0-9a-f]{8,64}$"},
+                           "variant": {"type": "string"}, "manifest_sha256": {"type": "string"},
+                           "sample_config": {"type": "object"}},
+        },
+        "backbone": {
+            "type": "object",
+            "required": ["weights_sha256"],
+            "properties": {"weights_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+                           "weights_file_name": {"type": ["string", "null"]}},
+        },
+    },
+}
+#: what ``state.json`` of a checkpoint must hold
+STATE_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "required": ["files", "global_step"],
+    "properties": {
+        "files": {"type": "object", "additionalProperties": {"type": "string", "pattern": "^[0-9a-f]{64}$"}},
+        "global_step": {"type": "integer", "minimum": 0},
+        "epoch": {"type": "integer", "minimum": 0},
+        "step_in_epoch": {"type": "integer", "minimum": 0},
+        "finished": {"type": "boolean"},
+    },
+}
+
+
+def _schema_error(doc: Any, schema: dict[str, Any], what: str, where: Path) -> None:
+    import jsonschema
+
+    err = jsonschema.exceptions.best_match(jsonschema.Draft202012Validator(schema).iter_errors(doc))
+    if err is not None:
+        at = "/".join(str(p) for p in err.absolute_path) or "<top>"
+        raise ConfigError(f"{what} is not valid at {at}: {quote(err.message)}", where=str(where),
+                          fix="restore the file from the run's own training, or retrain")
+
+
+def _read_json(p: Path, what: str, fix: str) -> Any:
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError, UnicodeDecodeError):
+        raise ConfigError(f"{what} is unreadable or damaged", where=str(p), fix=fix) from None
+
+
 def read_run(run_dir: str | Path) -> dict[str, Any]:
-    """``run.json`` of a run folder; one-line error when it is not one."""
+    """``run.json`` of a run folder, checked against ``RUN_SCHEMA`` and the configs; one-line error otherwise."""
     p = Path(run_dir) / "run.json"
     if not p.is_file():
         raise ConfigError("not a SPOT run folder (no run.json)", where=str(run_dir),
                           fix="pass the --out folder of `spvtp-bench spot train`")
-    try:
-        run = json.loads(p.read_text())
-    except ValueError:
-        raise ConfigError("run.json is damaged", where=str(p), fix="restore it or retrain") from None
-    if run.get("format") != RUN_FORMAT:
+    run = _read_json(p, "run.json", "restore it or retrain")
+    if not isinstance(run, dict) or run.get("format") != RUN_FORMAT:
         raise ConfigError("run.json is not a SPOT run description", where=str(p), fix="pass a SPOT run folder")
+    _schema_error(run, RUN_SCHEMA, "run.json", p)
+    from .configuration import SpotConfig, TrainConfig
+
+    try:
+        cfg = SpotConfig.from_dict(run["model"])
+        TrainConfig.from_dict(run["train"])
+    except ConfigError as exc:
+        raise ConfigError(f"run.json describes an invalid configuration: {exc.what}", where=str(p),
+                          fix="restore run.json from the run's own training, or retrain") from None
+    sc = run["data"]["sample_config"]
+    if run["data"]["variant"] != cfg.variant:
+        raise ConfigError(f"run.json is inconsistent: data.variant {quote(run['data']['variant'])} but the model is "
+                          f"built for {cfg.variant!r}", where=str(p), fix="restore run.json, or retrain")
+    if sc.get("horizon") != cfg.horizon or not isinstance(sc.get("history"), int) or sc["history"] < cfg.history:
+        raise ConfigError(f"run.json is inconsistent: the samples (horizon {quote(sc.get('horizon'))}, history "
+                          f"{quote(sc.get('history'))}) do not fit the model (H = {cfg.horizon}, K = {cfg.history})",
+                          where=str(p), fix="restore run.json, or retrain")
     return run
 
 
@@ -103,25 +189,142 @@ def latest_checkpoint(run_dir: Path) -> Path | None:
 
 
 def verify_checkpoint(ck: Path) -> dict[str, Any]:
-    """``state.json`` of a checkpoint whose files match their recorded sha256; one-line error otherwise."""
+    """``state.json`` of a checkpoint whose files match their recorded sha256; one-line error otherwise.
+
+    The digests detect damage, not tampering (see the module docstring).
+    """
     sp = ck / "state.json"
-    try:
-        state = json.loads(sp.read_text())
-    except (OSError, ValueError):
-        raise ConfigError("checkpoint has no readable state.json", where=str(ck),
-                          fix="delete this checkpoint folder; the previous one is used") from None
-    for name, digest in state.get("files", {}).items():
+    fix = "delete this checkpoint folder; the previous one is used"
+    state = _read_json(sp, "checkpoint state.json", fix)
+    if (ck / LEGACY_STATE_FILE).exists() and not (ck / STATE_TENSORS).exists():
+        raise ConfigError(f"checkpoint holds the pickled {LEGACY_STATE_FILE} of spvtp-bench 0.2, which is never loaded",
+                          where=str(ck), fix=f"re-save it with `spvtp-bench spot migrate {ck.parent.parent}`")
+    _schema_error(state, STATE_SCHEMA, "checkpoint state.json", sp)
+    for name, digest in state["files"].items():
         f = ck / name
-        if not f.is_file() or sha256_file(f) != digest:
-            raise ConfigError(f"checkpoint file {name} is truncated or damaged (sha256 mismatch)", where=str(ck),
-                              fix="delete this checkpoint folder to fall back to the previous one")
+        if "/" in name or "\\" in name or name.startswith(".") or not f.is_file() or sha256_file(f) != digest:
+            raise ConfigError(f"checkpoint file {quote(name, 80)} is missing, truncated or damaged (sha256 mismatch)",
+                              where=str(ck), fix="delete this checkpoint folder to fall back to the previous one")
+    if MODEL_FILE not in state["files"]:
+        raise ConfigError(f"checkpoint state.json does not cover {MODEL_FILE}", where=str(sp), fix=fix)
     return state
+
+
+# --- training state without pickle ------------------------------------------------------------------------
+# Optimiser, scheduler and RNG state are trees of dicts, lists, tuples, numbers, strings and tensors. The tensors
+# go to a safetensors file under generated names, the rest to JSON with small tags for what JSON lacks (tuples,
+# non-string keys, non-finite floats, tensor references). Loading accepts exactly these node kinds.
+
+def _encode(obj: Any, tensors: dict[str, Any], path: str) -> Any:
+    import torch
+
+    if isinstance(obj, torch.Tensor):
+        name = f"t{len(tensors)}"
+        tensors[name] = obj.detach().cpu().contiguous()
+        return {"__tensor__": name}
+    if obj is None or isinstance(obj, (bool, int, str)):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else {"__float__": repr(obj)}
+    if isinstance(obj, tuple):
+        return {"__tuple__": [_encode(v, tensors, f"{path}[{i}]") for i, v in enumerate(obj)]}
+    if isinstance(obj, list):
+        return [_encode(v, tensors, f"{path}[{i}]") for i, v in enumerate(obj)]
+    if isinstance(obj, dict):
+        if all(isinstance(k, str) and not k.startswith("__") for k in obj):
+            return {k: _encode(v, tensors, f"{path}.{k}") for k, v in obj.items()}
+        return {"__items__": [[_encode(k, tensors, path), _encode(v, tensors, f"{path}.{k}")] for k, v in obj.items()]}
+    raise TypeError(f"training state at {path or '<root>'} holds a {type(obj).__name__}, which is not stored")
+
+
+def _decode(obj: Any, tensors: dict[str, Any]) -> Any:
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    if isinstance(obj, list):
+        return [_decode(v, tensors) for v in obj]
+    if isinstance(obj, dict):
+        if set(obj) == {"__tensor__"}:
+            return tensors[obj["__tensor__"]]
+        if set(obj) == {"__float__"}:
+            return float(obj["__float__"])
+        if set(obj) == {"__tuple__"}:
+            return tuple(_decode(v, tensors) for v in obj["__tuple__"])
+        if set(obj) == {"__items__"}:
+            return {_decode(k, tensors): _decode(v, tensors) for k, v in obj["__items__"]}
+        return {k: _decode(v, tensors) for k, v in obj.items()}
+    raise ValueError(f"unexpected {type(obj).__name__}")
+
+
+def write_training_state(folder: Path, training_state: dict[str, Any]) -> dict[str, str]:
+    """Write ``training_state.safetensors`` and ``.json`` into ``folder``; returns their sha256 by name."""
+    from safetensors.torch import save_file
+
+    tensors: dict[str, Any] = {}
+    tree = _encode(training_state, tensors, "")
+    save_file(tensors, str(folder / STATE_TENSORS))
+    os.chmod(folder / STATE_TENSORS, default_file_mode())
+    atomic_write_text(folder / STATE_JSON, json.dumps(tree, sort_keys=True, allow_nan=False) + "\n")
+    return {name: sha256_file(folder / name) for name in (STATE_TENSORS, STATE_JSON)}
+
+
+def read_training_state(ck: Path) -> dict[str, Any]:
+    """The optimiser, scheduler and RNG state of a verified checkpoint (no pickle anywhere)."""
+    from safetensors.torch import load_file
+
+    fix = "delete this checkpoint folder to fall back to the previous one, or train into another --out"
+    for name in (STATE_TENSORS, STATE_JSON):
+        if not (ck / name).is_file():
+            if (ck / LEGACY_STATE_FILE).exists():
+                raise ConfigError(f"checkpoint holds the pickled {LEGACY_STATE_FILE} of spvtp-bench 0.2, which is never loaded",
+                                  where=str(ck), fix=f"re-save it with `spvtp-bench spot migrate {ck.parent.parent}`")
+            raise ConfigError(f"checkpoint has no {name}, so it cannot be resumed", where=str(ck), fix=fix)
+    try:
+        tensors = load_file(str(ck / STATE_TENSORS))
+        tree = json.loads((ck / STATE_JSON).read_text(encoding="utf-8"))
+        out = _decode(tree, tensors)
+    except Exception as exc:  # a damaged or crafted file: data formats only, so nothing ran
+        raise ConfigError(f"checkpoint training state is damaged ({type(exc).__name__})", where=str(ck), fix=fix) from None
+    if not isinstance(out, dict) or not {"optimizer", "scheduler", "rng_cpu"} <= set(out):
+        raise ConfigError("checkpoint training state lacks optimizer, scheduler or rng_cpu", where=str(ck), fix=fix)
+    return out
+
+
+def migrate_run(run_dir: str | Path) -> list[Path]:
+    """Re-save every 0.2-format checkpoint of a run (pickled ``training_state.pt``) in the safetensors + JSON format.
+
+    The old file is read with ``torch.load(weights_only=True)``: torch's restricted loader, which builds tensors
+    and plain containers only and refuses anything else (a crafted file runs nothing). Returns the checkpoints
+    migrated.
+    """
+    import torch
+
+    rd = Path(run_dir)
+    read_run(rd)
+    done = []
+    for ck in list_checkpoints(rd):
+        legacy = ck / LEGACY_STATE_FILE
+        if not legacy.is_file():
+            continue
+        try:
+            ts = torch.load(str(legacy), map_location="cpu", weights_only=True)
+        except Exception as exc:
+            raise ConfigError(f"{LEGACY_STATE_FILE} holds more than tensors and plain containers, or is damaged "
+                              f"({type(exc).__name__}); it was not loaded", where=str(legacy),
+                              fix="delete this checkpoint and resume from an earlier one, or retrain") from None
+        state = _read_json(ck / "state.json", "checkpoint state.json", "retrain")
+        if not isinstance(state, dict) or not isinstance(state.get("files"), dict):
+            raise ConfigError("checkpoint state.json is not valid", where=str(ck / "state.json"), fix="retrain")
+        files = {k: v for k, v in state["files"].items() if k != LEGACY_STATE_FILE}
+        files.update(write_training_state(ck, ts))
+        atomic_write_json(ck / "state.json", {**state, "files": files})
+        legacy.unlink()
+        done.append(ck)
+    return done
 
 
 def save_checkpoint(run_dir: Path, name: str, model_state: dict[str, Any], training_state: dict[str, Any] | None,
                     state: dict[str, Any], keep: int) -> Path:
     """Write a checkpoint folder atomically (temporary folder, then rename) and prune old ones."""
-    import torch
     from safetensors.torch import save_file
 
     d = checkpoints_dir(run_dir)
@@ -132,10 +335,10 @@ def save_checkpoint(run_dir: Path, name: str, model_state: dict[str, Any], train
         shutil.rmtree(tmp)
     tmp.mkdir()
     save_file({k: v.detach().cpu().contiguous() for k, v in model_state.items()}, str(tmp / MODEL_FILE))
+    os.chmod(tmp / MODEL_FILE, default_file_mode())  # safetensors creates 0600; give the mode a plain write gives
     files = {MODEL_FILE: sha256_file(tmp / MODEL_FILE)}
     if training_state is not None:
-        torch.save(training_state, tmp / STATE_FILE)
-        files[STATE_FILE] = sha256_file(tmp / STATE_FILE)
+        files.update(write_training_state(tmp, training_state))
     atomic_write_json(tmp / "state.json", {**state, "files": files})
     if final.exists():
         shutil.rmtree(final)
@@ -144,6 +347,24 @@ def save_checkpoint(run_dir: Path, name: str, model_state: dict[str, Any], train
     for old in list_checkpoints(run_dir)[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def check_tensors(own: dict[str, Any], have: dict[str, Any], where: Path, strict: bool) -> None:
+    """Raise one clear line unless the checkpoint tensors ``have`` fit the model's ``own`` (names, shapes, dtypes).
+
+    ``strict=False`` allows a frozen backbone's tensors to be absent (they live in ``backbone.safetensors``).
+    """
+    missing = [k for k in own if k not in have and (strict or not k.startswith(_backbone_prefix()))]
+    unexpected = [k for k in have if k not in own]
+    wrong = [k for k in own if k in have and (tuple(have[k].shape) != tuple(own[k].shape) or have[k].dtype != own[k].dtype)]
+    if missing or unexpected or wrong:
+        first = (missing or unexpected or wrong)[0]
+        detail = ""
+        if first in wrong:
+            detail = f": {tuple(have[first].shape)} {have[first].dtype} where the configuration gives {tuple(own[first].shape)} {own[first].dtype}"
+        raise ConfigError(f"checkpoint weights do not fit the run's configuration ({len(missing)} missing, "
+                          f"{len(unexpected)} unexpected, {len(wrong)} of another shape or dtype; first {quote(first, 80)}{detail})",
+                          where=str(where), fix="use the run.json that came with it, or retrain")
 
 
 def policy_state(model: Any) -> dict[str, Any]:
@@ -162,6 +383,7 @@ def save_backbone(run_dir: Path, model: Any) -> str:
     if not p.exists():
         tmp = run_dir / f".backbone-{os.getpid()}.safetensors"
         save_file({k: v.detach().cpu().contiguous() for k, v in model.backbone.model.state_dict().items()}, str(tmp))
+        os.chmod(tmp, default_file_mode())
         os.replace(tmp, p)
     return sha256_file(p)
 
@@ -199,9 +421,7 @@ def load_policy(run_or_checkpoint: str | Path, device: str = "cpu") -> tuple[Any
     except Exception as exc:
         raise ConfigError(f"cannot read the checkpoint weights ({type(exc).__name__})", where=str(ck),
                           fix="the files are truncated or damaged; retrain or restore them") from None
-    missing, unexpected = model.load_state_dict(sd, strict=False)
-    if missing or unexpected:
-        raise ConfigError(f"checkpoint weights do not fit the run's configuration ({len(missing)} missing, "
-                          f"{len(unexpected)} unexpected)", where=str(ck), fix="use the run.json that came with it")
+    check_tensors(model.state_dict(), sd, ck, strict=True)
+    model.load_state_dict(sd, strict=True)
     model.to(device).eval()
     return model, run, state

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -48,6 +49,45 @@ def _check(cond: bool, what: str, fix: str) -> None:
         raise ConfigError(what, where="SPOT config", fix=fix)
 
 
+#: upper bounds that keep a typo (or an edited run.json) from building a model that cannot fit in memory
+LIMITS = {"dim": 8192, "fusion_layers": 64, "fusion_heads": 128, "decoder_layers": 64, "decoder_heads": 128,
+          "ffn_mult": 16, "horizon": 256, "history": 64, "flow_steps": 10_000, "diffusion_train_steps": 100_000,
+          "diffusion_inference_steps": 100_000, "fourier_bands": 32, "backbone_image_size": 2048,
+          "global_batch": 1 << 20, "epochs": 1_000_000, "warmup_steps": 1 << 30, "val_every": 1_000_000,
+          "val_batches": 1 << 30, "num_workers": 256, "checkpoint_every": 1_000_000,
+          "checkpoint_every_steps": 1 << 30, "keep_checkpoints": 1000, "backbone_init_seed": (1 << 63) - 1,
+          "backbone_stage": 64, "backbone_frozen_blocks": 1024}
+
+
+_NOUNS = {bool: "true or false", int: "an integer", float: "a finite number", str: "a string", dict: "a JSON object",
+          tuple: "a list of numbers"}
+
+
+def _check_types(obj: Any) -> None:
+    """Every field has its default's type (an int where an int is due, never a bool or a string) and its limit."""
+    from spvtp_bench.values import quote
+
+    for f in dataclasses.fields(obj):
+        value, default = getattr(obj, f.name), (f.default if f.default is not dataclasses.MISSING else f.default_factory())  # type: ignore[misc]
+        kind = type(default)
+        if kind is bool:
+            ok = isinstance(value, bool)
+        elif kind is int:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif kind is float:
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        elif kind is tuple:
+            ok = isinstance(value, tuple) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+        else:
+            ok = isinstance(value, kind)
+        noun = _NOUNS.get(kind, kind.__name__)
+        _check(ok, f"{f.name} must be {noun}, got {quote(value, 60)}",
+               f"set {f.name} to {noun} (e.g. {f.name}={json.dumps(default if kind is not tuple else list(default))})")
+        if f.name in LIMITS and isinstance(value, int):
+            _check(value <= LIMITS[f.name], f"{f.name} = {value} exceeds its limit {LIMITS[f.name]}",
+                   f"choose {f.name} <= {LIMITS[f.name]}")
+
+
 @dataclass(frozen=True)
 class SpotConfig:
     """The SPOT architecture (Section 4, Appendix "Model Architecture Details").
@@ -57,7 +97,11 @@ class SpotConfig:
         backbone: timm model name of the shared visual backbone.
         backbone_kwargs: extra ``timm.create_model`` arguments (e.g. ``{"depth": 2}`` for a test-sized ViT).
         backbone_image_size: side in pixels the backbone sees; frames (harness size S) are resized to it.
+        backbone_stage: where a CNN's image tokens come from: -1 the model's final features, k >= 0 the output
+            of timm feature stage k (earlier: finer and narrower); ViTs take -1.
         freeze_backbone: frozen (excluded from the optimiser, kept in eval mode, tokens cacheable) or trained.
+        backbone_frozen_blocks: with a trained backbone, how many of its first blocks (and the stem) stay frozen:
+            0 fine-tunes all of it; batch-norm statistics are never updated.
         dim: policy width D.
         fusion_layers, fusion_heads: the prompt-to-image cross-attention decoder.
         decoder_layers, decoder_heads: the trajectory transformer decoder.
@@ -80,7 +124,9 @@ class SpotConfig:
     backbone: str = "vit_base_patch14_dinov2"
     backbone_kwargs: dict[str, Any] = field(default_factory=dict)
     backbone_image_size: int = 224
+    backbone_stage: int = -1
     freeze_backbone: bool = True
+    backbone_frozen_blocks: int = 0
     dim: int = 768
     fusion_layers: int = 4
     fusion_heads: int = 12
@@ -101,6 +147,7 @@ class SpotConfig:
     backbone_init_seed: int = 0
 
     def __post_init__(self) -> None:
+        _check_types(self)
         _check(self.variant in VARIANTS, f"unknown prompt variant {self.variant!r}", f"use one of {', '.join(VARIANTS)}")
         _check(self.head in HEADS, f"unknown head {self.head!r}", f"use one of {', '.join(HEADS)}")
         _check(self.diffusion_prediction in DIFFUSION_PREDICTIONS,
@@ -110,6 +157,9 @@ class SpotConfig:
                      "backbone_image_size"):
             _check(int(getattr(self, name)) >= 1, f"{name} must be >= 1, got {getattr(self, name)}", f"set {name} to a positive value")
         _check(self.history >= 0, f"history must be >= 0, got {self.history}", "use K in 0, 4, 8, 12")
+        _check(self.backbone_frozen_blocks >= 0, "backbone_frozen_blocks must be >= 0", "use 0 to train every block")
+        _check(self.backbone_stage >= -1, f"backbone_stage must be -1 (final features) or a stage index >= 0, got "
+               f"{self.backbone_stage}", "use -1, or e.g. 3 for a CNN's stride-16 stage")
         _check(self.dim % self.fusion_heads == 0 and self.dim % self.decoder_heads == 0,
                f"dim {self.dim} is not divisible by the head counts ({self.fusion_heads}, {self.decoder_heads})",
                "pick heads that divide dim")
@@ -178,6 +228,7 @@ class TrainConfig:
     keep_checkpoints: int = 2
 
     def __post_init__(self) -> None:
+        _check_types(self)
         _check(self.lr > 0, f"lr must be > 0, got {self.lr}", "use e.g. 2e-4")
         _check(self.global_batch >= 1 and self.epochs >= 1, "global_batch and epochs must be >= 1", "use positive values")
         _check(self.scheduler in SCHEDULERS, f"unknown scheduler {self.scheduler!r}", f"use one of {', '.join(SCHEDULERS)}")
@@ -218,7 +269,40 @@ PRESETS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
         {"lr": 3e-4, "global_batch": 64, "epochs": 20, "warmup_steps": 100, "val_every": 5, "val_batches": 4,
          "num_workers": 0, "mixed_precision": "no", "checkpoint_every": 2},
     ),
+    # ``cpu`` with the pretrained ImageNet EfficientNet-Lite0 (``--backbone-weights efficientnet-lite0``, the
+    # default of this preset; extra ``[spot-pretrained]``), frozen, at 160 px with tokens from its stride-16
+    # stage (10 x 10 + 1 tokens of 112 channels): fine enough for the outlines drawn on the first frame to
+    # survive the resize (see ``spvtp-bench spot probe``); the feature cache makes it as cheap to train as ``cpu``
+    "cpu-pretrained": (
+        {"backbone": "tf_efficientnet_lite0", "backbone_image_size": 160, "backbone_stage": 3, "dim": 192,
+         "fusion_layers": 2, "fusion_heads": 4, "decoder_layers": 4, "decoder_heads": 4, "normalize_history": True},
+        {"lr": 3e-4, "global_batch": 64, "epochs": 20, "warmup_steps": 100, "val_every": 5, "val_batches": 4,
+         "num_workers": 0, "mixed_precision": "no", "checkpoint_every": 2},
+    ),
+    # the same encoder fine-tuned on 2 CPU cores (no feature cache: every step runs the backbone forward and
+    # backward on 2 x 64 frames): 96 px, the stem and the first 8 of the 11 blocks up to the stride-16 stage
+    # frozen, so that stage's 3 blocks (112 channels) train; fewer epochs than ``cpu``
+    "cpu-finetune": (
+        {"backbone": "tf_efficientnet_lite0", "backbone_image_size": 96, "backbone_stage": 3,
+         "freeze_backbone": False, "backbone_frozen_blocks": 8, "dim": 192, "fusion_layers": 2, "fusion_heads": 4,
+         "decoder_layers": 4, "decoder_heads": 4, "normalize_history": True},
+        {"lr": 3e-4, "global_batch": 64, "epochs": 6, "warmup_steps": 50, "val_every": 2, "val_batches": 4,
+         "num_workers": 0, "mixed_precision": "no", "checkpoint_every": 1},
+    ),
+    # test-sized: a 2-block, 48-wide DINOv2-style ViT at 28 px (4 patches + CLS), D = 32; the real code path in
+    # seconds, for the test suite and for trying a pipeline end to end (its numbers mean nothing)
+    "tiny": (
+        {"backbone": "vit_small_patch14_dinov2", "backbone_kwargs": {"depth": 2, "embed_dim": 48, "num_heads": 2},
+         "backbone_image_size": 28, "dim": 32, "fusion_layers": 1, "fusion_heads": 2, "decoder_layers": 2,
+         "decoder_heads": 2, "diffusion_train_steps": 20, "diffusion_inference_steps": 5},
+        {"lr": 1e-3, "global_batch": 8, "epochs": 1, "warmup_steps": 0, "val_every": 1, "val_batches": 1,
+         "num_workers": 0, "mixed_precision": "no", "checkpoint_every": 1},
+    ),
 }
+
+
+#: the weights a preset trains with when ``--backbone-weights`` is not given (a packaged name, see backbone.py)
+PRESET_WEIGHTS = {"cpu-pretrained": "efficientnet-lite0", "cpu-finetune": "efficientnet-lite0"}
 
 
 def parse_overrides(pairs: list[str] | tuple[str, ...]) -> dict[str, Any]:

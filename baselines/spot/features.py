@@ -4,7 +4,8 @@ Keys. A frame's key is a hash of its pixels as the model receives them (the harn
 variant's boxes rendered on first frames). So everything that changes the pixels (video content, image size,
 resize mode, the variant's rendering and the prompt condition) changes the key, and current frames, which are
 the same pixels under every variant and condition, are shared by all of them. Everything else that changes the
-tokens (backbone name and arguments, the weights' sha256, the backbone's input size, the token dtype) is the
+tokens (backbone name and arguments, stage, input normalisation, the weights' sha256, the backbone's input size,
+the token dtype) is the
 cache's *identity*, written to ``cache.json``; a folder built for another identity is refused.
 
 Layout: ``DIR/cache.json`` and ``DIR/chunks/<name>.npy`` (n, N+1, C) tokens with ``<name>.keys.npy`` (n, 16)
@@ -31,7 +32,7 @@ from spvtp_bench.errors import ConfigError
 from spvtp_bench.io import atomic_path, atomic_write_json, canonical_json, sha256_bytes
 
 KEY_BYTES = 16
-FORMAT = 1
+FORMAT = 2
 
 
 def frame_keys(frames: np.ndarray) -> np.ndarray:
@@ -44,11 +45,13 @@ def frame_keys(frames: np.ndarray) -> np.ndarray:
     return out
 
 
-def cache_identity(cfg: Any, weights_sha256: str, token_shape: tuple[int, int]) -> dict[str, Any]:
-    """What, besides the pixels, decides a frame's tokens."""
+def cache_identity(cfg: Any, weights_sha256: str, backbone: Any) -> dict[str, Any]:
+    """What, besides the pixels, decides a frame's tokens; ``backbone`` gives the token shape and normalisation."""
     return {"format": FORMAT, "backbone": cfg.backbone, "backbone_kwargs": cfg.backbone_kwargs,
-            "backbone_image_size": cfg.backbone_image_size, "resize": "bilinear-antialias",
-            "weights_sha256": weights_sha256, "feature_dtype": cfg.feature_dtype, "token_shape": list(token_shape)}
+            "backbone_image_size": cfg.backbone_image_size, "backbone_stage": cfg.backbone_stage,
+            "normalization": backbone.normalization, "resize": "bilinear-antialias",
+            "weights_sha256": weights_sha256, "feature_dtype": cfg.feature_dtype,
+            "token_shape": list(backbone.token_shape)}
 
 
 def identity_hash(identity: dict[str, Any]) -> str:

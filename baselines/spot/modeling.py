@@ -254,10 +254,13 @@ class SpotPolicy(nn.Module):
         from diffusers import DDPMScheduler
 
         if not hasattr(self, "_ddpm"):
-            self._ddpm = DDPMScheduler(num_train_timesteps=self.cfg.diffusion_train_steps,
-                                       beta_schedule="squaredcos_cap_v2", prediction_type=self.cfg.diffusion_prediction,
-                                       clip_sample=False)
+            self._ddpm = DDPMScheduler(**self.noise_schedule())
         return self._ddpm
+
+    def noise_schedule(self) -> dict[str, Any]:
+        """The one noise schedule of the diffusion head: DDPM trains with it, DDIM samples with the same."""
+        return {"num_train_timesteps": self.cfg.diffusion_train_steps, "beta_schedule": "squaredcos_cap_v2",
+                "prediction_type": self.cfg.diffusion_prediction, "clip_sample": False}
 
     @torch.no_grad()
     def sample(self, cond: torch.Tensor, valid: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
@@ -272,8 +275,7 @@ class SpotPolicy(nn.Module):
         else:
             from diffusers import DDIMScheduler
 
-            sched = DDIMScheduler(num_train_timesteps=self.cfg.diffusion_train_steps, beta_schedule="squaredcos_cap_v2",
-                                  prediction_type=self.cfg.diffusion_prediction, clip_sample=False)
+            sched = DDIMScheduler(**self.noise_schedule())
             sched.set_timesteps(self.cfg.diffusion_inference_steps)
             for k in sched.timesteps:
                 t = torch.full((B,), float(k) / self.cfg.diffusion_train_steps, device=x.device)

@@ -7,7 +7,8 @@ The model is loaded once per process (``interventions`` reuses it for every cond
 are memoised by frame, so the current frames shared by all conditions are encoded once. A checkpoint trained on
 another protocol id or prompt variant than the run is refused unless ``allow_mismatch=true``; either way
 ``run_notes`` (the predictions' ``spvtp.notes``) records what it was trained on. The initial noise of a sample derives from
-``(sample id, seed)``: a prediction does not depend on batch size, order or device count.
+``(sample id, noise_seed)``, 0 by default as in the paper (``noise_seed=run`` uses the run's seed): a prediction
+does not depend on batch size, order or device count.
 """
 
 from __future__ import annotations
@@ -20,20 +21,52 @@ import numpy as np
 
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import PredictorContext, SampleBatch
+from spvtp_bench.values import parse_bool, parse_float, parse_int, parse_path, quote
 
 _LOADED: dict[tuple[str, str], tuple[Any, dict[str, Any], dict[str, Any]]] = {}
 #: checkpoint loads per process (the tests check that a run loads the model once)
 LOADS = {"count": 0}
 
 
-def _device(name: str) -> str:
+def _device(name: Any) -> str:
+    """``auto``, ``cpu``, ``cuda`` or ``cuda:N`` of a GPU this process has; anything else is one clear line."""
+    import re
+
     import torch
 
-    if name != "auto":
-        return name
-    if torch.cuda.is_available():
-        return f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}"
-    return "cpu"
+    text = str(name).strip().lower() if isinstance(name, str) else None
+    if text is None or not re.fullmatch(r"auto|cpu|cuda(:\d{1,3})?", text):
+        raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {quote(name, 60)}",
+                          fix="pass --predictor-arg device=cpu (or auto)")
+    if text == "auto":
+        return f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}" if torch.cuda.is_available() else "cpu"
+    if text.startswith("cuda"):
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        index = int(text.partition(":")[2] or 0)
+        if index >= n:
+            raise ConfigError(f"device {text} is not available ({n} CUDA device(s) visible)",
+                              fix="pass --predictor-arg device=cpu, or device=auto")
+    return text
+
+
+def _feature_cache(value: Any) -> str | None:
+    """``auto``, none, or an existing feature-cache folder (one holding ``cache.json``)."""
+    if value is None or (isinstance(value, str) and value.strip().lower() in ("none", "")):
+        return None
+    if value == "auto":
+        return "auto"
+    p = parse_path("feature_cache", value)
+    if not (p.is_dir() and (p / "cache.json").is_file()):
+        raise ConfigError("feature_cache is not a feature-cache folder (no cache.json)", where=str(p),
+                          fix="pass the folder `spvtp-bench spot features` built, auto (the default) or none")
+    return str(p)
+
+
+def _noise_seed(value: Any) -> int | None:
+    """The seed of the initial action noise: an integer (the paper's rule is 0), or ``run`` for the run's seed."""
+    if isinstance(value, str) and value.strip().lower() == "run":
+        return None
+    return parse_int("noise_seed", value, 0, (1 << 63) - 1)
 
 
 def load_cached(checkpoint: str, device: str) -> tuple[Any, dict[str, Any], dict[str, Any]]:
@@ -58,20 +91,27 @@ class SpotPredictor:
         allow_mismatch: accept a run whose protocol id or variant differs from the checkpoint's.
         feature_cache: a feature-cache folder of the same backbone, read for the tokens it holds (frames it lacks
             are encoded online); ``auto``: the backbone's default folder when it exists; None: none.
-        memo_gib: memory budget of the in-process token memo (per checkpoint).
+        memo_gib: memory budget of the in-process token memo (per checkpoint), in (0, 1024] GiB.
+        noise_seed: seed of the initial action noise, drawn per sample from (sample id, noise_seed): ``0`` by
+            default, the paper's "deterministic initial action noise with sample seed 0", so every run seed sees the
+            same noise; ``run`` draws it from (sample id, run seed) instead (spvtp-bench 0.2's rule).
+
+    Every option is checked when the predictor is built: booleans are true/false/1/0/yes/no, numbers finite and
+    in range, paths have ``~`` expanded.
     """
 
     wants_source_first_frame = False
 
     def __init__(self, checkpoint: str, device: str = "auto", allow_mismatch: bool = False,
-                 feature_cache: str | None = "auto", memo_gib: float = 1.0) -> None:
+                 feature_cache: str | None = "auto", memo_gib: float = 1.0, noise_seed: int | str = 0) -> None:
         from .checkpoint import read_run
 
-        self.device = _device(str(device))
-        self.template = str(checkpoint)
-        self.allow_mismatch = bool(allow_mismatch)
-        self.feature_cache = feature_cache
-        self.memo_gib = float(memo_gib)
+        self.device = _device(device)
+        self.template = str(parse_path("checkpoint", checkpoint))
+        self.allow_mismatch = parse_bool("allow_mismatch", allow_mismatch)
+        self.feature_cache = _feature_cache(feature_cache)
+        self.memo_gib = parse_float("memo_gib", memo_gib, 1e-6, 1024.0)
+        self.noise_seed = _noise_seed(noise_seed)
         self._memos: dict[str, Any] = {}
         self.seed = 0
         self.checkpoint = ""
@@ -115,7 +155,7 @@ class SpotPredictor:
         self.trained_protocol_id = self.run["data"]["protocol_id"]
         if path not in self._memos:
             store = None
-            ident = cache_identity(self.cfg, self.run["backbone"]["weights_sha256"], self.policy.backbone.token_shape)
+            ident = cache_identity(self.cfg, self.run["backbone"]["weights_sha256"], self.policy.backbone)
             if self.feature_cache == "auto":  # the backbone's default folder, if a run or `spot features` made it
                 auto = default_feature_dir(ident)
                 store = FeatureStore(auto, ident) if (auto / "cache.json").is_file() else None
@@ -174,7 +214,8 @@ class SpotPredictor:
         inputs = inputs_from_batch(batch)
         inputs["first_tokens"] = self.memo.tokens(batch.first_frame)
         inputs["current_tokens"] = self.memo.tokens(batch.current_frame)
-        noise = initial_noise(batch.sample_ids, self.seed, self.cfg.horizon)
+        noise = initial_noise(batch.sample_ids, self.seed if self.noise_seed is None else self.noise_seed,
+                              self.cfg.horizon)
         amp = torch.autocast("cuda", dtype=torch.bfloat16) if self._bf16 else contextlib.nullcontext()
         with torch.inference_mode(), amp:
             out = self.policy.predict(inputs, noise)

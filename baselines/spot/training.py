@@ -25,11 +25,14 @@ import torch
 from spvtp_bench import __version__
 from spvtp_bench.data.config import SampleConfig
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.io import sha256_bytes
+from spvtp_bench.io import sha256_bytes, stable_int
 
 from .checkpoint import (
+    MODEL_FILE,
+    check_tensors,
     latest_checkpoint,
     policy_state,
+    read_training_state,
     save_backbone,
     save_checkpoint,
     start_run,
@@ -210,7 +213,7 @@ def train(job: TrainJob) -> TrainResult:
     store = None
     encoded = 0
     if cfg.freeze_backbone and job.use_feature_cache:
-        identity = cache_identity(cfg, weights_sha, model.backbone.token_shape)
+        identity = cache_identity(cfg, weights_sha, model.backbone)
         fdir = Path(job.feature_cache) if job.feature_cache else default_feature_dir(identity)
         if main:
             FeatureStore(fdir, identity)  # checks or writes cache.json first
@@ -241,15 +244,23 @@ def train(job: TrainJob) -> TrainResult:
             state = verify_checkpoint(ck)
             from safetensors.torch import load_file
 
-            sd = load_file(str(ck / "model.safetensors"), device=str(acc.device))
-            missing, unexpected = model.load_state_dict(sd, strict=False)
-            if unexpected or any(not k.startswith("backbone.") for k in missing):
-                raise ConfigError("the checkpoint does not fit the run's configuration", where=str(ck),
-                                  fix="delete this checkpoint or train into another --out")
-            ts = torch.load(ck / "training_state.pt", map_location="cpu", weights_only=False)
-            optimizer.load_state_dict(ts["optimizer"])
-            scheduler.load_state_dict(ts["scheduler"])
-            torch.random.set_rng_state(ts["rng_cpu"])
+            try:
+                sd = load_file(str(ck / MODEL_FILE), device=str(acc.device))
+            except Exception as exc:
+                raise ConfigError(f"cannot read the checkpoint weights ({type(exc).__name__})", where=str(ck),
+                                  fix="delete this checkpoint or train into another --out") from None
+            check_tensors(model.state_dict(), sd, ck, strict=not cfg.freeze_backbone)
+            model.load_state_dict(sd, strict=False)
+            ts = read_training_state(ck)
+            try:
+                optimizer.load_state_dict(ts["optimizer"])
+                scheduler.load_state_dict(ts["scheduler"])
+                torch.random.set_rng_state(ts["rng_cpu"])
+                if torch.cuda.is_available() and ts.get("rng_cuda"):
+                    torch.cuda.set_rng_state_all(ts["rng_cuda"])
+            except Exception as exc:
+                raise ConfigError(f"the checkpoint's optimiser or RNG state does not fit this run ({type(exc).__name__})",
+                                  where=str(ck), fix="delete this checkpoint or train into another --out") from None
             epoch, step_in_epoch, global_step = state["epoch"], state["step_in_epoch"], state["global_step"]
             if state.get("finished"):
                 return TrainResult(run_dir, global_step, True, float(state.get("last_loss", float("nan"))))
@@ -260,7 +271,8 @@ def train(job: TrainJob) -> TrainResult:
             name = f"step-{global_step:08d}"
             save_checkpoint(run_dir, name, policy_state(model), {
                 "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-                "rng_cpu": torch.random.get_rng_state()},
+                "rng_cpu": torch.random.get_rng_state(),
+                "rng_cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
                 {"epoch": epoch, "step_in_epoch": step_in_epoch, "global_step": global_step, "finished": finished,
                  "last_loss": last_loss, "protocol_id": protocol_id, "variant": cfg.variant,
                  "normalization": {"mean": mean.tolist(), "std": std.tolist()}}, tc.keep_checkpoints)
@@ -282,8 +294,11 @@ def train(job: TrainJob) -> TrainResult:
 
     while epoch < tc.epochs:
         sampler = GlobalBatchSampler(len(items), G, rank, world, job.seed, epoch, step_in_epoch)
+        # the loader's own generator: each new iterator draws a base seed from it, and drawing it from the global
+        # RNG would shift dropout after a resume (a resumed epoch opens one iterator more than a straight one)
         loader = torch.utils.data.DataLoader(items, batch_sampler=sampler, num_workers=tc.num_workers,
-                                             pin_memory=acc.device.type == "cuda")
+                                             pin_memory=acc.device.type == "cuda",
+                                             generator=torch.Generator().manual_seed(stable_int("spot-loader", job.seed, epoch) % (1 << 63)))
         ddp.train()
         t_wait = time.perf_counter()
         for batch in loader:
@@ -354,7 +369,7 @@ def build_feature_cache(data_root: str, manifest: Any, cfg: SpotConfig, sample_c
     manifest = _load_manifest(manifest)
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     backbone = Backbone(cfg, backbone_weights).to(dev)
-    identity = cache_identity(cfg, state_sha256(backbone.model), backbone.token_shape)
+    identity = cache_identity(cfg, state_sha256(backbone.model), backbone)
     fdir = Path(feature_cache) if feature_cache else default_feature_dir(identity)
     store = FeatureStore(fdir, identity)
     tag = sha256_bytes(json.dumps([manifest.sha256, sc.to_dict()], sort_keys=True).encode())[:10]

@@ -4,11 +4,13 @@ One episode's strided ground-truth gripper widths and EE positions in, four boun
 
     Approach [0, b1)  Pre-grasp [b1, b2)  Grasp/occlusion [b2, b3)  Transport [b3, b4)  Placement [b4, M)
 
-Rules (t is a strided step, M the episode's steps, progress t / (M - 1), shares of M rounded half up; every constant
-is in ``FivePhaseParams``):
+Rules (t is a strided step, M the episode's steps, progress t / (M - 1), shares of M rounded half up except the
+open-level window of rule 1; every constant is in ``FivePhaseParams``):
 
 1. gripper ``w``: running median over 5 steps (edges padded); open level = median of the first 12% of the
-   steps (at least 5); closed level = 10th percentile of the episode; openness ``q = (w - closed) / (open - closed)``;
+   episode, that is of the steps ``t < 0.12 M`` (``ceil(0.12 M)`` steps, rounded up so that the window covers
+   the whole first 12%; at least 5); closed level = 10th percentile of the episode; openness
+   ``q = (w - closed) / (open - closed)``;
 2. closure completion ``c``: the first step that starts a sustained run of ``q <= 0.25`` inside 8%..78% progress;
    sustained = ``clip(round(0.05 M), 2, 5)`` consecutive steps (the paper's "two to five steps");
 3. grasp onset ``b2``: one step after the last ``q >= 0.75`` in the 20% of the episode before ``c`` (the window
@@ -39,7 +41,7 @@ of ``spvtp-bench phases``. Changing any rule or constant changes ``FIVE_PHASE_VE
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -106,6 +108,9 @@ class FivePhaseResult:
             ``release_complete``.
         open_m, closed_m: calibrated gripper levels (m).
         adjusted: the order rule moved a boundary.
+        boundary_frames: the four boundaries as raw video frames (the episode's frame index at each boundary
+            step); ``None`` from ``segment_five_phase`` alone, set by ``segmentation.segment_bundle`` (which knows
+            the frame index) through ``with_frames``.
     """
 
     n_steps: int
@@ -117,6 +122,7 @@ class FivePhaseResult:
     open_m: float = float("nan")
     closed_m: float = float("nan")
     adjusted: bool = False
+    boundary_frames: tuple[int, int, int, int] | None = None
 
     @property
     def motion_m(self) -> float:
@@ -126,10 +132,21 @@ class FivePhaseResult:
         """(M,) phase index (0..4, see ``PHASES``) of every step."""
         return np.searchsorted(np.asarray(self.boundaries), np.arange(self.n_steps), side="right").astype(np.int8)
 
+    def with_frames(self, frame_index: IntArray) -> FivePhaseResult:
+        """This result with ``boundary_frames`` from the episode's (M,) raw frame index of every strided step."""
+        f = np.asarray(frame_index, dtype=np.int64)
+        if len(f) != self.n_steps:
+            raise ValueError(f"frame index has {len(f)} steps, the segmentation {self.n_steps}")
+        b = [int(f[min(x, self.n_steps - 1)]) for x in self.boundaries]
+        return replace(self, boundary_frames=(b[0], b[1], b[2], b[3]))
+
     def to_dict(self) -> dict[str, Any]:
-        return {"n_steps": self.n_steps, "boundaries": list(self.boundaries), "path": self.path,
-                "reason": self.reason, "release_rule": self.release_rule, "events": dict(self.events),
-                "open_m": _finite(self.open_m), "closed_m": _finite(self.closed_m), "adjusted": self.adjusted}
+        """JSON form: ``boundaries`` in strided steps, ``boundary_frames`` in raw frames (null when unknown)."""
+        return {"n_steps": self.n_steps, "boundaries": list(self.boundaries),
+                "boundary_frames": None if self.boundary_frames is None else list(self.boundary_frames),
+                "path": self.path, "reason": self.reason, "release_rule": self.release_rule,
+                "events": dict(self.events), "open_m": _finite(self.open_m), "closed_m": _finite(self.closed_m),
+                "adjusted": self.adjusted}
 
 
 def _finite(x: float) -> float | None:
@@ -187,7 +204,7 @@ def segment_five_phase(gripper_m: FloatArray, positions_m: FloatArray,
         return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
     prog = np.arange(M) / (M - 1)
     w = median_filter(g, params.median_width)
-    n_open = max(params.open_min_steps, int(math.ceil(params.open_share * M)))
+    n_open = max(params.open_min_steps, int(math.ceil(params.open_share * M)))  # steps t < 0.12 M: rounded up
     w_open = median(w[:n_open])
     w_closed = percentile(w, params.closed_percentile)
     events = {"closure_complete": -1, "release_onset": -1, "release_complete": -1}

@@ -35,12 +35,12 @@ Changing any rule or constant changes ``PICK_PLACE_VERSION``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..types import FloatArray
+from ..types import FloatArray, IntArray
 from .signals import first_run_start, median, median_filter, moving_average, percentile, runs, speed_per_step
 
 PICK_PLACE_VERSION = 1
@@ -92,6 +92,8 @@ class PickPlaceResult:
         reason: why the fallback was used (one of ``FALLBACK_REASONS``), ``""`` on the gripper path.
         confidence: in [0, 1]; ``parts`` holds its five scores.
         high_confidence: ``confidence >= params.high_confidence``.
+        frames: the raw video frames of ``pick``, ``apex`` and ``place``; ``None`` from ``detect_pick_place``
+            alone, set by ``segmentation.segment_bundle`` (which knows the frame index) through ``with_frames``.
     """
 
     n_steps: int
@@ -103,10 +105,22 @@ class PickPlaceResult:
     confidence: float
     high_confidence: bool
     parts: dict[str, float] = field(default_factory=dict)
+    frames: dict[str, int] | None = None
+
+    def with_frames(self, frame_index: IntArray) -> PickPlaceResult:
+        """This result with ``frames`` from the episode's (M,) raw frame index of every strided step."""
+        f = np.asarray(frame_index, dtype=np.int64)
+        if len(f) != self.n_steps:
+            raise ValueError(f"frame index has {len(f)} steps, the detection {self.n_steps}")
+        return replace(self, frames={"pick": int(f[self.pick_step]), "apex": int(f[self.apex_step]),
+                                     "place": int(f[self.place_step])})
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON form: ``*_step`` in strided steps, ``*_frame`` in raw frames (null when unknown)."""
+        fr = self.frames or {}
         return {"n_steps": self.n_steps, "pick_step": self.pick_step, "place_step": self.place_step,
-                "apex_step": self.apex_step, "path": self.path, "reason": self.reason,
+                "apex_step": self.apex_step, "pick_frame": fr.get("pick"), "place_frame": fr.get("place"),
+                "apex_frame": fr.get("apex"), "path": self.path, "reason": self.reason,
                 "confidence": round(self.confidence, 6), "high_confidence": self.high_confidence,
                 "parts": {k: round(v, 6) for k, v in self.parts.items()}}
 

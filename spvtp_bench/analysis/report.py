@@ -14,10 +14,12 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..io import atomic_path, atomic_write_json, check_output_path, ensure_dir
+from ..io import atomic_path, atomic_write_json, ensure_dir
 from ..metrics.core import METRIC_KEYS
 from ..scoring import (
     ScoreResult,
+    check_compare_output,
+    check_score_output,
     compare,
     expand_paths,
     resolve_gt,
@@ -208,9 +210,12 @@ def write_phase_outputs(out: Path, report: dict[str, Any]) -> None:
 def score_with_phases(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: str | Path | None = None,
                       allow_partial: bool = False, episode_balanced: bool = False,
                       phases: bool = True) -> tuple[ScoreResult, dict[str, Any] | None]:
-    """``scoring.score`` plus the phase groups: returns the score result and the phase report (None without)."""
+    """``scoring.score`` plus the phase groups: returns the score result and the phase report (None without).
+
+    ``out`` is refused, before any work, inside a ground-truth bundle or a data root (``check_score_output``).
+    """
     if out is not None:
-        check_output_path(out, folder=True)
+        check_score_output(out)
     files = expand_paths(paths, out=out)
     gt = resolve_gt(list(files), gt_dir)
     result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced=episode_balanced)
@@ -251,7 +256,7 @@ def compare_with_phases(a: str | Path, b: str | Path, out: str | Path | None = N
         return phase_masks(gt, seg)
 
     if out is not None:
-        check_output_path(out, folder=False)
+        check_compare_output(out)  # refused inside a bundle or a data root, before the bootstrap
     result = compare(a, b, groups=groups, **options)
     result["segmentation"] = stamp
     if out is not None:

@@ -222,9 +222,10 @@ def segment_bundle(gt: Any, five_params: FivePhaseParams = DEFAULT_FIVE_PHASE,
     for key in sorted(gt.episodes):
         e = gt.episodes[key]
         g, p = np.asarray(e["gripper_m"], np.float64), np.asarray(e["positions"], np.float64)
-        episodes[key] = EpisodeSegmentation(key, str(e.get("scene", key.split("/")[0])),
-                                            np.asarray(e["frame_index"], np.int64),
-                                            segment_five_phase(g, p, five_params), detect_pick_place(g, p, pick_place_params))
+        f = np.asarray(e["frame_index"], np.int64)
+        episodes[key] = EpisodeSegmentation(key, str(e.get("scene", key.split("/")[0])), f,
+                                            segment_five_phase(g, p, five_params).with_frames(f),
+                                            detect_pick_place(g, p, pick_place_params).with_frames(f))
     seg = BundleSegmentation(gt.protocol_id, episodes, five_params, pick_place_params)
     if len(_CACHE) > 8:
         _CACHE.clear()

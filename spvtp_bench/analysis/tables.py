@@ -1,11 +1,12 @@
 """Plain-text tables of the phase analysis, in the form of the paper's Tables ``phase-analysis``,
-``pick-place-analysis`` and ``pick-place-high-confidence``; and the segmentation diagnostics."""
+``pick-place-analysis`` and ``pick-place-high-confidence``; and the segmentation diagnostics. Numbers go through
+``reporting.tables.fmt_num`` (never a signed zero), conditions are in the paper's order."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from ..reporting.tables import render
+from ..reporting.tables import condition_order, fmt_num, render
 from .five_phase import PHASE_LABELS, PHASES
 
 
@@ -13,13 +14,14 @@ def _cell(m: dict[str, Any], sd: dict[str, Any], key: str, dec: int = 2) -> str:
     v, s = m.get(key), sd.get(key)
     if v is None:
         return "--"
-    return f"{v:.{dec}f}" if s is None else f"{v:.{dec}f}±{s:.{dec}f}"
+    return fmt_num(v, dec) if s is None else f"{fmt_num(v, dec)}±{fmt_num(s, dec)}"
 
 
 def phase_table(five: dict[str, Any], scope: str = "all", metric: str = "fde_cm") -> str:
     """One row per condition: the metric (default FDE, cm) per endpoint phase, then the chunk counts."""
     rows = []
-    for cond, per_phase in five["scopes"][scope].items():
+    for cond in condition_order(five["scopes"][scope]):
+        per_phase = five["scopes"][scope][cond]
         rows.append([cond, *[_cell(per_phase[p]["metrics"], per_phase[p]["metrics_std"], metric) for p in PHASES]])
     counts = five["scopes"][scope][five["condition"]]
     rows.append(["(chunks)", *[str(counts[p]["metrics"]["n_samples"]) for p in PHASES]])
@@ -32,7 +34,7 @@ def _s_triplet(block: dict[str, Any]) -> str:
     m = block["metrics"]
     if m.get("s2_pct") is None:
         return "--"
-    return "/".join(f"{m[k]:.1f}" for k in ("s2_pct", "s5_pct", "s10_pct"))
+    return "/".join("--" if m.get(k) is None else fmt_num(m[k], 1) for k in ("s2_pct", "s5_pct", "s10_pct"))
 
 
 def pick_place_table(pp: dict[str, Any], subset: str = "all") -> str:
@@ -43,7 +45,9 @@ def pick_place_table(pp: dict[str, Any], subset: str = "all") -> str:
     rows = []
     high = subset == "high_confidence"
     for split, label in (("task_half", "Task half"), ("contact_window", "Contact +-15")):
-        for cond, st in pp["subsets"][subset][split].items():
+        per_cond = pp["subsets"][subset][split]
+        for cond in condition_order(per_cond):
+            st = per_cond[cond]
             pick, place = st["pick"], st["place"]
             fde = [_cell(b["metrics"], b["metrics_std"], "fde_cm") for b in (pick, place)]
             if high:
@@ -82,7 +86,8 @@ def compare_groups_table(result: dict[str, Any], metrics: tuple[str, ...] = ("fd
             r = None if g["metrics"] is None else g["metrics"][k]
             dec = 2
             cells.append("--" if r is None else
-                         f"{r['delta']:+.{dec}f} [{r['ci_low']:+.{dec}f}, {r['ci_high']:+.{dec}f}]{'*' if r['excludes_zero'] else ''}")
+                         f"{fmt_num(r['delta'], dec, True)} [{fmt_num(r['ci_low'], dec, True)}, "
+                         f"{fmt_num(r['ci_high'], dec, True)}]{'*' if r['excludes_zero'] else ''}")
         rows.append([name, f"{g['n_episodes']}{' (few)' if g['few_episodes'] else ''}", str(g["n_samples"]), *cells])
     labels = {"fde_cm": "dFDE cm", "s10_pct": "dS@10 pp", "pos_l2_cm": "dPos.L2 cm"}
     head = "per group (chunks by endpoint; * the 95% interval excludes zero)"

@@ -25,13 +25,14 @@ def command(paper: bool, results: tuple[str, ...], ids: tuple[str, ...], gt_dir:
             seed: int, mix_protocols: bool, fmt_name: str, out: str | None) -> None:
     """The paper's quantitative claims: recomputed from its tables (--paper), or checked on your results."""
     from ..errors import ConfigError
-    from ..io import atomic_write_text, check_output_path
+    from ..io import atomic_write_text, check_output_path, refuse_protected_output
     from ..reporting import claims as cl
     from ..reporting.results import load_results
 
     if paper == bool(results):
         raise ConfigError("pass exactly one of --paper and --results", fix="e.g. `spvtp-bench claims --paper`")
     if out is not None:
+        refuse_protected_output(out, "claims report")
         check_output_path(out, folder=False)
     if paper:
         rows = cl.check_paper(ids or None)

@@ -61,7 +61,11 @@ def chunk(predictions: tuple[str, ...], gt_dir: str | None, out: str, sample_id:
 @_common
 @click.option("--condition", default="correct", show_default=True)
 def horizon(models: tuple[str, ...], gt_dir: str | None, out: str, condition: str) -> None:
-    """Error against future step h; each MODELS argument is one model's predictions file or folder."""
+    """Error against future step h; each MODELS argument is one model's predictions file or folder.
+
+    A submission folder (holding submission.json) stands for its ranked variant's files at any depth, as the
+    leaderboard reads it.
+    """
     _done(plots.plot_horizon(list(models), out, gt_dir=gt_dir, condition=condition))
 
 
@@ -71,7 +75,11 @@ def horizon(models: tuple[str, ...], gt_dir: str | None, out: str, condition: st
 @click.option("--resamples", default=10_000, show_default=True, help="Bootstrap resamples.")
 @click.option("--seed", default=0, show_default=True, help="Bootstrap seed.")
 def interventions(models: tuple[str, ...], gt_dir: str | None, out: str, resamples: int, seed: int) -> None:
-    """FDE change per prompt condition with paired bootstrap intervals, one marker per model."""
+    """FDE change per prompt condition with paired bootstrap intervals, one marker per model.
+
+    Each MODELS argument is a predictions file, a folder, or a submission folder (read as the leaderboard reads
+    it: its interventions/ files count); a model with nothing besides the correct prompt is refused.
+    """
     _done(plots.plot_interventions(list(models), out, gt_dir=gt_dir, resamples=resamples, seed=seed))
 
 

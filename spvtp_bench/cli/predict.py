@@ -8,7 +8,17 @@ import click
 
 from ..harness.prompts import CONDITIONS, VARIANTS, check_condition
 from ..harness.registry import load_predictor, model_name, parse_args
-from ..harness.runner import RunSpec, merge_predictions, open_validation, parse_shard, run_predictor
+from ..harness.runner import (
+    MAX_SEED,
+    RunSpec,
+    check_run_output,
+    check_spec,
+    limit_threads,
+    merge_predictions,
+    open_validation,
+    parse_shard,
+    run_predictor,
+)
 from ..protocol import load_manifest
 from .options import config_from, sample_options
 
@@ -17,14 +27,19 @@ def _common(f):  # type: ignore[no-untyped-def]
     for opt in reversed([
         click.option("--predictor", "predictor_spec", required=True,
                      help="Registered name, package.module:Class or path/to/file.py:Class."),
-        click.option("--predictor-arg", "predictor_args", multiple=True, help="Constructor option key=value (repeatable)."),
+        click.option("--predictor-arg", "predictor_args", multiple=True,
+                     help="Constructor option key=value (repeatable; the value is JSON when it parses, else a string)."),
         click.option("--data-root", required=True, type=click.Path()),
         click.option("--manifest", required=True, type=click.Path()),
         click.option("--variant", default="vision_bbox_and_bbox", show_default=True, type=click.Choice(list(VARIANTS))),
-        click.option("--seed", default=0, show_default=True),
-        click.option("--batch-size", default=32, show_default=True),
-        click.option("--limit", type=int, default=None, help="Only the first N samples."),
+        click.option("--seed", default=0, show_default=True, help=f"Run seed, 0 to {MAX_SEED} (2**32 - 1)."),
+        click.option("--batch-size", default=32, show_default=True, help="Samples per predict call (at least 1)."),
+        click.option("--limit", type=int, default=None, help="Only the first N samples (N >= 0)."),
         click.option("--cache-dir", type=click.Path(), default=None, help="Frame cache (default $SPVTP_CACHE_DIR)."),
+        click.option("--threads", type=int, default=None,
+                     help="CPU threads for inference (torch intra-op and BLAS threads; default: the libraries' own)."),
+        click.option("--overwrite", is_flag=True,
+                     help="Replace an existing output that holds something else than this run's own predictions."),
         click.option("--quiet", is_flag=True, help="No progress bar."),
     ]):
         f = opt(f)
@@ -35,13 +50,16 @@ def _spec(kw: dict, condition: str, shard: str = "0/1") -> RunSpec:  # type: ign
     from ..data.frames import default_cache_dir
 
     cache_dir = str(Path(kw["cache_dir"]).expanduser()) if kw["cache_dir"] else str(default_cache_dir())
-    return RunSpec(data_root=str(Path(kw["data_root"]).expanduser()), manifest=load_manifest(Path(kw["manifest"]).expanduser()),
+    spec = RunSpec(data_root=str(Path(kw["data_root"]).expanduser()), manifest=load_manifest(Path(kw["manifest"]).expanduser()),
                    variant=kw["variant"], condition=condition, seed=kw["seed"], batch_size=kw["batch_size"],
                    limit=kw["limit"], shard=parse_shard(shard), cache_dir=cache_dir, config=config_from(kw),
                    predictor_options=parse_args(kw["predictor_args"]))
+    return check_spec(spec)  # before the predictor is built (which may load a checkpoint)
 
 
 def _load(kw: dict) -> object:  # type: ignore[type-arg]
+    if kw["threads"] is not None:
+        limit_threads(kw["threads"])
     return load_predictor(str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))
 
 
@@ -54,11 +72,17 @@ def predict_command(out: str, condition: str, shard: str, **kw: object) -> None:
     """Run a predictor over the validation samples and write predictions.parquet.
 
     With --shard, give every rank the same --out: each keeps its own state in OUT.partial/, and the rank that
-    finishes last joins all shards into OUT.
+    finishes last joins all shards into OUT. An existing OUT is replaced only when it holds this run's own
+    predictions (a rerun: same model, options, variant, condition, seed and protocol) or with --overwrite;
+    never inside a ground-truth bundle or a data root.
     """
+    from ..io import refuse_protected_output
+
     spec = _spec(kw, condition, shard)
+    refuse_protected_output(out, "predictions")
     predictor = _load(kw)
-    done = run_predictor(predictor, spec, out, model_name(predictor, str(kw["predictor_spec"])), progress=not kw["quiet"])
+    done = run_predictor(predictor, spec, out, model_name(predictor, str(kw["predictor_spec"])),
+                         progress=not kw["quiet"], overwrite=bool(kw["overwrite"]))
     if done == Path(out).expanduser():
         click.echo(f"wrote {done}")
     else:
@@ -77,7 +101,7 @@ def interventions_command(out: str, conditions: str, **kw: object) -> None:
     One predictor instance serves every condition: setup runs once, reset(seed) before each condition.
     """
     from ..errors import ConfigError
-    from ..io import check_output_path
+    from ..io import check_output_path, refuse_protected_output
 
     names = [c.strip() for c in conditions.split(",") if c.strip()]
     if not names:
@@ -87,23 +111,30 @@ def interventions_command(out: str, conditions: str, **kw: object) -> None:
     repeated = sorted({c for c in names if names.count(c) > 1})
     if repeated:
         raise ConfigError(f"--conditions repeats {', '.join(repeated)}", fix="name each condition once")
+    specs = [_spec(kw, c) for c in names]
+    refuse_protected_output(out, "interventions")
     check_output_path(Path(out).expanduser(), folder=True)
     predictor = _load(kw)
-    prepared = None
-    for c in names:
-        spec = _spec(kw, c)
-        prepared = prepared or open_validation(spec)
-        path = Path(out) / f"{c}.parquet"
-        run_predictor(predictor, spec, path, model_name(predictor, str(kw["predictor_spec"])),
-                      progress=not kw["quiet"], prepared=prepared)
+    model = model_name(predictor, str(kw["predictor_spec"]))
+    prepared = open_validation(specs[0])
+    paths = [Path(out) / f"{c}.parquet" for c in names]
+    for spec, path in zip(specs, paths):  # every file, before the first condition runs
+        check_run_output(predictor, spec, path, model, prepared, overwrite=bool(kw["overwrite"]))
+    for spec, path in zip(specs, paths):
+        run_predictor(predictor, spec, path, model, progress=not kw["quiet"], prepared=prepared,
+                      overwrite=bool(kw["overwrite"]))
         click.echo(f"wrote {path}")
-    click.echo(f"score them together: spvtp-bench score {out} --out {out}/eval")
+    click.echo(f"score them together: spvtp-bench score {out} --out {Path(out)}-eval")
 
 
 @click.command("merge")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", required=True, type=click.Path(dir_okay=False))
-def merge_command(inputs: tuple[str, ...], out: str) -> None:
-    """Join the shard files of one run into one predictions file."""
-    merge_predictions(list(inputs), out)
+@click.option("--overwrite", is_flag=True, help="Replace an existing OUT that holds another run's predictions.")
+def merge_command(inputs: tuple[str, ...], out: str, overwrite: bool) -> None:
+    """Join the shard files of one run (one model, seed and condition) into one predictions file.
+
+    OUT must not be one of the inputs, nor lie in a ground-truth bundle or a data root.
+    """
+    merge_predictions(list(inputs), out, overwrite=overwrite)
     click.echo(f"wrote {out}")

@@ -19,7 +19,8 @@ import click
 @click.option("--mix-protocols", is_flag=True, help="Allow results from different protocol ids.")
 def command(results: tuple[str, ...], out: str, reference: str | None, no_paper: bool, gt_dir: str | None,
             resamples: int, seed: int, mix_protocols: bool) -> None:
-    """One Markdown report: every paper table your results fill, the claims' verdicts, protocol ids."""
+    """One Markdown report: every paper table your results fit, the claims' verdicts, protocol ids, and the
+    horizon figure (with matplotlib, the [plots] extra; the report says when it is left out)."""
     from ..reporting.report import write_report
 
     done = write_report(list(results), out, reference=reference, gt_dir=gt_dir, paper=not no_paper,
@@ -27,5 +28,9 @@ def command(results: tuple[str, ...], out: str, reference: str | None, no_paper:
     counts: dict[str, int] = {}
     for v in done["verdicts"].values():
         counts[v] = counts.get(v, 0) + 1
-    click.echo(f"wrote {done['report']}, {len(done['tables'])} LaTeX tables in {out}/tables and {done['claims']}")
+    figures = [p for p in done["figures"] if p.suffix == ".png"]
+    click.echo(f"wrote {done['report']}, {len(done['tables'])} LaTeX tables in {out}/tables, "
+               f"{len(figures)} figure{'' if len(figures) == 1 else 's'} in {out}/figures and {done['claims']}")
+    for note in done["figure_notes"]:
+        click.echo(note)
     click.echo("claims: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1])))

@@ -6,7 +6,7 @@ import click
 
 from ..analysis.report import score_with_phases
 from ..analysis.tables import phase_table, pick_place_table
-from ..reporting.tables import intervention_table, score_table
+from ..reporting.tables import intervention_table, score_head, score_table
 
 
 @click.command("score")
@@ -29,10 +29,16 @@ def command(predictions: tuple[str, ...], gt_dir: str | None, out: str, allow_pa
     result, report = score_with_phases(list(predictions), gt_dir=gt_dir, out=out, allow_partial=allow_partial,
                                        episode_balanced=episode_balanced, phases=phases)
     summaries = result.summaries
-    click.echo(score_table(summaries))
-    if len(summaries["all"]["conditions"]) > 1:
+    for note in result.predictions.notes:  # e.g. identical rows in two files, counted once
+        click.echo(f"note: {note}")
+    if len(summaries["all"]["conditions"]) > 1:  # interventions: the short table first, the long one below
+        click.echo(score_head(summaries))
         click.echo("\nprompt conditions (all samples):")
         click.echo(intervention_table(summaries["all"]))
+        click.echo("\nevery condition and scope:")
+        click.echo(score_table(summaries, head=False))
+    else:
+        click.echo(score_table(summaries))
     if report is not None:
         click.echo("\n" + phase_table(report["five_phase"]))
         click.echo("\n" + pick_place_table(report["pick_place"]))

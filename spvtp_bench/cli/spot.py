@@ -31,16 +31,26 @@ def _configs(preset: str, variant: str, settings: tuple[str, ...]) -> Any:
     return make(preset, variant, parse_overrides(settings))
 
 
+def _weights(kw: dict[str, Any]) -> str | None:
+    """``--backbone-weights``, else the preset's packaged weights (None: random init)."""
+    from spvtp_baselines.spot.configuration import PRESET_WEIGHTS
+
+    return kw["backbone_weights"] or PRESET_WEIGHTS.get(kw["preset"])
+
+
 def _model_options(f: Any) -> Any:
     for opt in reversed([
         click.option("--data-root", required=True, type=click.Path()),
         click.option("--manifest", required=True, type=click.Path()),
         click.option("--variant", default="vision_bbox_and_bbox", show_default=True, type=click.Choice(list(VARIANTS))),
-        click.option("--preset", default="paper", show_default=True, help="paper or cpu (see `spot presets`)."),
+        click.option("--preset", default="paper", show_default=True,
+                     help="paper, cpu, cpu-pretrained, cpu-finetune or tiny (see `spot presets`)."),
         click.option("--set", "settings", multiple=True,
                      help="Override a config field, e.g. --set head=diffusion --set history=0 (repeatable)."),
         click.option("--backbone-weights", type=click.Path(), default=None,
-                     help="Local weights file of the timm backbone (nothing is downloaded; default: random init)."),
+                     help="Local weights file of the timm backbone, or the name of packaged weights "
+                          "(efficientnet-lite0, extra [spot-pretrained]); nothing is downloaded. Default: the "
+                          "preset's (cpu-pretrained, cpu-finetune: efficientnet-lite0), else random init."),
         click.option("--feature-cache", type=click.Path(), default=None,
                      help="Feature-cache folder (default: $SPVTP_CACHE_DIR/spot-features/<backbone identity>)."),
         click.option("--cache-dir", type=click.Path(), default=None, help="Frame cache (default $SPVTP_CACHE_DIR)."),
@@ -60,7 +70,7 @@ def command() -> None:
 
 @command.command("train")
 @_model_options
-@click.option("--seed", default=42, show_default=True)
+@click.option("--seed", default=42, show_default=True, type=click.IntRange(0, (1 << 63) - 1))
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Run folder.")
 @click.option("--resume", is_flag=True, help="Continue the run in --out from its newest checkpoint.")
 @click.option("--no-feature-cache", is_flag=True, help="Run the frozen backbone online every step.")
@@ -72,7 +82,7 @@ def train_command(seed: int, out: str, resume: bool, no_feature_cache: bool, sto
     model, train = _configs(kw["preset"], kw["variant"], kw["settings"])
     job = training.TrainJob(
         data_root=kw["data_root"], manifest=kw["manifest"], out=out, model=model, train=train, seed=seed,
-        sample_config=config_from(kw), backbone_weights=kw["backbone_weights"], feature_cache=kw["feature_cache"],
+        sample_config=config_from(kw), backbone_weights=_weights(kw), feature_cache=kw["feature_cache"],
         use_feature_cache=not no_feature_cache, frame_cache_dir=kw["cache_dir"], resume=resume,
         stop_after_steps=stop_after_steps, device="cpu" if kw["cpu"] else None, threads=kw["threads"],
         progress=not kw["quiet"])
@@ -98,8 +108,51 @@ def features_command(splits: tuple[str, ...], shard: str, **kw: Any) -> None:
     model, _ = _configs(kw["preset"], kw["variant"], kw["settings"])
     folder, n = training.build_feature_cache(
         kw["data_root"], kw["manifest"], model, config_from(kw), tuple(splits), parse_shard(shard),
-        kw["backbone_weights"], kw["feature_cache"], kw["cache_dir"], "cpu" if kw["cpu"] else None, not kw["quiet"])
+        _weights(kw), kw["feature_cache"], kw["cache_dir"], "cpu" if kw["cpu"] else None, not kw["quiet"])
     click.echo(f"encoded {n} new frame(s) into {folder}")
+
+
+@command.command("probe")
+@_model_options
+@click.option("--probe-variant", "probe_variants", multiple=True, default=("vision_bbox", "bbox"), show_default=True,
+              type=click.Choice(list(VARIANTS)), help="Renderings to probe (bbox: the first frame without boxes).")
+@click.option("--out", type=click.Path(dir_okay=False), default=None, help="Also write the result as JSON.")
+def probe_command(probe_variants: tuple[str, ...], out: str | None, **kw: Any) -> None:
+    """Can the frozen encoder read the drawn boxes? Ridge probe from its tokens to the box centres (R^2 on the
+    validation episodes), against the first frame without boxes."""
+    _spot()
+    if kw["threads"]:
+        import torch
+
+        torch.set_num_threads(kw["threads"])
+    from spvtp_baselines.spot.probe import probe_table, run_probe
+
+    from ..io import atomic_write_json
+    from ..protocol import load_manifest
+
+    model, _ = _configs(kw["preset"], kw["variant"], kw["settings"])
+    result = run_probe(kw["data_root"], load_manifest(kw["manifest"]), model, _weights(kw), config_from(kw),
+                       kw["cache_dir"], tuple(probe_variants))
+    click.echo(probe_table([result]))
+    if out:
+        atomic_write_json(out, result)
+        click.echo(f"wrote {out}")
+
+
+@command.command("migrate")
+@click.argument("run_dir", type=click.Path(file_okay=False))
+def migrate_command(run_dir: str) -> None:
+    """Re-save a run folder written by spvtp-bench 0.2 (pickled training_state.pt) in the pickle-free format.
+
+    The old file is read with torch's restricted loader (weights_only=True: tensors and plain containers only),
+    so a crafted file is refused without running anything.
+    """
+    try:
+        from spvtp_baselines.spot.checkpoint import migrate_run
+    except ImportError as exc:
+        raise ConfigError(f"SPOT needs the [spot] extra ({exc})", fix="pip install -e '.[spot]'") from None
+    done = migrate_run(run_dir)
+    click.echo(f"migrated {len(done)} checkpoint(s) of {run_dir}" if done else f"{run_dir} needs no migration")
 
 
 @command.command("presets")

@@ -25,6 +25,8 @@ def command(predictions: tuple[str, ...], gt_dir: str | None, allow_partial: boo
     else:
         for issue in report.issues:
             click.echo(issue.line())
+        for note in report.notes:
+            click.echo(f"note: {note}")
         for label, c in report.coverage.items():
             click.echo(f"{label}: {c['n_scored']}/{c['n_total']} samples ({100 * c['fraction']:.1f}%)")
         if report.predictions is not None:

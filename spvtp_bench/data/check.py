@@ -4,14 +4,16 @@ Checks: each annotation key maps to an existing processed episode; each episode 
 three zarr arrays; at least K+H+1 strided steps; arrays share their length and valid_indices lies inside
 the video; boxes are valid inside the image and image_size matches the stream; scene/task/episode names in
 the annotations match the folders after path normalisation (an annotation's ``video`` field, when
-present, must name the same episode as its key). ``deep=True`` also decodes every video in full.
+present, must name the same episode as its key; two entries for one episode must agree).
+``deep=True`` also decodes every video in full. Every rule but the deep decode lives in the loader
+(``scan_data_root``), so ``split``, ``stats``, ``gt`` and the dataset skip exactly the episodes this report
+names.
 (The gripper calibration and ArUco detections of the raw pipeline are not part of the processed layout, so
 they cannot be checked here.)
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,6 @@ from typing import Any
 from ..errors import DataError
 from .config import SampleConfig
 from .episodes import Problem, scan_data_root
-from .layout import ANNOTATIONS_FILE, normalise_episode_key
 from .video import count_decodable_frames
 
 
@@ -47,29 +48,12 @@ class CheckReport:
         }
 
 
-def _name_consistency(root: Path) -> list[Problem]:
-    out = []
-    data = json.loads((root / ANNOTATIONS_FILE).read_text(encoding="utf-8"))
-    for raw, entry in data.items():
-        if not isinstance(entry, dict) or not isinstance(entry.get("video"), str):
-            continue
-        try:
-            a, b = normalise_episode_key(raw), normalise_episode_key(entry["video"])
-        except DataError:
-            continue
-        if a != b:
-            out.append(Problem(str(a), "name_mismatch",
-                               f"annotation key names {a} but its video field names {b}",
-                               "make the key and the video path name the same scene/task/episode"))
-    return out
-
-
 def check_data_root(root: str | Path, cfg: SampleConfig | None = None, deep: bool = False) -> CheckReport:
     """Check a data root; raises ``DataError`` only when the root or its annotations file is unusable."""
     cfg = cfg or SampleConfig()
     root = Path(root)
     index = scan_data_root(root, cfg)
-    problems = list(index.problems) + _name_consistency(root)
+    problems = list(index.problems)
     if deep:
         for ep in index.episodes:
             try:

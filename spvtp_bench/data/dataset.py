@@ -94,7 +94,27 @@ class EgoSPTDataset:
                 raise DataError(f"unknown split {split!r}", fix=f"use one of {', '.join(SPLITS)}")
             keys = self.manifest.keys(split)
         self.split = split if manifest is not None else "all"
-        self.index: EpisodeIndex = scan_data_root(self.root, self.config, keys=keys)
+        self._attach(scan_data_root(self.root, self.config, keys=keys), frames, cache_dir)
+
+    @classmethod
+    def from_index(cls, index: EpisodeIndex, manifest: object | None = None, split: str = "val") -> EgoSPTDataset:
+        """A trajectory-only dataset (``frames=False``) over episodes that did not come from a folder scan.
+
+        ``spvtp-bench gt --synthetic`` builds its ground truth this way from the generator's arrays; the
+        index must hold exactly the ``split`` episodes of ``manifest`` that passed the loader's checks.
+        """
+        from ..protocol import SplitManifest
+
+        self = cls.__new__(cls)
+        self.config = index.config
+        self.root = index.root
+        self.manifest = manifest if isinstance(manifest, SplitManifest) else None
+        self.split = split if self.manifest is not None else "all"
+        self._attach(index, False, None)
+        return self
+
+    def _attach(self, index: EpisodeIndex, frames: bool, cache_dir: str | Path | None) -> None:
+        self.index: EpisodeIndex = index
         self.episodes: list[Episode] = self.index.episodes
         self.samples: list[SampleRef] = build_sample_refs(self.episodes, self.config)
         self._actions: dict[int, tuple[np.ndarray, Float32Array, Float32Array]] = {}

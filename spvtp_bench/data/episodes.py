@@ -8,6 +8,7 @@ reason and the count, and never drops one silently.
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -17,6 +18,7 @@ import numpy as np
 from ..errors import DataError
 from ..geometry import is_rigid_transform, orthonormality_error
 from ..types import Float64Array, IntArray
+from ..values import quote
 from .config import SampleConfig
 from .layout import (
     ANNOTATIONS_FILE,
@@ -186,15 +188,20 @@ def load_episode(root: str | Path, key: EpisodeKey, annotation: Annotation, cfg:
 
 
 def inspect_episode(
-    root: str | Path, key: EpisodeKey, annotation: Annotation | None, cfg: SampleConfig
+    root: str | Path, key: EpisodeKey, annotation: Annotation | None, cfg: SampleConfig,
+    annotation_problems: Sequence[tuple[str, str, str]] = (),
 ) -> tuple[Episode | None, list[Problem]]:
-    """Run the per-episode checks; return the episode (None if unusable) and every problem found."""
+    """Run the per-episode checks; return the episode (None if unusable) and every problem found.
+
+    ``annotation_problems`` are the ``(code, what, fix)`` of the rules the episode's annotation entries break
+    (``AnnotationSet.rejected``): they are reported instead of ``prompt_missing``.
+    """
     k = str(key)
     d = key.directory(root)
-    problems: list[Problem] = []
+    problems: list[Problem] = [Problem(k, code, what, fix) for code, what, fix in annotation_problems]
     if not d.is_dir():
-        return None, [Problem(k, "episode_missing", f"annotation has no episode folder {key.rel_dir}",
-                              "remove the annotation or restore the episode folder")]
+        return None, problems + [Problem(k, "episode_missing", f"annotation has no episode folder {key.rel_dir}",
+                                         "remove the annotation or restore the episode folder")]
     video_path = d / VIDEO_FILE
     info: VideoInfo | None = None
     if not video_path.is_file():
@@ -217,9 +224,23 @@ def inspect_episode(
         except Exception as exc:  # zarr raises several types for damaged stores
             problems.append(Problem(k, "array_unreadable", f"zarr array {name} cannot be read ({type(exc).__name__})",
                                     "re-run trajectory processing for this episode"))
-    if annotation is None:
+    if annotation is None and not annotation_problems:
         problems.append(Problem(k, "prompt_missing", f"no entry in {ANNOTATIONS_FILE}",
                                 "annotate the first-frame object and target boxes"))
+    return episode_from_parts(key, d, annotation, info, arrays, cfg, problems)
+
+
+def episode_from_parts(
+    key: EpisodeKey, directory: Path, annotation: Annotation | None, info: VideoInfo | None,
+    arrays: dict[str, np.ndarray], cfg: SampleConfig, problems: list[Problem] | None = None,
+) -> tuple[Episode | None, list[Problem]]:
+    """The content checks of one episode read from anywhere (arrays, annotation, stream facts), then the episode.
+
+    ``inspect_episode`` calls it after reading a folder; the synthetic generator calls it on its own arrays
+    (``spvtp-bench gt --synthetic``), so both meet the same rules. ``problems`` found earlier are kept.
+    """
+    k = str(key)
+    problems = list(problems or [])
     if len(arrays) == len(ARRAY_NAMES):
         vi = arrays["valid_indices"]
         problems += _check_arrays(k, vi, arrays["pose_interp"], arrays["gripper_widths"], cfg)
@@ -238,12 +259,11 @@ def inspect_episode(
             if why:
                 problems.append(Problem(k, "box_invalid", f"{role} {why}",
                                         "redraw the box on frame 0 with the annotation modification tool"))
-    if problems:
+    if problems or annotation is None or info is None or len(arrays) != len(ARRAY_NAMES):
         return None, problems
-    assert annotation is not None and info is not None
     ep = Episode(
         key=key,
-        directory=d,
+        directory=directory,
         annotation=annotation,
         valid_indices=arrays["valid_indices"].astype(np.int64),
         poses=arrays["pose_interp"].astype(np.float64),
@@ -266,13 +286,13 @@ def scan_data_root(root: str | Path, cfg: SampleConfig | None = None, keys: list
         raise DataError("data root does not exist or is not a folder", where=str(root),
                         fix="pass the folder that holds annotations_merged.json")
     ann = read_annotations(root)
-    problems = [Problem(ANNOTATIONS_FILE, "annotation_invalid", f"entry {raw!r}: {what}", fix)
+    problems = [Problem(ANNOTATIONS_FILE, "annotation_invalid", f"entry {quote(raw)}: {what}", fix)
                 for raw, what, fix in ann.problems]
     dirs = set(discover_episode_dirs(root))
     wanted: set[EpisodeKey] | None = None
     if keys is not None:
         wanted = {EpisodeKey.parse(k) for k in keys}
-    all_keys = sorted(set(ann.entries) | dirs)
+    all_keys = sorted(set(ann.entries) | set(ann.rejected) | dirs)
     if wanted is not None:
         missing = sorted(wanted - set(all_keys))
         for key in missing:
@@ -281,7 +301,7 @@ def scan_data_root(root: str | Path, cfg: SampleConfig | None = None, keys: list
         all_keys = sorted(wanted & set(all_keys))
     episodes: list[Episode] = []
     for key in all_keys:
-        ep, probs = inspect_episode(root, key, ann.entries.get(key), cfg)
+        ep, probs = inspect_episode(root, key, ann.entries.get(key), cfg, ann.rejected.get(key, ()))
         problems += probs
         if ep is not None:
             episodes.append(ep)

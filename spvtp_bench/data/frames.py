@@ -10,6 +10,12 @@ Each entry has a checksum beside it (``<entry>.crc32``: the CRC-32 and the byte 
 The first time a ``FrameCache`` serves an entry it checks it; a damaged, truncated or unchecked entry is
 logged and rebuilt from the video, never served. Nothing evicts entries: ``spvtp-bench cache info`` shows
 the location and size, ``spvtp-bench cache clear`` empties it.
+
+Speed: after its first (checked) read, a ``FrameCache`` keeps the memory-mapped entry and serves it again
+for one ``stat`` of the video (its size, mtime and inode must not have changed), instead of hashing the
+path, resolving it, checking the entry's files and parsing the ``.npy`` header on every call (that per-call
+work, not the checksum itself, is what made cached samples slower). At most ``open_entries_limit()``
+entries stay mapped (each holds a file descriptor); older ones are dropped and re-opened when asked for.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ import collections
 import json
 import logging
 import os
+import threading
 import zlib
 from pathlib import Path
 from typing import Any
@@ -33,6 +40,10 @@ CHECKSUM_SUFFIX = ".crc32"
 HASH_INDEX = "content_hashes.json"
 
 log = logging.getLogger("spvtp_bench.data")
+
+_Stamp = tuple[int, int, int]  # size, mtime_ns, inode of a video
+_MemoKey = tuple[str, bytes, int, str]  # absolute video path, frame indices, size, mode
+_Mapped = tuple[_Stamp, Path, UInt8Array]  # video stamp, entry path, mapped frames
 
 
 def default_cache_dir() -> Path:
@@ -97,16 +108,27 @@ class FrameCache:
             self._hashes = {}
         self._dirty = False
         self._verified: dict[Path, tuple[int, int]] = {}  # entry -> (size, mtime_ns) when it was checked
+        # (absolute video path, size, mtime_ns, inode) -> content hash, this process only (no resolve())
+        self._quick_hashes: dict[tuple[str, int, int, int], str] = {}
+        # (video, frame indices, size, mode) -> (video stamp, entry path, mapped frames) of checked entries
+        self._open: collections.OrderedDict[_MemoKey, _Mapped] = collections.OrderedDict()
+        self._open_max = open_entries_limit()
+        self._open_lock = threading.Lock()  # prepare_frames builds from several threads
 
     def content_hash(self, video: Path) -> str:
         """sha256 of the video bytes, memoised by (absolute path, size, mtime)."""
-        st = video.stat()
-        memo = f"{video.resolve()}|{st.st_size}|{st.st_mtime_ns}"
+        st = os.stat(video)
+        quick = (os.path.abspath(video), st.st_size, st.st_mtime_ns, st.st_ino)
+        h = self._quick_hashes.get(quick)
+        if h is not None:
+            return h
+        memo = f"{Path(video).resolve()}|{st.st_size}|{st.st_mtime_ns}"
         h = self._hashes.get(memo)
         if not isinstance(h, str) or len(h) != 64:
             h = sha256_file(video)
             self._hashes[memo] = h
             self._dirty = True
+        self._quick_hashes[quick] = h
         return h
 
     def flush(self) -> None:
@@ -123,12 +145,46 @@ class FrameCache:
         with atomic_path(path, suffix=".npy") as tmp:
             with open(tmp, "wb") as fh:
                 np.save(fh, frames, allow_pickle=False)
-            checksum = _file_checksum(tmp)
+            checksum = _file_checksum(tmp)  # read back from the file, not taken from the array
         atomic_write_text(_checksum_path(path), checksum + "\n")  # after the entry: no checksum, no trust
+        # The checksum was just computed from the file's bytes: reading them once more to check it would only
+        # double the cost of a fresh entry (what the frame-cache build of every run paid).
+        st = path.stat()
+        if f"{st.st_size}" == checksum.split()[1]:
+            self._verified[path] = (st.st_size, st.st_mtime_ns)
+
+    def _mapped(self, video: Path, idx: IntArray, size: int, mode: str) -> tuple[_MemoKey, _Stamp, _Mapped | None]:
+        """``(memo key, video stamp, (stamp, path, frames) or None)``: the mapped entry, when still current.
+
+        Current means: the video's size, mtime and inode, and the entry file's size and mtime, are those it
+        was checked with (two ``stat`` calls).
+        """
+        memo = (os.path.abspath(video), idx.tobytes(), int(size), str(mode))
+        st = os.stat(video)
+        stamp = (st.st_size, st.st_mtime_ns, st.st_ino)
+        hit = self._open.get(memo)
+        if hit is not None and hit[0] == stamp:
+            try:
+                est = os.stat(hit[1])
+            except OSError:
+                est = None
+            if est is not None and self._verified.get(hit[1]) == (est.st_size, est.st_mtime_ns):
+                with self._open_lock:
+                    if memo in self._open:
+                        self._open.move_to_end(memo)
+                return memo, stamp, hit
+        if hit is not None:
+            with self._open_lock:
+                self._open.pop(memo, None)
+        return memo, stamp, None
 
     def build(self, video: Path, frame_indices: IntArray, size: int, mode: str) -> Path:
         """Decode and store one entry unless present; returns its path (does not load it back)."""
-        path = self.entry_path(video, frame_indices, size, mode)
+        idx = np.ascontiguousarray(frame_indices, dtype=np.int64)
+        hit = self._mapped(video, idx, size, mode)[2]
+        if hit is not None:
+            return Path(hit[1])
+        path = self.entry_path(video, idx, size, mode)
         if not (path.exists() and _checksum_path(path).exists()):
             self._write(path, decode_frames(video, frame_indices, size, mode))
         return path
@@ -157,21 +213,45 @@ class FrameCache:
     def get(self, video: Path, frame_indices: IntArray, size: int, mode: str) -> UInt8Array:
         """Frames from the cache, decoding and storing them first on a miss. (F, S, S, 3) uint8.
 
-        A damaged entry is rebuilt from the video (and a warning logged), never served.
+        A damaged entry is rebuilt from the video (and a warning logged), never served. An entry this cache
+        already checked and mapped is served again while the video's size, mtime and inode are unchanged.
         """
-        path = self.build(video, frame_indices, size, mode)
+        idx = np.ascontiguousarray(frame_indices, dtype=np.int64)
+        memo, stamp, hit = self._mapped(video, idx, size, mode)
+        if hit is not None:
+            return hit[2]
+        path = self.build(video, idx, size, mode)
         self.flush()
-        why = self._damage(path, len(frame_indices))
+        why = self._damage(path, len(idx))
         if why is not None:
             log.warning("frame cache entry %s: %s; rebuilding it from %s", path, why, video)
-            self._write(path, decode_frames(video, frame_indices, size, mode))
-            why = self._damage(path, len(frame_indices))
+            self._write(path, decode_frames(video, idx, size, mode))
+            self._verified.pop(path, None)  # read the rebuilt entry back: is the disk itself at fault?
+            why = self._damage(path, len(idx))
             if why is not None:  # the rebuilt entry fails too: the disk itself misbehaves
                 from ..errors import DataError
 
                 raise DataError(f"frame cache entry cannot be stored intact: {why}", where=str(path),
                                 fix="check the disk, or pass another --cache-dir")
-        return np.load(path, mmap_mode="r", allow_pickle=False)
+        arr: UInt8Array = np.load(path, mmap_mode="r", allow_pickle=False)
+        with self._open_lock:
+            self._open[memo] = (stamp, path, arr)
+            while len(self._open) > self._open_max:
+                self._open.popitem(last=False)
+        return arr
+
+
+def open_entries_limit() -> int:
+    """How many entries a ``FrameCache`` keeps mapped: a quarter of the open-file limit, 16 to 1024."""
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+    except (ImportError, OSError, ValueError):  # no resource module (Windows)
+        return 256
+    if soft == resource.RLIM_INFINITY or soft <= 0:
+        return 1024
+    return max(16, min(1024, soft // 4))
 
 
 class FrameSource:

@@ -6,13 +6,14 @@ See ``protocols/egospt-format.md`` for the written format.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 from ..errors import DataError
+from ..values import QUOTE_LIMIT, quote
 
 ANNOTATIONS_FILE = "annotations_merged.json"
 PROCESSED_DIR = "recording_output_processed"
@@ -126,18 +127,58 @@ def box_problem(box: tuple[float, ...] | list[float], width: int, height: int) -
 
 @dataclass
 class AnnotationSet:
-    """All annotations of a data root, keyed by normalised episode key."""
+    """All annotations of a data root, keyed by normalised episode key.
+
+    Attributes:
+        entries: the usable annotation of each episode.
+        problems: ``(raw key, what, fix)`` of entries whose key names no episode (they belong to no episode).
+        rejected: episode -> ``(code, what, fix)`` of each rule its entries break (schema, ``boxes`` order,
+            a ``video`` field naming another episode, conflicting duplicates); such an episode has no entry
+            in ``entries`` and is unusable everywhere (``check``, ``split``, ``stats``, ``gt``, the dataset).
+    """
 
     entries: dict[EpisodeKey, Annotation]
     problems: list[tuple[str, str, str]]  # (raw key, what is wrong, fix)
+    rejected: dict[EpisodeKey, list[tuple[str, str, str]]] = field(default_factory=dict)
+
+
+def _cut(text: str, limit: int = QUOTE_LIMIT) -> str:
+    """``text`` cut to ``limit`` characters (a schema message repeats the offending value in full)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text) - limit:,} more characters)"
+
+
+def _entry_problem(raw_key: str, key: EpisodeKey, entry: Any, validator: Any) -> tuple[str, str, str] | None:
+    """The first rule one entry breaks on its own, as ``(code, what, fix)``, or None."""
+    errors = sorted(validator.iter_errors(entry), key=lambda e: list(e.path))
+    if errors:
+        err = errors[0]
+        loc = "/".join(str(p) for p in err.path) or "entry"
+        return ("annotation_invalid", f"entry {quote(raw_key)}: annotation {loc}: {_cut(err.message)}",
+                "follow annotations.schema.json")
+    obj = [float(v) for v in entry["object"]]
+    tgt = [float(v) for v in entry["target"]]
+    if [[float(v) for v in b] for b in entry["boxes"]] != [obj, tgt]:
+        return ("annotation_invalid", f"entry {quote(raw_key)}: ordered 'boxes' list disagrees with 'object'/'target'",
+                "make boxes[0] the object box and boxes[1] the target box")
+    video = entry.get("video")
+    if isinstance(video, str):
+        try:
+            named = normalise_episode_key(video)
+        except DataError:
+            named = None  # a bare file name or an unusual path: informational, names no episode
+        if named is not None and named != key:
+            return ("name_mismatch", f"annotation key names {key} but its video field names {named}",
+                    "make the key and the video path name the same scene/task/episode")
+    return None
 
 
 def read_annotations(root: str | Path) -> AnnotationSet:
-    """Read and validate ``<root>/annotations_merged.json`` against the packaged schema.
+    """Read and validate ``<root>/annotations_merged.json`` against the packaged schema and the format's rules.
 
-    Raises ``DataError`` when the file is missing or not JSON; entry-level problems (schema violations,
-    duplicate keys after normalisation, boxes list disagreeing with object/target) are collected in
-    ``problems`` and those entries are left out.
+    Raises ``DataError`` when the file is missing or not JSON. An entry whose key names no episode goes to
+    ``problems``; an entry that breaks a rule (schema, ``boxes`` order, ``video`` naming another episode)
+    makes its episode unusable (``rejected``), and so do two entries for one episode that disagree (identical
+    duplicates, e.g. the same entry under the episode key and the video path, count once).
     """
     import jsonschema
 
@@ -159,44 +200,44 @@ def read_annotations(root: str | Path) -> AnnotationSet:
     entry_validator = jsonschema.Draft202012Validator(
         {**schema["$defs"]["entry"], "$defs": schema["$defs"]}
     )
-    entries: dict[EpisodeKey, Annotation] = {}
+    found: dict[EpisodeKey, list[Annotation]] = {}
     problems: list[tuple[str, str, str]] = []
+    rejected: dict[EpisodeKey, list[tuple[str, str, str]]] = {}
     for raw_key, entry in data.items():
-        errors = sorted(entry_validator.iter_errors(entry), key=lambda e: list(e.path))
-        if errors:
-            err = errors[0]
-            loc = "/".join(str(p) for p in err.path) or "entry"
-            problems.append((raw_key, f"annotation {loc}: {err.message}", "follow annotations.schema.json"))
-            continue
         try:
             key = normalise_episode_key(raw_key)
         except DataError as exc:
             problems.append((raw_key, exc.what, exc.fix or ""))
             continue
+        why = _entry_problem(raw_key, key, entry, entry_validator)
+        if why is not None:
+            rejected.setdefault(key, []).append(why)
+            continue
         obj = tuple(float(v) for v in entry["object"])
         tgt = tuple(float(v) for v in entry["target"])
-        boxes = [tuple(float(v) for v in b) for b in entry["boxes"]]
-        if boxes[0] != obj or boxes[1] != tgt:
-            problems.append(
-                (raw_key, "ordered 'boxes' list disagrees with 'object'/'target'",
-                 "make boxes[0] the object box and boxes[1] the target box")
-            )
-            continue
-        if key in entries:
-            problems.append(
-                (raw_key, f"duplicate annotation for episode {key} (also as {entries[key].raw_key!r})",
-                 "keep one entry per episode")
-            )
-            continue
-        entries[key] = Annotation(
+        found.setdefault(key, []).append(Annotation(
             key=key,
             raw_key=raw_key,
             object_box_px=obj,  # type: ignore[arg-type]
             target_box_px=tgt,  # type: ignore[arg-type]
             image_width=int(entry["image_size"]["width"]),
             image_height=int(entry["image_size"]["height"]),
-        )
-    return AnnotationSet(entries=entries, problems=problems)
+        ))
+    entries: dict[EpisodeKey, Annotation] = {}
+    for key, anns in found.items():
+        if key in rejected:  # another entry for this episode is broken: which one is right is unknown
+            continue
+        first = anns[0]
+        differing = [a for a in anns[1:] if (a.object_box_px, a.target_box_px, a.image_width, a.image_height)
+                     != (first.object_box_px, first.target_box_px, first.image_width, first.image_height)]
+        if differing:
+            rejected[key] = [("annotation_conflict",
+                              f"{len(anns)} entries name episode {key} with different prompts "
+                              f"({quote(first.raw_key)} and {quote(differing[0].raw_key)})",
+                              "keep one entry per episode")]
+            continue
+        entries[key] = first
+    return AnnotationSet(entries=entries, problems=problems, rejected=rejected)
 
 
 def discover_episode_dirs(root: str | Path) -> list[EpisodeKey]:

@@ -6,7 +6,8 @@ Writes, atomically, into the output folder:
   mean relative-translation magnitude (cm, over every future waypoint of every sample), mean final
   displacement (cm, the H-th waypoint), mean gripper width (mm, over every future waypoint), and the
   scene-distribution total variation between splits (over samples and over episodes);
-- ``episode_stats.csv``: per episode, lengths, sample count and video metadata;
+- ``episode_stats.csv``: per episode, lengths, sample count and video metadata; ``valid_span_s`` is the time from
+  the first to the last valid frame (``(last - first + 1) / fps``), ``video_duration_s`` the whole video's;
 - ``count_stats.csv``: scene / task / scene-task episode and sample counts per split;
 - ``prompt_stats.csv``: per episode and role, box location and size (pixels and normalised);
 - ``image_stats.csv``: RGB mean and std of the first frame and the middle strided frame per episode;
@@ -80,7 +81,9 @@ def compute_stats(root: str | Path, manifest: Any, out: str | Path, cfg: SampleC
             "n_samples": len(t), "first_valid_frame": ep.first_frame_index,
             "last_valid_frame": int(ep.valid_indices[-1]), "video_frames": ep.video.n_frames,
             "width": ep.video.width, "height": ep.video.height, "fps": ep.video.fps,
-            "duration_s": (int(ep.valid_indices[-1]) - ep.first_frame_index + 1) / ep.video.fps if ep.video.fps else np.nan,
+            # the span from the first to the last valid frame (what the samples cover), not the video's length
+            "valid_span_s": (int(ep.valid_indices[-1]) - ep.first_frame_index + 1) / ep.video.fps if ep.video.fps else np.nan,
+            "video_duration_s": ep.video.n_frames / ep.video.fps if ep.video.fps and ep.video.n_frames else np.nan,
             "path": ep.key.rel_dir,
         })
         prompt_rows += _prompt_rows(ep, split)

@@ -19,8 +19,11 @@ def make_torch_dataset(dataset: Any) -> Any:
     - ``first_frame``, ``current_frame``: (S, S, 3) uint8 tensors (absent when the dataset has no frames);
       from ``context.train_dataset()`` the first frame carries the variant's rendered boxes;
     - ``history``: (K, 10) float32; ``prompt_object``, ``prompt_target``: (4,), (2,) or (0,) float32;
-      ``prompt_mask``: (2,) bool;
+      ``prompt_mask``: (2,) bool (from ``context.train_dataset()``: the correct prompt, so the same mask on
+      every item, the variant's coordinate roles);
     - ``future``: (H, 10) float32, the target chunk; ``is_final_chunk``: bool.
+
+    ``SampleBatch.first_frame_source`` (a list of per-sample source-resolution frames) has no item here.
 
     Args:
         dataset: anything with ``len`` and ``__getitem__`` returning ``spvtp_bench.data.dataset.Sample``.

@@ -30,8 +30,9 @@ Lifecycle (the harness keeps to it, and ``conformance`` checks the promises that
   not change it). Outputs must pass ``validate``'s contract checks (finite as float32, non-degenerate rot6d,
   gripper in [0, 0.2] m); the runner refuses the first batch that does not, naming the sample.
 
-An exception raised by a hook is reported as one line (``PredictorError``, with the sample id for
-``predict``); ``spvtp-bench --debug`` shows its full traceback.
+An exception raised by a hook (or by the constructor, the import of the predictor's file or its ``name``), and a
+``SystemExit`` (``exit()``, ``sys.exit(0)``) raised there, is reported as one line (``PredictorError``, with the
+sample id for ``predict``) and a non-zero exit; ``spvtp-bench --debug`` shows its full traceback.
 """
 
 from __future__ import annotations
@@ -65,9 +66,10 @@ class SampleBatch:
         prompt_target: like ``prompt_object``, for the target.
         prompt_mask: (B, 2) bool, whether the object / target coordinate prompt is present.
         condition: the prompt condition (``correct`` or an intervention such as ``swap``).
-        first_frame_source: (B, H, W, 3) uint8 first frames at the video's own resolution (same rendering as
-            ``first_frame``), only when the predictor sets ``wants_source_first_frame = True``; else None.
-            Frames of different resolutions are padded to the largest (bottom/right, zeros).
+        first_frame_source: a list of B (H_i, W_i, 3) uint8 arrays, each sample's first frame at its own
+            video's resolution (same rendering as ``first_frame``), only when the predictor sets
+            ``wants_source_first_frame = True``; else None. One array per sample, never padded, so a sample's
+            array (and its shape, which normalised prompts scale by) does not depend on the batch it is in.
     """
 
     sample_ids: list[str]
@@ -79,7 +81,7 @@ class SampleBatch:
     prompt_target: np.ndarray
     prompt_mask: np.ndarray
     condition: str = "correct"
-    first_frame_source: np.ndarray | None = field(default=None, repr=False)
+    first_frame_source: list[np.ndarray] | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -121,7 +123,9 @@ class PredictorContext:
         first frames (the same function: boxes drawn at source resolution for the visual variants, then
         resized), and whose ``prompt_object``/``prompt_target``/``prompt_mask`` take the variant's coordinate
         form ((4,) box, (2,) point or (0,)). The prompts are the correct ones (interventions are a test-time
-        probe). ``frames=False`` skips decoding for trajectory-only use: ``first_frame`` and ``current_frame``
+        probe), so ``prompt_mask`` is the variant's constant mask on every item (both roles for the box and point
+        variants): a model fitted on it sees a constant mask column. ``TrainingSamples`` lists every field of an
+        item. ``frames=False`` skips decoding for trajectory-only use: ``first_frame`` and ``current_frame``
         are then None, never stand-in pixels.
 
         Args:
@@ -166,16 +170,40 @@ _SETUP_MARK = "_spvtp_setup_key"
 
 
 def _call(what: str, fn: Callable[..., T], *args: Any, where: str | None = None) -> T:
-    """Call a predictor hook; an exception becomes one ``PredictorError`` line (traceback kept as its cause)."""
+    """Call a predictor hook; an exception becomes one ``PredictorError`` line (traceback kept as its cause).
+
+    ``SystemExit`` too: a predictor that calls ``exit(0)`` must not end the command with success and no output.
+    ``KeyboardInterrupt`` passes through (the runner keeps finished parts for the rerun).
+    """
     try:
         return fn(*args)
     except SpvtpError:
         raise  # a predictor's own user-facing error (bad checkpoint, option) already says what, where and the fix
-    except Exception as exc:
-        detail = f"{type(exc).__name__}: {exc}"
+    except (Exception, SystemExit) as exc:
+        detail = f"{type(exc).__name__}: {exception_line(exc)}"
         raise PredictorError(f"the predictor's {what} raised {detail}", where=where,
                              fix="fix the predictor (spvtp-bench --debug shows the full traceback; "
                                  "finished parts are kept for the rerun)") from exc
+
+
+def exception_line(exc: BaseException, limit: int = 200) -> str:
+    """An exception's message on one line, cut to ``limit`` characters (a ``SyntaxError`` names its line)."""
+    text = f"{exc.msg} (line {exc.lineno})" if isinstance(exc, SyntaxError) else str(exc)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text) - limit:,} more characters)"
+
+
+def predictor_attr(predictor: Any, name: str, default: Any = None, where: str | None = None) -> Any:
+    """``getattr(predictor, name, default)``, with a property that raises (or exits) reported as one line.
+
+    Raises:
+        PredictorError: reading the attribute raised something other than ``AttributeError`` (``where``, e.g.
+            the predictor's file, leads the line).
+    """
+    def read() -> Any:
+        return getattr(predictor, name, default)
+
+    return _call(name, read, where=where)
 
 
 def ensure_setup(predictor: Any, context: PredictorContext) -> bool:
@@ -184,7 +212,7 @@ def ensure_setup(predictor: Any, context: PredictorContext) -> bool:
     Returns:
         True when ``setup`` ran.
     """
-    if not callable(getattr(predictor, "setup", None)):
+    if not callable(predictor_attr(predictor, "setup")):
         return False
     key = context.setup_key()
     if getattr(predictor, _SETUP_MARK, None) == key:
@@ -199,7 +227,7 @@ def ensure_setup(predictor: Any, context: PredictorContext) -> bool:
 
 def reset_predictor(predictor: Any, seed: int) -> None:
     """Call ``predictor.reset(seed)`` when it has one."""
-    if callable(getattr(predictor, "reset", None)):
+    if callable(predictor_attr(predictor, "reset")):
         _call(f"reset({seed})", predictor.reset, seed)
 
 

@@ -3,7 +3,7 @@
 Checks, on validation samples of a (synthetic) protocol: output shape and dtype; the contract checks of
 ``validate`` (finite as float32, non-degenerate rot6d, gripper width in range); determinism under a fixed seed;
 invariance to batch size and to sample order; and a cross-sample leakage probe (a sample's output must not
-change when the other samples of its batch are replaced by noise).
+change when the other samples of its batch are replaced by noise, their source-resolution first frames included).
 
 One predictor instance serves every check, with the lifecycle of ``spvtp_bench.harness.api``: ``setup`` once,
 then ``reset(seed)`` before each probe pass (the full batch, its repeat, the batch-size probe, the order probe,
@@ -18,8 +18,10 @@ from typing import Any
 import numpy as np
 
 from ..errors import SubmissionError
-from .api import SampleBatch, ensure_setup, predict_batch, reset_predictor
-from .runner import BatchBuilder, RunSpec, make_context, open_validation
+from .api import SampleBatch, ensure_setup, predict_batch, predictor_attr, reset_predictor
+from .runner import BatchBuilder, RunSpec, check_spec, make_context, open_validation
+
+MAX_CONFORMANCE_SAMPLES = 10_000  # each sample is one more predict pass of the leakage probe
 
 
 @dataclass
@@ -34,7 +36,7 @@ class CheckResult:
 
 
 def _noise_batch(b: SampleBatch, keep: int, rng: np.random.Generator) -> SampleBatch:
-    """Replace every sample but ``keep`` by noise (frames, history, prompts)."""
+    """Replace every sample but ``keep`` by noise (frames, source frames, history, prompts)."""
     def scramble(x: np.ndarray, kind: str) -> np.ndarray:
         y = x.copy()
         others = [i for i in range(len(b)) if i != keep]
@@ -46,9 +48,14 @@ def _noise_batch(b: SampleBatch, keep: int, rng: np.random.Generator) -> SampleB
             y[others] = rng.random(size=y[others].shape) < 0.5
         return y
 
+    source = None
+    if b.first_frame_source is not None:  # one array per sample: each other sample's becomes noise of its size
+        source = [s if i == keep else rng.integers(0, 256, size=s.shape, dtype=np.uint8)
+                  for i, s in enumerate(b.first_frame_source)]
     return replace(b, first_frame=scramble(b.first_frame, "u8"), current_frame=scramble(b.current_frame, "u8"),
                    history=scramble(b.history, "f"), prompt_object=scramble(b.prompt_object, "f"),
-                   prompt_target=scramble(b.prompt_target, "f"), prompt_mask=scramble(b.prompt_mask, "b"))
+                   prompt_target=scramble(b.prompt_target, "f"), prompt_mask=scramble(b.prompt_mask, "b"),
+                   first_frame_source=source)
 
 
 def _run(predictor: Any, batch: SampleBatch) -> np.ndarray:
@@ -56,13 +63,22 @@ def _run(predictor: Any, batch: SampleBatch) -> np.ndarray:
 
 
 def run_conformance(predictor: Any, spec: RunSpec, n_samples: int = 24, atol: float = 1e-5) -> list[CheckResult]:
-    """Run every check; returns one result per check (all ok means conformant)."""
+    """Run every check; returns one result per check (all ok means conformant).
+
+    Raises:
+        ConfigError: settings out of range (``check_spec``; ``n_samples`` in ``[1, MAX_CONFORMANCE_SAMPLES]``).
+        PredictorError: a hook raised or exited (``SystemExit``): one line, the command exits non-zero.
+    """
+    from ..values import parse_int
+
+    check_spec(spec)
+    n_samples = parse_int("--samples", n_samples, 1, MAX_CONFORMANCE_SAMPLES)
     ds, protocol = open_validation(spec)
     pid = protocol["protocol_id"]
     ds.prepare_frames()
     ensure_setup(predictor, make_context(spec, ds, pid))
     builder = BatchBuilder(ds, pid, spec.variant, spec.condition, spec.seed,
-                           bool(getattr(predictor, "wants_source_first_frame", False)))
+                           bool(predictor_attr(predictor, "wants_source_first_frame", False)))
     idx = list(range(min(n_samples, len(ds))))
     H = ds.config.horizon
     results: list[CheckResult] = []

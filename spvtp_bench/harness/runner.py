@@ -14,8 +14,14 @@ not share a folder join by hand: ``spvtp-bench merge <out>.partial/shard-*-of-<n
 Without sharding (``0/1``) the parts are joined straight into ``<out>``. A resumed, sharded-and-joined or
 straight run of a deterministic predictor gives the same bytes.
 
-A damaged part or shard file, or a damaged ``run.json``, is reported with its path and removed, so the rerun
-recomputes it (and only it). Every batch's output is checked as ``validate`` checks it before it is kept.
+A damaged part or shard file (unreadable, or with another number of rows than its slice), or a damaged
+``run.json``, is reported with its path and removed, so the rerun recomputes it (and only it). Every batch's
+output is checked as ``validate`` checks it before it is kept.
+
+Nothing is overwritten by accident: ``<out>`` is never inside a ground-truth bundle or a data root, and an
+existing ``<out>`` is replaced only when it holds this run's own predictions (same protocol, model, predictor
+options, variant, condition, seed and sample count: a rerun or resume) or with ``overwrite=True``
+(``--overwrite``). Settings a run takes are range-checked first (``check_spec``): seeds in ``[0, MAX_SEED]``.
 """
 
 from __future__ import annotations
@@ -35,11 +41,23 @@ import numpy as np
 from ..data.config import SampleConfig
 from ..errors import ConfigError, SubmissionError
 from ..submission import DEFAULT_CONDITION, dataset_protocol_id, write_predictions
-from .api import PredictorContext, SampleBatch, check_output, ensure_setup, predict_batch, reset_predictor
+from ..values import quote
+from .api import (
+    PredictorContext,
+    SampleBatch,
+    check_output,
+    ensure_setup,
+    predict_batch,
+    predictor_attr,
+    reset_predictor,
+)
 from .first_frame import FirstFrames
 from .prompts import PromptConditioner, check_condition, check_variant, coordinate_prompts
 
 PART_SIZE = 512
+MAX_SEED = 2**32 - 1  # what every consumer of a seed takes: numpy (legacy and Generator), torch, Python's random
+MAX_BATCH_SIZE = 2**31 - 1  # a batch never spans parts, so the effective batch is at most PART_SIZE
+MAX_LIMIT = 2**63 - 1
 log = logging.getLogger("spvtp_bench.harness")
 _SHARD_NAME = re.compile(r"^shard-(\d+)-of-(\d+)(\.parquet)?$")
 
@@ -58,6 +76,51 @@ def parse_shard(text: str) -> tuple[int, int]:
     if not 0 <= i < n:
         raise ConfigError(f"shard {text!r} needs 0 <= i < n", fix="shards are numbered from 0")
     return i, n
+
+
+def check_spec(spec: RunSpec) -> RunSpec:
+    """Check a run's settings before anything is loaded: variant, condition, seed, batch size, limit, shard.
+
+    Raises:
+        ConfigError: an unknown variant or condition, or a number out of its range (seed in ``[0, MAX_SEED]``,
+            batch size in ``[1, MAX_BATCH_SIZE]``, limit in ``[0, MAX_LIMIT]``).
+    """
+    from ..values import parse_int
+
+    check_variant(spec.variant)
+    check_condition(spec.condition)
+    parse_int("--seed", spec.seed, 0, MAX_SEED)
+    parse_int("--batch-size", spec.batch_size, 1, MAX_BATCH_SIZE)
+    if spec.limit is not None:
+        parse_int("--limit", spec.limit, 0, MAX_LIMIT)
+    parse_shard(f"{spec.shard[0]}/{spec.shard[1]}")
+    return spec
+
+
+def limit_threads(n: int) -> None:
+    """Use at most ``n`` threads for CPU inference: torch's intra-op threads (when torch is installed) and the
+    BLAS/OpenMP pools (through ``threadpoolctl`` when installed; ``OMP_NUM_THREADS`` and its kin for libraries
+    loaded later). Harmless without torch.
+
+    Raises:
+        ConfigError: ``n`` is not an integer in ``[1, 4096]``.
+    """
+    import importlib.util
+    import os
+
+    from ..values import parse_int
+
+    n = parse_int("--threads", n, 1, 4096)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+        os.environ[var] = str(n)
+    if importlib.util.find_spec("threadpoolctl") is not None:
+        import threadpoolctl
+
+        threadpoolctl.threadpool_limits(n)
+    if importlib.util.find_spec("torch") is not None:
+        import torch
+
+        torch.set_num_threads(n)
 
 
 def shard_range(n_samples: int, shard: tuple[int, int]) -> range:
@@ -116,14 +179,9 @@ class BatchBuilder:
             prompts.append(p)
             sources.append(src)
         po, pt, mask = coordinate_prompts(self.variant, prompts)
-        source = None
-        if self.source_first_frame:
-            srcs = [s for s in sources if s is not None]
-            h = max(s.shape[0] for s in srcs)
-            w = max(s.shape[1] for s in srcs)
-            source = np.zeros((len(srcs), h, w, 3), np.uint8)
-            for j, s in enumerate(srcs):
-                source[j, : s.shape[0], : s.shape[1]] = s
+        # One array per sample at its own video's size: padding to the batch's largest would make a sample's
+        # array depend on the batch it is in.
+        source = [s for s in sources if s is not None] if self.source_first_frame else None
         return SampleBatch(
             sample_ids=ids, variant=self.variant, first_frame=np.stack(firsts), current_frame=np.stack(currents),
             history=np.stack(hists).astype(np.float32), prompt_object=po, prompt_target=pt, prompt_mask=mask,
@@ -190,6 +248,91 @@ def _expected_metadata(protocol_id: str, model: str, notes: str, variant: str,
     return dict(zip(_run_keys(), (v.encode("utf-8") for v in values)))
 
 
+def _identity(meta: dict[bytes, bytes | None]) -> dict[bytes, bytes | None]:
+    """What makes two files the same run's predictions: every run key but the tool version (its notes hold the
+    condition, seed and sample count)."""
+    from ..submission import META_TOOL
+
+    return {k: v for k, v in meta.items() if k != META_TOOL.encode()}
+
+
+def _describe_difference(found: dict[bytes, bytes | None], want: dict[bytes, bytes | None]) -> str:
+    """``seed 0 there, 3 in this run; spvtp.model 'a' there, 'b' in this run`` for the run keys that differ
+    (the notes by their fields: condition, seed, n_samples, variant ...)."""
+    from ..submission import META_NOTES
+
+    diff = []
+    for k, v in want.items():
+        old = found.get(k)
+        if old == v:
+            continue
+        if k == META_NOTES.encode():
+            a, b = _notes_dict(old), _notes_dict(v)
+            if a is not None and b is not None:
+                diff += [f"{name} {quote(a.get(name), 60)} there, {quote(b.get(name), 60)} in this run"
+                         for name in sorted(set(a) | set(b)) if a.get(name) != b.get(name)]
+                continue
+        diff.append(f"{k.decode()} {_text(old, 60)} there, {_text(v, 60)} in this run")
+    return "; ".join(diff[:6]) + (f"; {len(diff) - 6} more" if len(diff) > 6 else "")
+
+
+def _notes_dict(raw: bytes | None) -> dict[str, Any] | None:
+    """A file's ``spvtp.notes`` as a dict (None when absent or not a JSON object)."""
+    try:
+        value = json.loads(raw) if raw else {}
+    except ValueError:
+        return None
+    return value if isinstance(value, dict) else None
+
+
+def check_run_output(predictor: Any, spec: RunSpec, out: str | Path, model: str,
+                     prepared: tuple[Any, dict[str, Any]], overwrite: bool = False) -> None:
+    """Check, before anything runs, that ``run_predictor(predictor, spec, out, model, ...)`` may write ``out``.
+
+    For commands that run several conditions into one folder (``interventions``): every file is checked before
+    the first condition runs.
+
+    Raises:
+        OutputError: as ``run_predictor`` would, before predicting anything.
+    """
+    from ..io import check_output_path, refuse_protected_output
+
+    refuse_protected_output(out, "predictions")
+    path = check_output_path(Path(out).expanduser(), folder=False)
+    check_overwrite(path, _run_file_meta(predictor, spec, model, prepared)[2], overwrite)
+
+
+def _run_file_meta(predictor: Any, spec: RunSpec, model: str,
+                   prepared: tuple[Any, dict[str, Any]]) -> tuple[int, str, dict[bytes, bytes | None]]:
+    """(samples of the run, its ``spvtp.notes``, the run metadata of every file it writes)."""
+    ds, protocol = prepared
+    n = len(ds) if spec.limit is None else min(spec.limit, len(ds))
+    notes = _notes(spec, n, predictor_attr(predictor, "run_notes"))
+    options = _check_options(spec.predictor_options)
+    return n, notes, _expected_metadata(protocol["protocol_id"], model, notes, spec.variant, options)
+
+
+def check_overwrite(out: Path, file_meta: dict[bytes, bytes | None], overwrite: bool) -> None:
+    """Refuse to replace an existing ``out`` that is not this run's own predictions (unless ``overwrite``).
+
+    Raises:
+        OutputError: ``out`` exists and is not a predictions file, or holds another run's predictions.
+    """
+    from ..errors import OutputError
+
+    if overwrite or not out.exists():
+        return
+    fix = "choose another --out, or pass --overwrite to replace it"
+    try:
+        found = _read_meta(out)
+    except Exception:
+        raise OutputError("refusing to overwrite an existing file that is not a predictions file", where=str(out),
+                          fix=fix) from None
+    if _identity(found) != _identity(file_meta):
+        raise OutputError(f"refusing to overwrite the predictions of another run "
+                          f"({_describe_difference(_identity(found), _identity(file_meta))})", where=str(out), fix=fix)
+
+
 def _read_meta(path: Path) -> dict[bytes, bytes | None]:
     import pyarrow.parquet as pq
 
@@ -213,6 +356,7 @@ class _RankState:
         self.partial = out.parent / f"{out.name}.partial"
         self.dir = self.partial / f"shard-{self.i}-of-{self.n}"
         self.shard_file = self.partial / f"shard-{self.i}-of-{self.n}.parquet"
+        self.shard_sizes: list[int] = []
 
     def part(self, k: int) -> Path:
         return self.dir / f"part-{k:05d}.parquet"
@@ -236,8 +380,12 @@ class _RankState:
         return ConfigError(f"an unfinished run with other settings is in the way ({why})", where=str(where),
                            fix=f"delete {self.partial} or rerun with the same options to resume it")
 
-    def open(self, run_meta: dict[str, Any], file_meta: dict[bytes, bytes | None], part_sizes: list[int]) -> list[int]:
+    def open(self, run_meta: dict[str, Any], file_meta: dict[bytes, bytes | None], part_sizes: list[int],
+             shard_sizes: list[int]) -> list[int]:
         """Create or check the state; returns the parts still to compute (none when the shard file exists).
+
+        ``part_sizes`` are the rows of this rank's parts, ``shard_sizes`` those of every rank's shard file: a
+        file with another number of rows is damaged (removed and recomputed), never accepted.
 
         Raises:
             ConfigError: state of a run with other settings (other options, or another shard count).
@@ -250,9 +398,10 @@ class _RankState:
             m = _SHARD_NAME.match(entry.name)
             if m and int(m.group(2)) != self.n:
                 raise self._in_the_way(entry, f"it was split into {m.group(2)} shards, this run into {self.n}")
-        for f in self.shard_files():
+        self.shard_sizes = shard_sizes
+        for f, size in zip(self.shard_files(), shard_sizes):
             if f.is_file():
-                self._check_file(f, file_meta, None, "shard file", fatal=f == self.shard_file)
+                self._check_file(f, file_meta, size, "shard file", fatal=f == self.shard_file)
         if self.shard_file.is_file():
             return []
         ensure_dir(self.dir)
@@ -297,7 +446,8 @@ class _RankState:
         if meta != file_meta:
             raise self._in_the_way(path, f"its {what} was written by another model, protocol or setting")
         if n_rows is not None and rows != n_rows:
-            self._damaged(path, f"damaged {what} of an unfinished run ({rows} rows, expected {n_rows}); removed it")
+            self._damaged(path, f"damaged {what} of an unfinished run ({rows} rows, expected {n_rows}); removed it",
+                          fatal)
 
     def _damaged(self, path: Path, what: str, fatal: bool = True) -> None:
         path.unlink(missing_ok=True)
@@ -319,7 +469,7 @@ class _RankState:
             dest = self.out if self.n == 1 else self.shard_file
             parts = [self.part(k) for k in range(n_parts)]
             if parts:
-                merge_predictions(parts, dest)
+                merge_predictions(parts, dest, overwrite=True)
             else:
                 empty(dest)
             shutil.rmtree(self.dir, ignore_errors=True)
@@ -333,8 +483,11 @@ class _RankState:
         files = self.shard_files()
         if not all(f.is_file() for f in files):
             return False
+        import pyarrow.parquet as pq
+
         try:
-            metas = [_read_meta(f) for f in files]
+            footers = [pq.read_metadata(f) for f in files]
+            metas = [_spvtp_meta(md.metadata) for md in footers]
         except FileNotFoundError:  # a rank finishing at the same time joined and cleaned up first
             return self.out.is_file()
         except Exception as exc:  # damaged since this rank started: remove it so its rank redoes it
@@ -343,8 +496,12 @@ class _RankState:
             return False
         if any(m != metas[self.i] for m in metas):
             return False  # a shard of another run: its own rank refuses it and the user is told
+        for f, md, size in zip(files, footers, self.shard_sizes):
+            if md.num_rows != size:  # short or long since its rank checked it: never join an incomplete set
+                self._damaged(f, f"damaged shard file ({md.num_rows} rows, expected {size}); removed it", fatal=False)
+                return False
         try:
-            merge_predictions(files, self.out)
+            merge_predictions(files, self.out, overwrite=True)
         except SubmissionError:
             if not all(f.is_file() for f in files):  # removed under our feet by a rank that joined first
                 return self.out.is_file()
@@ -362,42 +519,46 @@ class _RankState:
 
 
 def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, progress: bool = True,
-                  prepared: tuple[Any, dict[str, Any]] | None = None) -> Path:
+                  prepared: tuple[Any, dict[str, Any]] | None = None, overwrite: bool = False) -> Path:
     """Run ``predictor`` over the validation samples (or this shard's slice of them) and write ``out``.
 
     Follows the lifecycle of ``spvtp_bench.harness.api`` (``setup`` once per instance and context, ``reset``
     once per run) and checks every batch as ``validate`` does.
 
+    Args:
+        overwrite: replace an existing ``out`` that holds something else than this run's own predictions
+            (without it such an ``out`` is refused before anything runs).
+
     Returns:
         ``out`` once it holds every sample: always without sharding, and for the rank that completes the set
         of shards; otherwise this rank's shard file ``<out>.partial/shard-<i>-of-<n>.parquet``.
+
+    Raises:
+        ConfigError: settings out of range (``check_spec``).
+        OutputError: ``out`` lies in a ground-truth bundle or a data root, or would overwrite another file.
     """
 
-    from ..io import check_output_path
+    from ..io import check_output_path, refuse_protected_output
 
-    check_variant(spec.variant)
-    check_condition(spec.condition)
-    if spec.batch_size < 1:
-        raise ConfigError(f"batch size must be >= 1, got {spec.batch_size}", fix="pass --batch-size 32")
-    if spec.limit is not None and spec.limit < 0:
-        raise ConfigError(f"limit must be >= 0, got {spec.limit}", fix="pass --limit 0 or more (or leave it out)")
-    parse_shard(f"{spec.shard[0]}/{spec.shard[1]}")
+    check_spec(spec)
     options = _check_options(spec.predictor_options)
+    refuse_protected_output(out, "predictions")
     out = check_output_path(Path(out).expanduser(), folder=False)
-    ds, protocol = prepared or open_validation(spec)
+    prepared = prepared or open_validation(spec)
+    ds, protocol = prepared
     pid = protocol["protocol_id"]
     horizon = ds.config.horizon
-    n = len(ds) if spec.limit is None else min(spec.limit, len(ds))
+    n, notes, file_meta = _run_file_meta(predictor, spec, model, prepared)
+    check_overwrite(out, file_meta, overwrite)
     mine = shard_range(n, spec.shard)
     parts = [list(mine[s : s + PART_SIZE]) for s in range(0, len(mine), PART_SIZE)]
-    notes = _notes(spec, n, getattr(predictor, "run_notes", None))
     write_kw: dict[str, Any] = dict(protocol_id=pid, model=model, seed=spec.seed, condition=spec.condition, notes=notes,
                                     variant=spec.variant, predictor_options=options)
     state = _RankState(out, spec.shard)
-    file_meta = _expected_metadata(pid, model, notes, spec.variant, options)
     run_meta = {"protocol_id": pid, "model": model, "notes": notes, "part_size": PART_SIZE, "n": n,
                 "shard": list(spec.shard), "variant": spec.variant, "predictor_options": options}
-    todo = state.open(run_meta, file_meta, [len(p) for p in parts])
+    todo = state.open(run_meta, file_meta, [len(p) for p in parts],
+                      [len(shard_range(n, (j, spec.shard[1]))) for j in range(spec.shard[1])])
     try:
         _run_parts(predictor, spec, ds, pid, todo, parts, state, write_kw, horizon, progress)
     except BaseException:
@@ -416,7 +577,7 @@ def _run_parts(predictor: Any, spec: RunSpec, ds: Any, pid: str, todo: list[int]
         ensure_setup(predictor, make_context(spec, ds, pid))
         reset_predictor(predictor, spec.seed)
         builder = BatchBuilder(ds, pid, spec.variant, spec.condition, spec.seed,
-                               bool(getattr(predictor, "wants_source_first_frame", False)))
+                               bool(predictor_attr(predictor, "wants_source_first_frame", False)))
         total = sum(len(parts[k]) for k in todo)
         # Batches are built one ahead in a worker thread, so building overlaps predict() (which usually
         # releases the GIL: GPU work, I/O). Only the worker touches the builder and the frame source.
@@ -453,32 +614,45 @@ def _read_tables(inputs: Sequence[str | Path]) -> list[Any]:
     return tables
 
 
-def merge_predictions(inputs: Sequence[str | Path], out: str | Path) -> Path:
+def merge_predictions(inputs: Sequence[str | Path], out: str | Path, overwrite: bool = False) -> Path:
     """Join predictions files of one run (shards or parts, empty ones included) into ``out``, sorted by id.
+
+    Args:
+        overwrite: replace an existing ``out`` that holds another run's predictions (or another file).
 
     Raises:
         SubmissionError: unreadable files, files of different runs (protocol, model, variant, predictor
-            options), different columns (a ``seed`` column in some files only), or a sample in two files.
-        OutputError: ``out`` cannot be written.
+            options, seed or condition), different columns (a ``seed`` column in some files only), or a
+            sample in two files.
+        OutputError: ``out`` is one of the inputs, lies in a ground-truth bundle or a data root, would replace
+            another file (without ``overwrite``), or cannot be written.
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from ..io import atomic_path, check_output_path
+    from ..errors import OutputError
+    from ..io import atomic_path, check_output_path, refuse_protected_output
     from ..submission import META_MODEL, META_PREDICTOR_OPTIONS, META_PROTOCOL, META_VARIANT
 
-    out = check_output_path(Path(out).expanduser(), folder=False)
     if not inputs:
         raise SubmissionError("nothing to merge", fix="pass the shard files")
+    refuse_protected_output(out, "merged predictions")
+    out = check_output_path(Path(out).expanduser(), folder=False)
+    for p in inputs:
+        if out.exists() and Path(p).expanduser().exists() and out.samefile(Path(p).expanduser()):
+            raise OutputError("refusing to write the merged file over one of its inputs", where=str(out),
+                              fix="choose an --out that is not one of the files being merged")
     try:
         tables = _read_tables(inputs)
     except FileNotFoundError as exc:
         raise SubmissionError("file not found", where=str(exc.filename), fix="pass existing shard files") from None
+    _check_one_seed_and_condition(inputs, tables)
     keys_meta = (META_PROTOCOL, META_MODEL, META_VARIANT, META_PREDICTOR_OPTIONS)
     runs = [tuple((t.schema.metadata or {}).get(k.encode()) for k in keys_meta) for t in tables]
     for p, run in zip(inputs, runs):
         if run != runs[0]:
-            diff = [f"{k} {_text(a)} vs {_text(b)}" for k, a, b in zip(keys_meta, runs[0], run) if a != b]
+            diff = [f"{k} {_text(a, 80)} vs {_text(b, 80)}"
+                    for k, a, b in zip(keys_meta, runs[0], run) if a != b]
             raise SubmissionError(f"files of different runs: {'; '.join(diff)} (first file {inputs[0]})", where=str(p),
                                   fix="merge the shards of one run only")
     columns = [sorted(t.column_names) for t in tables]
@@ -502,10 +676,37 @@ def merge_predictions(inputs: Sequence[str | Path], out: str | Path) -> Path:
     order += [c for c in table.column_names if c not in order]
     table = table.sort_by([(k, "ascending") for k in keys]).select(order).combine_chunks()
     table = table.replace_schema_metadata(tables[0].schema.metadata)
+    if not overwrite:
+        check_overwrite(out, _spvtp_meta(tables[0].schema.metadata), False)
     with atomic_path(out, suffix=".parquet") as tmp:
         pq.write_table(table, tmp)
     return out
 
 
-def _text(v: bytes | None) -> str:
-    return "(none)" if v is None else repr(v.decode("utf-8", "replace"))
+def _run_values(table: Any, column: str, note: str) -> set[str]:
+    """The values of ``column`` in a predictions table (its rows), else the one its ``spvtp.notes`` names."""
+    from ..submission import META_NOTES
+
+    if column in table.column_names:
+        return {str(v) for v in table.column(column).unique().to_pylist()}
+    value = (_notes_dict((table.schema.metadata or {}).get(META_NOTES.encode())) or {}).get(note)
+    return set() if value is None else {str(value)}
+
+
+def _check_one_seed_and_condition(inputs: Sequence[str | Path], tables: list[Any]) -> None:
+    """Refuse files of different seeds or conditions: they are different runs, and the joined file's metadata
+    (``spvtp.notes``) could only name one of them."""
+    for column in ("seed", "condition"):
+        found = [_run_values(t, column, column) for t in tables]
+        if len(set().union(*found)) > 1:
+            where = [f"{'/'.join(sorted(v)[:3]) or '?'} in {Path(p).name}" for p, v in zip(inputs, found)]
+            shown = ", ".join(where[:4]) + (f", ... ({len(where) - 4} more files)" if len(where) > 4 else "")
+            raise SubmissionError(f"files of different {column}s ({shown}): merge joins the shards of one run",
+                                  where=str(inputs[0]),
+                                  fix=f"merge each {column}'s shards separately; score takes several files side by "
+                                      "side (spvtp-bench score A.parquet B.parquet)")
+
+
+def _text(v: bytes | None, limit: int = 200) -> str:
+    """A metadata value for a message: ``(none)`` or its quoted text, cut to ``limit`` characters."""
+    return "(none)" if v is None else quote(v.decode("utf-8", "replace"), limit)

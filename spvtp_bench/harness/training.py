@@ -13,14 +13,25 @@ from .prompts import Prompts, check_variant, coordinate_prompts
 class TrainingSamples:
     """The training split under one prompt variant: what ``PredictorContext.train_dataset()`` returns.
 
-    Item ``i`` is the ``Sample`` of the underlying ``EgoSPTDataset`` with:
+    Item ``i`` is a ``spvtp_bench.data.dataset.Sample`` with these fields:
 
+    - ``sample_id``: ``"<scene>/<task>/<episode>@<t>"``; ``scene``, ``task``, ``episode``: the key's parts;
+      ``t``: the current strided step;
     - ``first_frame``: (S, S, 3) uint8, rendered by ``FirstFrames`` like the runner's ``batch.first_frame``
-      (None when the dataset has no frames);
+      (boxes drawn for the visual variants; None when the dataset has no frames);
+    - ``current_frame``: (S, S, 3) uint8 frame at step t (None without frames);
     - ``prompt_object``/``prompt_target``: (4,) box, (2,) centre or (0,) float32, as ``batch.prompt_object``;
-    - ``prompt_mask``: (2,) bool, as ``batch.prompt_mask``.
+    - ``prompt_mask``: (2,) bool, as ``batch.prompt_mask``;
+    - ``history``: (K, 10) float32 actions of steps t-K .. t-1 relative to the pose at t;
+    - ``future``: (H, 10) float32, the target chunk ``a_{t+1} .. a_{t+H}``;
+    - ``is_final_chunk``: bool, the last sample of its episode.
 
-    The correct prompts are used (interventions are a test-time probe). ``episodes``, ``samples``, ``config``,
+    The correct prompts are used (interventions are a test-time probe), so ``prompt_mask`` is the same for
+    every item: the variant's coordinate roles (``[True, True]`` for ``bbox``, ``point`` and
+    ``vision_bbox_and_bbox``; ``[True, False]`` for ``object_only``; ``[False, True]`` for ``target_only``;
+    ``[False, False]`` for ``none`` and ``vision_bbox``). A model fitted on these items sees a constant mask
+    column; only the ``missing-*`` interventions show it another one. There is no ``first_frame_source``
+    (``EpisodeReader(ds.episodes[e], ds.config).first_frame_source_resolution()`` gives one). ``episodes``, ``samples``, ``config``,
     ``manifest``, ``actions(episode)`` and any other attribute are those of the underlying dataset (so
     ``episode_frames(e)[0]`` is the plain first frame; items carry the rendered one). Picklable, for
     ``DataLoader`` workers.

@@ -29,8 +29,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from .paper_tables import PaperTable, bold_mismatches, fmt, load_paper_table
-from .results import Results
+from .paper_tables import PaperTable, bold_mismatches, fmt, load_paper_table, md_escape
+from .results import Results, compared_settings
 
 V = Mapping[str, Any]  # ref name -> value (None where a partial claim lacks it)
 Holds = Callable[[V], "bool | None | tuple[bool | None, str]"]
@@ -71,13 +71,19 @@ class Ref:
 
 @dataclass(frozen=True)
 class Stated:
-    """A number the sentence prints, with its decimals and unit."""
+    """A number the sentence prints, with its decimals and unit. A count prints with thousands separators; a
+    round figure ("about 50", "roughly 110K") has negative ``decimals``: agreement within half a unit of its last
+    significant digit (5 steps, 5K samples)."""
 
     value: float
     decimals: int
     unit: str = ""
 
     def text(self) -> str:
+        if self.decimals < 0:
+            return f"about {self.value:,.0f}{self.unit}"
+        if self.decimals == 0:
+            return f"{self.value:,.0f}{self.unit}"
         return fmt(self.value, self.decimals) + self.unit
 
 
@@ -853,7 +859,7 @@ def _claims() -> list[Claim]:
                                 "the fine-tuned Rot. geo. is not slightly better")]),
         diffs=tuple(Diff(f"frozen|{m}", f"fine-tuned|{m}", "<0") for m in ("fde_cm", "pos_l2_cm", "grip_l1_mm")),
         figure="fig:ablation-dinov2-base-tuning-full"))
-    return c + _consistency()
+    return c + _consistency() + _dataset_claims()
 
 
 def _same(cid: str, text: str, pairs: Sequence[tuple[Ref, Ref]]) -> Claim:
@@ -940,6 +946,98 @@ def _consistency() -> list[Claim]:
     return out
 
 
+#: the paper's dataset numbers (``DATASET_SOURCE`` refs): name -> (value as printed, half a unit of its last printed
+#: digit: 0 for a count or a design number, which are exact), from Section 3 ("EgoSPT"), the Experiments' setup
+#: and Appendix A ("Preprocessing and scale", "Scene and task coverage": the statistics)
+DATASET_SOURCE = "dataset"
+DATASET: dict[str, tuple[float, float]] = {
+    "combinations": (45, 0.0), "episodes_per_combination_s1": (20, 0.0), "episodes_per_combination_s2": (20, 0.0),
+    "subscenes_s3": (22, 0.0), "episodes_per_combination_s3": (1, 0.0),
+    "episodes": (2841, 0.0), "episodes_s1": (931, 0.0), "episodes_s2": (919, 0.0), "episodes_s3": (991, 0.0),
+    "samples": (112_856, 0.0), "samples_s1": (43_972, 0.0), "samples_s2": (35_902, 0.0), "samples_s3": (32_982, 0.0),
+    "train_episodes": (2584, 0.0), "val_episodes": (257, 0.0), "train_samples": (102_832, 0.0),
+    "val_samples": (10_024, 0.0), "mean_episode_steps": (59.7, 0.05), "mean_samples_per_episode": (39.7, 0.05),
+    "horizon": (16, 0.0), "history": (4, 0.0), "video_seconds": (5, 0.0), "video_fps": (30, 0.0),
+    "stride": (3, 0.0),
+}
+
+
+def _D(*names: str) -> dict[str, Ref]:
+    return {n: R(DATASET_SOURCE, "statistics", n) for n in names}
+
+
+def _dataset_claims() -> list[Claim]:
+    """The dataset paragraph against the statistics (``claims --paper`` only: results have no dataset numbers)."""
+    sec, app = "EgoSPT (Section 3)", "Dataset Documentation (Appendix A)"
+    design = ("combinations", "episodes_per_combination_s1", "episodes_per_combination_s2", "subscenes_s3",
+              "episodes_per_combination_s3")
+
+    def per_scene(v: V) -> list[float]:
+        return [v["combinations"] * v["episodes_per_combination_s1"], v["combinations"] * v["episodes_per_combination_s2"],
+                v["subscenes_s3"] * v["combinations"] * v["episodes_per_combination_s3"]]
+
+    def stated(*names: str) -> tuple[Stated, ...]:
+        return tuple(Stated(DATASET[n][0], 1 if DATASET[n][1] else 0) for n in names)
+
+    c = [Claim(
+        "ds-design-episodes", None, sec,
+        "Scene 1 contains structured layouts with 45 object--target combinations and 20 episodes per combination [...] "
+        "Scene 2 uses [...] the same 45 combinations and 20 episodes per combination [...] Scene 3 contains 22 "
+        "randomly cluttered subscenes, each covering the 45 combinations with one episode per combination; against "
+        "the 2,841 episodes (931 / 919 / 991 in Scenes 1 / 2 / 3) of the abstract and the statistics",
+        "45 x 20 + 45 x 20 + 22 x 45 x 1 episodes, and per scene, are the statistics' counts",
+        _D(*design), stated("episodes", "episodes_s1", "episodes_s2", "episodes_s3"),
+        compute=lambda v: [sum(per_scene(v)), *per_scene(v)], paper_only=True, kind="dataset")]
+    c.append(Claim(
+        "ds-scene-episodes-total", None, app,
+        "The full dataset contains 931 episodes [...] from Scene 1, 919 episodes [...] from Scene 2, and 991 "
+        "episodes [...] from Scene 3; EgoSPT contains 2,841 egocentric pick-and-place episodes",
+        "the scenes' episodes add up to the total", _D("episodes_s1", "episodes_s2", "episodes_s3"),
+        stated("episodes"), compute=lambda v: [v["episodes_s1"] + v["episodes_s2"] + v["episodes_s3"]],
+        paper_only=True, kind="dataset"))
+    c.append(Claim(
+        "ds-split-episodes-total", None, app,
+        "102,832 training samples from 2,584 episodes and 10,024 validation samples from 257 episodes; 2,841 episodes",
+        "the splits' episodes add up to the total", _D("train_episodes", "val_episodes"), stated("episodes"),
+        compute=lambda v: [v["train_episodes"] + v["val_episodes"]], paper_only=True, kind="dataset"))
+    c.append(Claim(
+        "ds-scene-samples-total", None, app,
+        "931 episodes / 43,972 samples from Scene 1, 919 episodes / 35,902 samples from Scene 2, and 991 episodes / "
+        "32,982 samples from Scene 3; 112,856 sliding-window trajectory samples in total",
+        "the scenes' samples add up to the total", _D("samples_s1", "samples_s2", "samples_s3"), stated("samples"),
+        compute=lambda v: [v["samples_s1"] + v["samples_s2"] + v["samples_s3"]], paper_only=True, kind="dataset"))
+    c.append(Claim(
+        "ds-split-samples-total", None, app,
+        "112,856 sliding-window trajectory samples in total, including 102,832 training samples [...] and 10,024 "
+        "validation samples", "the splits' samples add up to the total", _D("train_samples", "val_samples"),
+        stated("samples"), compute=lambda v: [v["train_samples"] + v["val_samples"]], paper_only=True,
+        kind="dataset"))
+    c.append(Claim(
+        "ds-samples-per-episode", None, app, "each episode yields 39.7 trajectory samples on average",
+        "samples / episodes", _D("samples", "episodes"), stated("mean_samples_per_episode"),
+        compute=lambda v: [v["samples"] / v["episodes"]], paper_only=True, kind="dataset"))
+    c.append(Claim(
+        "ds-samples-from-length", None, app,
+        "The mean episode length after preprocessing is 59.7 trajectory steps, and each episode yields 39.7 "
+        "trajectory samples on average", "an episode of M steps gives M - H - K samples (H = 16, K = 4)",
+        _D("mean_episode_steps", "horizon", "history"), stated("mean_samples_per_episode"),
+        compute=lambda v: [v["mean_episode_steps"] - v["horizon"] - v["history"]], paper_only=True, kind="dataset"))
+    c.append(Claim(
+        "ds-steps-about-50", None, sec,
+        "Each video is approximately five seconds long at 30 fps and is downsampled to 10 fps, yielding about 50 "
+        "trajectory steps per episode; against a mean episode length of 59.7 steps in the statistics",
+        "5 s x 30 fps / stride 3, and the statistics' mean episode length, are about 50 steps",
+        _D("video_seconds", "video_fps", "stride", "mean_episode_steps"), (Stated(50, -1), Stated(50, -1)),
+        compute=lambda v: [v["video_seconds"] * v["video_fps"] / v["stride"], v["mean_episode_steps"]],
+        paper_only=True, kind="dataset"))
+    c.append(Claim(
+        "ds-samples-about-110k", None, sec,
+        "Sliding-window training with horizon H=16 produces roughly 110K trajectory prediction samples",
+        "the statistics' 112,856 samples are about 110K", _D("samples"), (Stated(110, -1, "K"),),
+        compute=lambda v: [v["samples"] / 1000.0], paper_only=True, kind="dataset"))
+    return c
+
+
 _CLAIMS: list[Claim] | None = None
 
 
@@ -961,6 +1059,8 @@ def paper_value(ref: Ref) -> tuple[float, float] | None:
     """(printed value, half a unit of its last digit) of a paper cell; None for a figure's role."""
     if ref.table is None:
         return None
+    if ref.table == DATASET_SOURCE:
+        return DATASET[ref.column]
     t = load_paper_table(ref.table)
     part = t.part_with_column(ref.column)
     _, _, row = t.find(ref.row, ref.group, part.name)
@@ -1044,7 +1144,7 @@ def check_claim_on_paper(claim: Claim) -> dict[str, Any]:
     lo, hi = _rounding_range(claim, values, halves, len(rec))
     agree = []
     for s, r, a, b in zip(stated, rec, lo, hi):
-        hu = 0.5 * 10.0 ** -s.decimals
+        hu = 0.5 * 10.0 ** -s.decimals if s.decimals else 0.0  # a count agrees only when equal
         if abs(r - s.value) <= hu + 1e-9:
             agree.append(AGREES)
         elif a - hu - 1e-9 <= s.value <= b + hu + 1e-9:
@@ -1053,8 +1153,15 @@ def check_claim_on_paper(claim: Claim) -> dict[str, Any]:
             agree.append(DISAGREES)
     overall = DISAGREES if DISAGREES in agree else (WITHIN_ROUNDING if WITHIN_ROUNDING in agree else AGREES)
     return {**base, "stated": [s.text() for s in stated],
-            "recomputed": [fmt(r, s.decimals + 1) for s, r in zip(stated, rec)], "agreement": overall,
+            "recomputed": [_recomputed_text(r, s) for s, r in zip(stated, rec)], "agreement": overall,
             "per_value": agree, "holds": ok, "detail": detail}
+
+
+def _recomputed_text(value: float, stated: Stated) -> str:
+    """A recomputed value with one decimal more than the stated one (a whole count as a count)."""
+    if stated.decimals <= 0 and float(value).is_integer():
+        return f"{value:,.0f}" + (stated.unit if stated.decimals < 0 else "")
+    return fmt(value, max(stated.decimals, 0) + 1) + (stated.unit if stated.decimals < 0 else "")
 
 
 def _rounding_range(claim: Claim, values: dict[str, float], halves: dict[str, float], n: int
@@ -1141,7 +1248,12 @@ class Matcher:
         if model == "SPOT" and "variant" in r.source and not any(k in r.source for k in _SETTINGS):
             hits = [res for res in self.results if res.variant == r.source["variant"] and res.compare is None]
             cond = str(r.source.get("condition", "correct"))
-            hits.sort(key=lambda res: cond not in res.conditions)  # stable: those with the row's condition first
+            # stable: those with the row's condition first; in a table of one checkpoint's prompt conditions,
+            # the results holding most of them, so every row of a claim comes from one paired folder
+            one_checkpoint = compared_settings(table) == ["condition"]
+            hits.sort(key=lambda res: (cond not in res.conditions,
+                                       -sum(c in res.conditions for c in table.user_conditions) if one_checkpoint
+                                       else 0))
             if len(hits) > 1 and cond in hits[1].conditions:
                 self.notes.append(f"several results have variant {r.source['variant']}: used {hits[0].name}")
             if hits:
@@ -1274,9 +1386,11 @@ def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, se
     """The claim's qualitative form on the user's results, with bootstrap intervals for its differences.
 
     Verdicts: ``inputs missing`` (no results for a row the claim needs), ``not enough data`` (a cell without
-    samples, one seed for a claim on the spread over seeds, or a difference whose interval includes zero or
-    rests on fewer than ``MIN_EPISODES`` episodes), ``not reproduced`` (the form fails, or a "no difference"
-    interval excludes zero), ``reproduced``.
+    samples, one seed for a claim on the spread over seeds, or a difference without an interval, whose interval
+    includes zero or rests on fewer than ``MIN_EPISODES`` episodes), ``not reproduced`` (the form fails, or a "no
+    difference" interval excludes zero), ``reproduced`` (the form holds and every difference has its interval).
+
+    The details name the user's results, never the paper's row they stand for alone: ``mine (as SPOT)``.
     """
     from ..scoring import MIN_EPISODES
 
@@ -1303,22 +1417,24 @@ def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, se
     if any(v is None for v in values.values()) and not claim.partial:
         return {**base, "verdict": NOT_ENOUGH, "values": {}, "intervals": [], "detail": "a cell has no samples"}
     ok, detail = _holds(claim, values)
-    shown = {claim.refs[k].label(): v for k, v in values.items()}
-    notes = [detail] if detail else []
+    own = _own_names(claim, located)
+    shown = {own(claim.refs[k].label()): v for k, v in values.items()}
+    notes = [own(detail)] if detail else []
     if missing:
         notes.append(f"checked on the {len(located)} of {len(claim.refs)} cells given")
     if ok is None:
         return {**base, "verdict": MISSING if missing else NOT_ENOUGH, "values": shown, "intervals": [],
                 "detail": "; ".join(notes + list(dict.fromkeys(missing)))}
     intervals = []
-    inconclusive = contradicted = few = False
+    inconclusive = contradicted = few = no_interval = False
     for d in claim.diffs:
         if d.a not in located or d.b not in located:
             continue
         iv = paired_interval(located[d.a], located[d.b], resamples, seed)
-        label = f"{claim.refs[d.a].label()} minus {claim.refs[d.b].label()}"
+        label = own(f"{claim.refs[d.a].label()} minus {claim.refs[d.b].label()}")
         if isinstance(iv, str):
             intervals.append({"difference": label, "expect": d.expect, "note": iv})
+            no_interval = True
             continue
         lo, hi = iv["ci_low"], iv["ci_high"]
         excludes = lo > 0 or hi < 0
@@ -1333,14 +1449,35 @@ def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, se
         intervals.append({"difference": label, "expect": d.expect, **iv})
     if not ok or (contradicted and not few):
         verdict = NOT_REPRODUCED
-    elif inconclusive or few:
+    elif inconclusive or few or no_interval:
         verdict = NOT_ENOUGH
         if inconclusive:
             notes.append("the direction holds but an interval includes zero")
+        if no_interval:
+            notes.append("the direction holds but a difference has no interval, and reproduced needs every "
+                         "interval")
     else:
         verdict = REPRODUCED
     return {**base, "verdict": verdict, "values": shown, "intervals": intervals,
             "detail": "; ".join(dict.fromkeys(notes))}
+
+
+def _own_names(claim: Claim, located: Mapping[str, Located]) -> Callable[[str], str]:
+    """A rewriter of detail text: each paper row name a results folder stands for becomes ``NAME (as ROW)``, so no
+    detail calls the user's model by the paper's model (``SPOT``) or prompt rows' names."""
+    swap: dict[str, str] = {}
+    for k, loc in located.items():
+        row = claim.refs[k].row
+        if claim.refs[k].table is not None and _norm(loc.results.name) != _norm(row):
+            swap.setdefault(row, f"{loc.results.name} (as {row})")
+    if not swap:
+        return lambda text: text
+    for ref in claim.refs.values():  # every row name matches as a whole, so "BBox" never bites "BBox + visual"
+        if ref.table is not None:
+            swap.setdefault(ref.row, ref.row)
+    pattern = re.compile(r"(?<![\w])(" + "|".join(re.escape(r) for r in sorted(swap, key=len, reverse=True)) +
+                         r")(?![\w])")
+    return lambda text: pattern.sub(lambda m: swap[m[1]], text)
 
 
 def check_results(results: Sequence[Results], ids: Sequence[str] | None = None, resamples: int = 10_000,
@@ -1362,8 +1499,10 @@ def check_results(results: Sequence[Results], ids: Sequence[str] | None = None, 
 # rendering
 
 
-def _md(text: str) -> str:
-    return str(text).replace("|", "\\|")
+def _md(text: Any) -> str:
+    """A Markdown table cell: a claim id in backquotes as it is, anything else escaped (``md_escape``)."""
+    t = str(text)
+    return t if re.fullmatch(r"`[a-z0-9-]+`", t) else md_escape(t)
 
 
 def _counts(rows: Sequence[dict[str, Any]], field_name: str) -> str:
@@ -1371,6 +1510,11 @@ def _counts(rows: Sequence[dict[str, Any]], field_name: str) -> str:
     for r in rows:
         counts[r[field_name]] = counts.get(r[field_name], 0) + 1
     return f"{len(rows)} claims: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items(), key=lambda kv: -kv[1]))
+
+
+def _where(r: Mapping[str, Any]) -> str:
+    """The table, figure or (the dataset claims) the paper's dataset text a claim row is about."""
+    return str(r["table"] or r.get("figure") or ("dataset text" if r.get("kind") == "dataset" else ""))
 
 
 def _holds_text(h: bool | None) -> str:
@@ -1385,12 +1529,12 @@ def paper_report(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
         out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in rows:
             out.append("| " + " | ".join(_md(x) for x in (
-                f"`{r['id']}`", r["table"] or r.get("figure") or "", r["text"], ", ".join(r["stated"]),
+                f"`{r['id']}`", _where(r), r["text"], ", ".join(r["stated"]),
                 ", ".join(r["recomputed"]), r["agreement"], _holds_text(r["holds"]), r["detail"])) + " |")
         return "\n".join(out) + f"\n\n{_counts(rows, 'agreement')}\n"
     out = []
     for r in rows:
-        out.append(f"{r['id']}  [{r['table'] or r.get('figure')}]  {r['agreement'].upper()}")
+        out.append(f"{r['id']}  [{_where(r)}]  {r['agreement'].upper()}")
         out.append(f"    {r['text']}")
         facts = []
         if r["stated"]:
@@ -1407,8 +1551,8 @@ def paper_report(rows: Sequence[dict[str, Any]], markdown: bool = False) -> str:
 
 
 def _intervals_text(r: dict[str, Any]) -> str:
-    return "; ".join(f"{iv['delta']:+.3f} [{iv['ci_low']:+.3f}, {iv['ci_high']:+.3f}]" if "delta" in iv else iv["note"]
-                     for iv in r["intervals"])
+    return "; ".join(f"{fmt(iv['delta'], 3, True)} [{fmt(iv['ci_low'], 3, True)}, {fmt(iv['ci_high'], 3, True)}]"
+                     if "delta" in iv else iv["note"] for iv in r["intervals"])
 
 
 def results_report(rows: Sequence[dict[str, Any]], notes: Sequence[str] = (), markdown: bool = False) -> str:
@@ -1420,7 +1564,7 @@ def results_report(rows: Sequence[dict[str, Any]], notes: Sequence[str] = (), ma
         for r in rows:
             out.append("| " + " | ".join(_md(x) for x in (f"`{r['id']}`", r["verdict"], r["form"], _intervals_text(r),
                                                            r["detail"])) + " |")
-        return "\n".join(out) + f"\n\n{_counts(rows, 'verdict')}\n" + tail
+        return "\n".join(out) + f"\n\n{_counts(rows, 'verdict')}\n" + "".join(f"\nnote: {md_escape(n)}" for n in notes)
     out = []
     for r in rows:
         out.append(f"{r['id']}  [{r['table'] or 'figure'}]  {r['verdict'].upper()}")

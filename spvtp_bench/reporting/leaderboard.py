@@ -7,16 +7,24 @@ significance tiers come from the hierarchical paired bootstrap (``stats.bootstra
 ``spvtp-bench compare`` pairs two models. The rules are in ``protocols/leaderboard.md`` and ``RANKING_RULE``.
 
 Scoring results are cached per submission variant (``OUT`` of ``scoring.write_outputs`` plus a verdict), keyed
-by the predictions files' bytes, the ground-truth bundle's hash and the tool version, so an unchanged
-submission is never scored twice.
+by the predictions files' names and bytes, the protocol id, the ground-truth bundle's hash and the tool version,
+so an unchanged submission is never scored twice. Every entry carries the sha256 of each of its files and is
+checked on every read: a damaged or edited entry is a miss (rescored, said once), never trusted.
+
+A submission is data: its card's text fields are one-line printable text, every message quotes at most
+``values.QUOTE_LIMIT`` characters of a value, paths are shown relative to the submissions folder, and symbolic
+links whose target lies outside the submission's folder are refused, never followed.
 """
 
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
+import os
 import re
+import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,17 +33,33 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..errors import SpvtpError, SubmissionError
+from ..errors import ConfigError, SpvtpError, SubmissionError
 from ..io import atomic_write_json, atomic_write_text, canonical_json, ensure_dir, sha256_bytes, sha256_file
 from ..metrics.core import VALUE_KEYS
 from ..stats.bootstrap import paired_bootstrap
-from ..submission import DEFAULT_CONDITION, META_VARIANT, GroundTruth, Issue
+from ..submission import (
+    DEFAULT_CONDITION,
+    META_MODEL,
+    META_PREDICTOR_OPTIONS,
+    META_PROTOCOL,
+    META_VARIANT,
+    GroundTruth,
+    Issue,
+)
+from ..values import QUOTE_LIMIT, control_characters, parse_int, quote
 
 SUBMISSION_FILE = "submission.json"
 LEADERBOARD_SCHEMA = "spvtp-leaderboard"
-LEADERBOARD_VERSION = 1
-#: bump when what a cache entry holds changes
-CACHE_VERSION = 1
+#: 2: ``reliance`` per scope (each scene's prompt-reliance columns from that scene's samples), ``duplicates``
+LEADERBOARD_VERSION = 2
+#: bump when what a cache entry holds changes (2: self-verifying entries, paths relative to the submission)
+CACHE_VERSION = 2
+#: a model card larger than this is refused unread
+MAX_CARD_BYTES = 1 << 20
+#: the card's free-text field, where line breaks and tabs are allowed (every other control character is refused)
+MULTILINE_FIELDS = ("notes",)
+#: the most characters of one message (a refusal line, a fix) kept from whatever produced it
+MAX_MESSAGE = 600
 DEFAULT_METRIC = "fde_cm"
 #: the prompt-reliance columns: FDE change under these conditions against the correct prompt
 RELIANCE_CONDITIONS = ("shuffle-target", "swap", "missing-target")
@@ -59,6 +83,7 @@ CODES = {
     "no_correct_condition": "the ranked variant has no rows under the correct prompt",
     "seed_mismatch": "the predictions' seeds differ from the card's training_seeds",
     "score_failed": "scoring refused the predictions",
+    "outside_link": "a symbolic link whose target lies outside the submission folder",
 }
 
 RANKING_RULE = (
@@ -108,6 +133,8 @@ class VariantScore:
     """One variant of a submission, scored: the cache entry it was read from and what the page needs.
 
     Attributes:
+        files: the files scored, relative to the submission folder (identical duplicates left out).
+        duplicates: each file left out as an identical duplicate -> the file it repeats (both relative).
         summaries: ``summary.json`` per scope (``"all"`` and each scene), as ``score`` writes it.
         values: per condition, (sorted seeds, (S, N, len(keys)) per-sample values on every GT row) of ``keys``.
         horizon: per condition, (H, 3) Pos.L2 cm, Rot.geo deg and Grip.L1 mm at each future step (mean over seeds).
@@ -120,11 +147,16 @@ class VariantScore:
     keys: tuple[str, ...]
     values: dict[str, tuple[tuple[int | None, ...], np.ndarray]]
     horizon: dict[str, np.ndarray]
+    duplicates: dict[str, str] = field(default_factory=dict)
 
 
 @dataclass
 class SubmissionCheck:
-    """Everything the leaderboard decided about one submission folder (``ok`` when it is ranked)."""
+    """Everything the leaderboard decided about one submission folder (``ok`` when it is ranked).
+
+    ``notes`` are what happened without refusing anything (a damaged cache entry rescored, an identical duplicate
+    file counted once), one line each.
+    """
 
     name: str
     directory: Path
@@ -136,6 +168,8 @@ class SubmissionCheck:
     scores: dict[str | None, VariantScore] = field(default_factory=dict)
     variant_issues: dict[str | None, list[Issue]] = field(default_factory=dict)
     cached: int = 0
+    notes: list[str] = field(default_factory=list)
+    duplicates: dict[str | None, dict[str, str]] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -148,8 +182,10 @@ class SubmissionCheck:
 
     @property
     def model(self) -> str:
-        if self.card and isinstance(self.card.get("model"), str) and self.card["model"]:
-            return str(self.card["model"])
+        """The card's model name when it is one line of at most 120 characters, else the folder name."""
+        m = self.card.get("model") if self.card else None
+        if isinstance(m, str) and m and len(m) <= 120 and not control_characters(m):
+            return m
         return self.name
 
     def lines(self) -> list[str]:
@@ -158,7 +194,8 @@ class SubmissionCheck:
 
     def summary_lines(self) -> list[str]:
         """What was found: each variant's files and verdict, and the ranked numbers when accepted."""
-        out = [f"submission {self.name}: model {self.model!r}"]
+        out = [f"submission {self.name}: model {quote(self.model)}"]
+        out += [f"  note: {n}" for n in self.notes]
         for v, files in self.variants.items():
             verdict = "scored" if v in self.scores else f"{len(self.variant_issues.get(v, []))} problem(s)"
             ranked = " (ranked)" if self.chosen and v == self.primary else ""
@@ -167,7 +204,7 @@ class SubmissionCheck:
         if self.ok and score is not None:
             s = score.summaries["all"]
             m, sd = s["metrics"], s["metrics_std"]
-            fde = f"{m['fde_cm']:.2f}" + (f" ± {sd['fde_cm']:.2f}" if sd.get("fde_cm") is not None else "")
+            fde = _fmt(m.get("fde_cm"), 2) + (f" ± {_fmt(sd['fde_cm'], 2)}" if sd.get("fde_cm") is not None else "")
             out.append(f"  seeds {s['seeds']}, conditions {', '.join(score.values)}; FDE {fde} cm "
                        f"(all scenes, correct prompt)")
         return out
@@ -178,26 +215,74 @@ class SubmissionCheck:
         return {"ok": self.ok, "folder": str(self.directory), "model": self.model,
                 "variants": [_variant_text(v) for v in self.variants],
                 "ranked_variant": _variant_text(self.primary) if self.chosen else None,
-                "issues": [i.to_dict() for i in self.issues],
+                "issues": [i.to_dict() for i in self.issues], "notes": list(self.notes),
                 "metrics": score.summaries["all"]["metrics"] if self.ok and score is not None else None}
 
 
+def _clip(text: str, limit: int = MAX_MESSAGE) -> str:
+    """``text`` cut to ``limit`` characters, saying how much was left out (the last guard on any message)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text) - limit:,} more characters)"
+
+
 def _issue(code: str, message: str, fix: str, where: Path | str) -> Issue:
-    return Issue(code, message, fix, str(where))
+    return Issue(code, _clip(message), _clip(fix), str(where))
+
+
+def _schema_message(e: Any) -> str:
+    """A jsonschema error's message with the offending value quoted (at most ``QUOTE_LIMIT`` characters)."""
+    msg = str(e.message)
+    try:
+        whole = repr(e.instance)
+    except Exception:  # pragma: no cover - a JSON value always has a repr
+        whole = ""
+    if whole and len(whole) > QUOTE_LIMIT and whole in msg:
+        msg = msg.replace(whole, quote(e.instance))
+    return _clip(msg, 2 * QUOTE_LIMIT)
+
+
+def _text_problem(key: str, value: Any) -> str | None:
+    """What is wrong with a card string (a control character), or None; line breaks and tabs only in notes."""
+    if not isinstance(value, str):
+        return None  # the schema says what type it must be
+    allowed = {"\n", "\t"} if key in MULTILINE_FIELDS else set()
+    bad = sorted({c for c in control_characters(value) if c not in allowed})
+    if not bad:
+        return None
+    return f"holds control character(s) {', '.join(f'U+{ord(c):04X}' for c in bad)}"
+
+
+def _inside(path: Path, root_real: Path) -> bool:
+    """Whether ``path`` (a symbolic link is followed, fully) lies inside the resolved folder ``root_real``."""
+    try:
+        target = path.resolve()
+    except (OSError, RuntimeError):  # a link loop
+        return False
+    return target == root_real or root_real in target.parents
 
 
 def read_card(directory: Path) -> tuple[dict[str, Any] | None, list[Issue]]:
-    """The model card of a submission folder and what is wrong with it (every schema error, in path order)."""
+    """The model card of a submission folder and what is wrong with it (every schema error, in path order).
+
+    Besides the schema: a card larger than ``MAX_CARD_BYTES`` or linked from outside the folder is not read, and
+    a text field holding a control character (line breaks and tabs are allowed in ``notes`` only) is refused.
+    """
     import jsonschema
 
     from ..data.layout import load_schema
 
     path = directory / SUBMISSION_FILE
+    if path.is_symlink() and not _inside(path, Path(directory).resolve()):
+        return None, [_issue("outside_link", f"{SUBMISSION_FILE} is a symbolic link to a file outside the submission "
+                             "folder", "put the card itself into the folder (a submission is self-contained)", path)]
     if not path.is_file():
         return None, [_issue("missing_card", f"no {SUBMISSION_FILE}",
                              "write the model card (model, authors, inputs; see protocols/submission.schema.json)",
                              directory)]
     try:
+        size = path.stat().st_size
+        if size > MAX_CARD_BYTES:
+            return None, [_issue("invalid_card", f"{SUBMISSION_FILE} is {size:,} bytes (at most {MAX_CARD_BYTES:,})",
+                                 "keep the card to its fields (see protocols/submission.schema.json)", path)]
         card = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         return None, [_issue("invalid_card", f"not valid JSON ({type(exc).__name__}: {exc})",
@@ -206,20 +291,53 @@ def read_card(directory: Path) -> tuple[dict[str, Any] | None, list[Issue]]:
     errors = sorted(validator.iter_errors(card), key=lambda e: [str(p) for p in e.absolute_path])
     issues = []
     for e in errors:
-        where = "/".join(str(p) for p in e.absolute_path) or "(top level)"
-        issues.append(_issue("invalid_card", f"{where}: {e.message}",
+        where = "/".join(_clip(str(p), 60) for p in e.absolute_path) or "(top level)"
+        issues.append(_issue("invalid_card", f"{where}: {_schema_message(e)}",
                              "fix the card to match protocols/submission.schema.json", path))
+    if isinstance(card, dict):
+        for key in sorted(k for k in card if isinstance(k, str)):
+            problem = _text_problem(key, card[key])
+            if problem is not None:
+                issues.append(_issue("invalid_card", f"{_clip(key, 60)}: {problem}",
+                                     "write one line of printable text" + (" (line breaks and tabs are allowed in "
+                                     "notes)" if key not in MULTILINE_FIELDS else ""), path))
     return (card if isinstance(card, dict) else None), issues
 
 
+def scan_folder(directory: str | Path) -> tuple[list[Path], list[Issue]]:
+    """The ``*.parquet`` files under a submission folder (any depth, hidden folders skipped), sorted, and the
+    symbolic links in it whose target lies outside the folder (refused, never read).
+
+    A link inside the folder is followed for a file; a linked folder is not descended (its files are found where
+    they are). ``submission.json`` is checked by ``read_card``.
+    """
+    d = Path(directory)
+    root_real = d.resolve()
+    files: list[Path] = []
+    issues: list[Issue] = []
+    for dirpath, dirnames, filenames in os.walk(d):
+        here = Path(dirpath)
+        dirnames[:] = sorted(n for n in dirnames if not n.startswith("."))
+        for n in dirnames:
+            p = here / n
+            if p.is_symlink() and not _inside(p, root_real):
+                issues.append(_issue("outside_link", "symbolic link to a folder outside the submission folder",
+                                     "copy the files into the folder (a submission is self-contained)", p))
+        for n in sorted(filenames):
+            p = here / n
+            if p.is_symlink() and not _inside(p, root_real):
+                if p != d / SUBMISSION_FILE:
+                    issues.append(_issue("outside_link", "symbolic link to a file outside the submission folder",
+                                         "copy the file into the folder (a submission is self-contained)", p))
+                continue
+            if n.endswith(".parquet") and not n.startswith(".") and p.is_file():
+                files.append(p)
+    return sorted(files), issues
+
+
 def predictions_files(directory: Path) -> list[Path]:
-    """The ``*.parquet`` files under a submission folder (any depth, hidden folders skipped), sorted."""
-    out = []
-    for p in sorted(directory.rglob("*.parquet")):
-        rel = p.relative_to(directory)
-        if p.is_file() and not any(part.startswith(".") for part in rel.parts):
-            out.append(p)
-    return out
+    """The ``*.parquet`` files under a submission folder (any depth, hidden folders and outside links skipped)."""
+    return scan_folder(directory)[0]
 
 
 def group_by_variant(files: Sequence[Path]) -> tuple[dict[str | None, list[Path]], list[Issue]]:
@@ -241,15 +359,96 @@ def group_by_variant(files: Sequence[Path]) -> tuple[dict[str | None, list[Path]
 
 
 def _variant_text(v: str | None) -> str:
-    return v if v is not None else "(not recorded)"
+    if v is None:
+        return "(not recorded)"
+    return v if len(v) <= 60 and not control_characters(v) else quote(v, 60)
+
+
+def _file_keys(path: Path) -> tuple[frozenset[tuple[str, int | None]], int] | None:
+    """The (condition, seed) pairs a predictions file holds and its row count (None: not readable as such)."""
+    import pyarrow.parquet as pq
+
+    try:
+        names = set(pq.read_schema(path).names)
+        cols = [c for c in ("condition", "seed") if c in names]
+        table = pq.read_table(path, columns=cols) if cols else None
+        n = pq.ParquetFile(path).metadata.num_rows
+    except Exception:
+        return None
+    conds = table.column("condition").to_pylist() if table is not None and "condition" in names else [DEFAULT_CONDITION] * n
+    seeds = table.column("seed").to_pylist() if table is not None and "seed" in names else [None] * n
+    try:
+        return frozenset((str(c), None if s is None else int(s)) for c, s in zip(conds, seeds)), n
+    except (TypeError, ValueError):
+        return None
+
+
+def rows_digest(path: Path) -> str | None:
+    """sha256 of what a predictions file says, independent of its row order and file layout: the model, protocol,
+    variant and options metadata and the sorted (condition, seed, sample_id, actions) rows (None: unreadable)."""
+    import pyarrow.parquet as pq
+
+    try:
+        table = pq.read_table(path)
+        meta = {k.decode(errors="replace"): v.decode(errors="replace") for k, v in (table.schema.metadata or {}).items()}
+        n = table.num_rows
+        sid = np.asarray(table.column("sample_id").to_pylist(), dtype=object).astype(str)
+        cond = (np.asarray(table.column("condition").to_pylist(), dtype=object).astype(str)
+                if "condition" in table.column_names else np.full(n, DEFAULT_CONDITION))
+        has_seed = "seed" in table.column_names
+        seed = table.column("seed").to_numpy(zero_copy_only=False).astype(np.int64) if has_seed else np.zeros(n, np.int64)
+        acts = np.asarray(table.column("actions").combine_chunks().flatten().to_numpy(zero_copy_only=False),
+                          dtype=np.float32)
+        if n == 0 or acts.size % n:
+            return None
+        acts = acts.reshape(n, -1)
+    except Exception:
+        return None
+    order = np.lexsort((sid, seed, cond))
+    h = hashlib.sha256(canonical_json({k: meta.get(k) for k in (META_MODEL, META_PROTOCOL, META_VARIANT,
+                                                                META_PREDICTOR_OPTIONS)} | {"seed": has_seed}))
+    h.update("\x1f".join(cond[order].tolist()).encode() + b"\x1e")
+    h.update(seed[order].tobytes() + b"\x1e")
+    h.update("\x1f".join(sid[order].tolist()).encode() + b"\x1e")
+    h.update(np.ascontiguousarray(acts[order]).tobytes())
+    return h.hexdigest()
+
+
+def drop_identical_duplicates(files: Sequence[Path]) -> tuple[list[Path], dict[Path, Path]]:
+    """``files`` without the ones that repeat another file's rows exactly (same model, seeds, conditions, samples
+    and actions: ``interventions``' ``correct.parquet`` beside ``predict``'s ``seed0.parquet``).
+
+    Returns the files kept (in order) and each dropped file -> the earlier file it repeats. Only files with the
+    same (condition, seed) pairs and row count are read whole, so distinct files cost a column read.
+    """
+    by_keys: dict[Any, list[Path]] = {}
+    for f in files:
+        k = _file_keys(f)
+        if k is not None:
+            by_keys.setdefault(k, []).append(f)
+    dropped: dict[Path, Path] = {}
+    for same in by_keys.values():
+        if len(same) < 2:
+            continue
+        seen: dict[str, Path] = {}
+        for f in same:
+            d = rows_digest(f)
+            if d is None:
+                continue
+            if d in seen:
+                dropped[f] = seen[d]
+            else:
+                seen[d] = f
+    return [f for f in files if f not in dropped], dropped
 
 
 def inspect_submission(directory: str | Path) -> SubmissionCheck:
     """Read a submission folder's card and files and decide which variant is ranked (nothing scored yet)."""
     d = Path(directory).expanduser()
     card, issues = read_card(d)
-    chk = SubmissionCheck(d.name, d, card, issues)
-    files = predictions_files(d)
+    chk = SubmissionCheck(_display_name(d.name or d.resolve().name), d, card, issues)
+    files, outside = scan_folder(d)
+    chk.issues += outside
     if not files:
         chk.issues.append(_issue("no_predictions", "no predictions (.parquet) files",
                                  "put the model's predictions files (spvtp-bench predict) into the folder", d))
@@ -257,12 +456,14 @@ def inspect_submission(directory: str | Path) -> SubmissionCheck:
     chk.variants, unreadable = group_by_variant(files)
     chk.issues += unreadable
     wanted = card.get("primary_variant") if card else None
+    if wanted is not None and not isinstance(wanted, str):
+        wanted = None  # the schema error already says so
     if wanted is not None:
         if wanted in chk.variants:
             chk.primary, chk.chosen = wanted, True
         else:
             chk.issues.append(_issue(
-                "unknown_variant", f"primary_variant {wanted!r} has no predictions files (the files hold "
+                "unknown_variant", f"primary_variant {quote(wanted, 60)} has no predictions files (the files hold "
                 f"{', '.join(_variant_text(v) for v in chk.variants) or 'none'})",
                 "set primary_variant to a variant the files were predicted with", d / SUBMISSION_FILE))
     elif len(chk.variants) == 1:
@@ -273,6 +474,33 @@ def inspect_submission(directory: str | Path) -> SubmissionCheck:
             f"({', '.join(_variant_text(v) for v in chk.variants)}) and no primary_variant",
             "name the ranked one in submission.json as primary_variant", d / SUBMISSION_FILE))
     return chk
+
+
+def _display_name(name: str) -> str:
+    """A folder name as shown: control characters replaced by U+FFFD, at most 120 characters."""
+    clean = "".join("\ufffd" if c in set(control_characters(name)) else c for c in name)
+    return clean if len(clean) <= 120 else clean[:120] + "..."
+
+
+def _relative(issue: Issue, base: Path, prefix: str = "") -> Issue:
+    """``issue`` with the folder ``base`` cut from its file and message (``prefix`` put in its place), clipped."""
+    bases = [b for b in dict.fromkeys([str(base), str(base.resolve())]) if b not in ("", ".", os.sep)]
+
+    def cut(text: str) -> str:
+        for b in bases:
+            text = text.replace(b + os.sep, prefix)
+        return text
+
+    file = issue.file
+    for b in bases:
+        try:
+            rel = Path(issue.file).relative_to(b).as_posix()
+        except ValueError:
+            continue
+        file = prefix + rel if rel != "." else (prefix.rstrip("/") or ".")
+        break
+    return Issue(issue.code, _clip(cut(issue.message)), _clip(cut(issue.fix)), _clip(file, 300), issue.count,
+                 [_clip(cut(str(x)), 120) for x in issue.examples[:10]])
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -286,33 +514,131 @@ def default_cache_dir() -> Path:
     return root() / "leaderboard"
 
 
-def cache_key(files: Sequence[Path], gt: GroundTruth) -> str:
-    """sha256 over the files' names and bytes, the bundle's content hash, the tool and cache versions."""
-    parts = [[Path(f).name, sha256_file(f)] for f in files]
+def cache_key(files: Sequence[Path], gt: GroundTruth, base: Path | None = None) -> str:
+    """sha256 over the files' paths (relative to ``base``, the submission folder; else their names) and bytes, the
+    protocol id, the bundle's content hash, the tool and cache versions."""
+    def name(f: Path) -> str:
+        if base is not None:
+            try:
+                return Path(f).relative_to(base).as_posix()
+            except ValueError:
+                pass
+        return Path(f).name
+
+    parts = [[name(Path(f)), sha256_file(f)] for f in files]
     return sha256_bytes(canonical_json({"cache": CACHE_VERSION, "tool": __version__, "protocol_id": gt.protocol_id,
                                         "gt_sha256": str(gt.protocol.get("gt_sha256", "")), "files": parts}))
 
 
-def score_cached(files: Sequence[Path], gt: GroundTruth, cache_dir: Path) -> tuple[Path, list[Issue], bool]:
-    """Validate and score one variant's files into ``cache_dir/<key>`` unless already there.
+ENTRY_FILE = "entry.json"
+#: cached figures live here, each beside its own sha256 (they are not part of an entry's content hash)
+FIGURES_DIR = "figures"
 
-    Returns the entry folder, the refusals (empty when scored) and whether the entry was reused. The verdict
-    (``entry.json``) is written last, so an interrupted build leaves no entry that looks complete.
+
+def _refuse_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def strict_json(path: Path) -> Any:
+    """A cached JSON file, refusing ``NaN`` and ``Infinity`` (which ``json`` accepts by default)."""
+    return json.loads(path.read_text(encoding="utf-8"), parse_constant=_refuse_constant)
+
+
+def _entry_content(entry: Path) -> dict[str, str]:
+    """sha256 of every file of an entry (relative posix path -> hex), the verdict and the figures left out.
+
+    Raises:
+        ValueError: the entry holds a symbolic link or something that is not a plain file.
+    """
+    out: dict[str, str] = {}
+    for dirpath, dirnames, filenames in os.walk(entry):
+        here = Path(dirpath)
+        if here == entry:
+            dirnames[:] = [d for d in dirnames if d != FIGURES_DIR]
+        for n in dirnames:
+            if (here / n).is_symlink():
+                raise ValueError(f"{(here / n).relative_to(entry).as_posix()} is a symbolic link")
+        for n in filenames:
+            p = here / n
+            rel = p.relative_to(entry).as_posix()
+            if rel == ENTRY_FILE:
+                continue
+            if p.is_symlink() or not p.is_file():
+                raise ValueError(f"{rel} is not a plain file")
+            out[rel] = sha256_file(p)
+    return out
+
+
+def verify_entry(entry: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """The verdict of a cache entry when every file is exactly as scored; else None and what is wrong.
+
+    An entry with no verdict is an interrupted build (None, None): a plain miss.
+    """
+    verdict = entry / ENTRY_FILE
+    if not verdict.exists() and not verdict.is_symlink():
+        return None, None
+    try:
+        if verdict.is_symlink():
+            raise ValueError(f"{ENTRY_FILE} is a symbolic link")
+        v = strict_json(verdict)
+        if not isinstance(v, dict) or v.get("cache") != CACHE_VERSION or not isinstance(v.get("content"), dict):
+            raise ValueError(f"{ENTRY_FILE} is not a verdict of cache version {CACHE_VERSION}")
+        if not isinstance(v.get("issues"), list) or v.get("ok") is not (not v["issues"]):
+            raise ValueError(f"{ENTRY_FILE} contradicts itself")
+        have = _entry_content(entry)
+        want = v["content"]
+        for rel in sorted(set(have) | set(want)):
+            if rel not in have:
+                raise ValueError(f"{rel} is missing")
+            if rel not in want:
+                raise ValueError(f"{rel} was added")
+            if have[rel] != want[rel]:
+                raise ValueError(f"{rel} changed")
+        if v["ok"] and "all/summary.json" not in want:
+            raise ValueError("all/summary.json is missing")
+    except (OSError, ValueError, TypeError, AttributeError) as exc:
+        return None, _clip(str(exc), 200)
+    return v, None
+
+
+def _remove_entry(entry: Path) -> None:
+    """Delete one cache entry folder (a link is unlinked, never followed)."""
+    if entry.is_symlink() or entry.is_file():
+        entry.unlink()
+    elif entry.exists():
+        shutil.rmtree(entry)
+
+
+def score_cached(files: Sequence[Path], gt: GroundTruth, cache_dir: Path, base: Path | None = None,
+                 force: bool = False) -> tuple[Path, list[Issue], bool, str | None]:
+    """Validate and score one variant's files into ``cache_dir/<key>`` unless a sound entry is already there.
+
+    Args:
+        base: the submission folder; issues are cached with paths relative to it (and returned absolute again).
+        force: rescore even when the entry verifies (it could not be read).
+
+    Returns the entry folder, the refusals (empty when scored), whether the entry was reused and, when an entry
+    was damaged (a file changed, missing or added; see ``verify_entry``), one line saying so. The verdict
+    (``entry.json``, with the sha256 of every file of the entry) is written last, so an interrupted build leaves
+    no entry that looks complete.
     """
     from ..scoring import score_predictions, write_outputs
     from ..submission import validate_predictions
 
-    entry = cache_dir / cache_key(files, gt)
-    verdict = entry / "entry.json"
-    if verdict.is_file():
+    key = cache_key(files, gt, base)
+    entry = cache_dir / key
+    verdict, problem = verify_entry(entry)
+    note = f"cache entry {key[:12]} was damaged ({problem}): rescored" if problem else None
+    if verdict is not None and not force:
         try:
-            v = json.loads(verdict.read_text(encoding="utf-8"))
-            issues = [Issue(i["code"], i["message"], i["fix"], i["file"], i.get("count", 0), i.get("examples", []))
-                      for i in v["issues"]]
-            if v.get("ok") is (not issues) and (not issues) == (entry / "all" / "summary.json").is_file():
-                return entry, issues, True
-        except (OSError, ValueError, KeyError, TypeError):
-            pass  # a damaged entry is rebuilt
+            issues = [Issue(str(i["code"]), str(i["message"]), str(i["fix"]),
+                            str(base / i["file"]) if base is not None and not Path(i["file"]).is_absolute()
+                            else str(i["file"]), int(i.get("count", 0)), [str(x) for x in i.get("examples", [])])
+                      for i in verdict["issues"]]
+            return entry, issues, True, None
+        except (KeyError, TypeError, ValueError) as exc:
+            note = f"cache entry {key[:12]} was damaged ({type(exc).__name__} in {ENTRY_FILE}): rescored"
+    _remove_entry(entry)
     report = validate_predictions(list(files), gt, allow_partial=False)
     issues = [_leaderboard_fix(i) for i in report.issues]
     phases = None
@@ -326,10 +652,15 @@ def score_cached(files: Sequence[Path], gt: GroundTruth, cache_dir: Path) -> tup
                              exc.where or str(files[0]))]
         else:
             phases = _write_phases(entry, result)
-    atomic_write_json(verdict, {"ok": not issues, "issues": [i.to_dict() for i in issues],
-                                "files": [str(f) for f in files], "tool_version": __version__,
-                                "protocol_id": gt.protocol_id, "phases": phases})
-    return entry, issues, False
+    ensure_dir(entry)
+    stored = [_relative(i, base) if base is not None else i for i in issues]
+    atomic_write_json(entry / ENTRY_FILE, {
+        "cache": CACHE_VERSION, "ok": not issues, "issues": [i.to_dict() for i in stored],
+        "files": [Path(f).relative_to(base).as_posix() if base is not None and Path(f).is_relative_to(base)
+                  else Path(f).name for f in files],
+        "tool_version": __version__, "protocol_id": gt.protocol_id, "phases": phases,
+        "content": _entry_content(entry)})
+    return entry, issues, False, note
 
 
 def _write_phases(entry: Path, result: Any) -> str:
@@ -365,7 +696,7 @@ def read_entry(entry: Path, gt: GroundTruth, keys: Sequence[str], variant: str |
     from ..analysis.phase_scoring import horizon_curves
 
     scopes = ["all", *[str(s) for s in gt.protocol["scenes"]]]
-    summaries = {s: json.loads((entry / s / "summary.json").read_text(encoding="utf-8")) for s in scopes}
+    summaries = {s: strict_json(entry / s / "summary.json") for s in scopes}
     step_cols = ["pos_err_cm_steps", "rot_err_deg_steps", "grip_err_mm_steps"]
     table = pq.read_table(entry / "per_sample.parquet", columns=["condition", "seed", "sample_id", *keys, *step_cols])
     cond = np.asarray(table.column("condition").to_pylist(), dtype=object)
@@ -398,19 +729,48 @@ def read_entry(entry: Path, gt: GroundTruth, keys: Sequence[str], variant: str |
 
 
 def check_submission(directory: str | Path, gt: GroundTruth, cache_dir: Path,
-                     keys: Sequence[str] = (DEFAULT_METRIC,)) -> SubmissionCheck:
+                     keys: Sequence[str] = (DEFAULT_METRIC,), inspected: SubmissionCheck | None = None) -> SubmissionCheck:
     """Everything the leaderboard runs on one submission: card, files, validation and scoring of every variant.
 
-    Refusals are collected, never raised: ``SubmissionCheck.ok`` says whether the submission is ranked.
+    Refusals are collected, never raised: ``SubmissionCheck.ok`` says whether the submission is ranked. Their
+    paths are relative to the submissions folder (the submission folder's parent). A damaged cache entry is
+    rescored and said once in ``notes``; a file that repeats another file's rows exactly is counted once.
     """
-    chk = inspect_submission(directory)
+    chk = inspected if inspected is not None else inspect_submission(directory)
     keys = tuple(dict.fromkeys([*keys, DEFAULT_METRIC]))
+    d = chk.directory
     for variant, files in chk.variants.items():
-        entry, issues, hit = score_cached(files, gt, cache_dir)
-        chk.cached += int(hit)
-        chk.variant_issues[variant] = issues
+        kept, dropped = drop_identical_duplicates(files)
+        dup = {_rel(f, d): _rel(k, d) for f, k in dropped.items()}
+        chk.duplicates[variant] = dup
+        chk.notes += [f"{f} holds exactly the rows of {k} (same model, seeds, conditions and actions): counted once"
+                      for f, k in dup.items()]
+        entry, issues, hit, note = score_cached(kept, gt, cache_dir, base=d)
+        if note:
+            chk.notes.append(f"variant {_variant_text(variant)}: {note}")
         if not issues:
-            chk.scores[variant] = read_entry(entry, gt, keys, variant, files)
+            try:
+                score = read_entry(entry, gt, keys, variant, kept)
+            except Exception as exc:  # noqa: BLE001 - a cache entry that cannot be read never stops the build
+                why = _clip(f"{type(exc).__name__}: {exc}", 200)
+                score = None
+                if hit:
+                    chk.notes.append(f"variant {_variant_text(variant)}: cache entry {entry.name[:12]} could not be "
+                                     f"read ({why}): rescored")
+                    entry, issues, hit, _ = score_cached(kept, gt, cache_dir, base=d, force=True)
+                    if not issues:
+                        try:
+                            score = read_entry(entry, gt, keys, variant, kept)
+                        except Exception as exc2:  # noqa: BLE001
+                            why = _clip(f"{type(exc2).__name__}: {exc2}", 200)
+                if score is None and not issues:
+                    issues = [_issue("score_failed", f"the scored outputs could not be read ({why})",
+                                     "run `spvtp-bench score` on the files and report the problem", kept[0])]
+            if score is not None:
+                score.duplicates = dup
+                chk.scores[variant] = score
+        chk.cached += int(hit)
+        chk.variant_issues[variant] = [_duplicate_fix(i, kept, d) for i in issues]
     if chk.chosen:
         chk.issues += chk.variant_issues.get(chk.primary, [])
         score = chk.scores.get(chk.primary)
@@ -421,30 +781,77 @@ def check_submission(directory: str | Path, gt: GroundTruth, cache_dir: Path,
                                      "add predictions under the correct prompt; they are what is ranked",
                                      chk.directory))
         wanted = chk.card.get("training_seeds") if chk.card else None
-        if score is not None and isinstance(wanted, list) and DEFAULT_CONDITION in score.values:
+        if (score is not None and isinstance(wanted, list) and DEFAULT_CONDITION in score.values
+                and all(isinstance(s, int) and not isinstance(s, bool) for s in wanted)):
             have = [s for s in score.values[DEFAULT_CONDITION][0] if s is not None]
-            if have and sorted(have) != sorted(int(s) for s in wanted):
+            if have and sorted(have) != sorted(wanted):
                 chk.issues.append(_issue("seed_mismatch", f"the predictions hold seeds {sorted(have)}, the card's "
-                                         f"training_seeds are {sorted(wanted)}",
+                                         f"training_seeds are {quote(sorted(wanted), 120)}",
                                          "list exactly the seeds of the predictions in training_seeds", where))
     for variant, issues in chk.variant_issues.items():
         if (variant != chk.primary or not chk.chosen) and issues:
             chk.issues.append(_issue(issues[0].code, f"variant {_variant_text(variant)}: {issues[0].message}"
                                      + (f" (+{len(issues) - 1} more)" if len(issues) > 1 else ""), issues[0].fix,
                                      issues[0].file))
+    return _finish(chk)
+
+
+def _rel(f: Path | str, base: Path) -> str:
+    try:
+        return Path(f).relative_to(base).as_posix()
+    except ValueError:
+        return Path(f).name
+
+
+def _finish(chk: SubmissionCheck) -> SubmissionCheck:
+    """Paths in every refusal made relative to the submissions folder (the build machine's paths never show)."""
+    root = chk.directory.parent
+    chk.issues = [_relative(i, root) for i in chk.issues]
+    chk.variant_issues = {v: [_relative(i, root) for i in issues] for v, issues in chk.variant_issues.items()}
     return chk
+
+
+_DUP_LABEL = re.compile(r"within condition=(.*), seed=(None|-?\d+)$")
+
+
+def _duplicate_fix(issue: Issue, files: Sequence[Path], base: Path) -> Issue:
+    """A ``duplicate_ids`` finding whose fix names the files that hold the same condition and seed."""
+    if issue.code != "duplicate_ids":
+        return issue
+    m = _DUP_LABEL.search(issue.message)
+    if m is None:
+        return issue
+    key = (m.group(1), None if m.group(2) == "None" else int(m.group(2)))
+    holding = [_rel(f, base) for f in files if (k := _file_keys(f)) is not None and key in k[0]]
+    if len(holding) < 2:
+        return issue
+    fix = (f"{' and '.join(holding[:4])}{' ...' if len(holding) > 4 else ''} all hold condition {key[0]}, seed "
+           f"{key[1]} with different rows: drop all but one (a file with exactly the rows of another is counted once)")
+    return Issue(issue.code, issue.message, _clip(fix), issue.file, issue.count, issue.examples)
 
 
 def check_folder(directory: str | Path, gt_dir: str | Path | None = None,
                  cache_dir: str | Path | None = None) -> SubmissionCheck:
-    """``submit-check``: everything the leaderboard runs on one submission folder, with the same cache."""
+    """``submit-check``: everything the leaderboard runs on one submission folder, with the same cache.
+
+    The folder is checked first: when it has problems of its own (no card, no readable predictions file) and no
+    file names a protocol, those problems are the verdict (no ground truth is needed to see them).
+    """
     d = Path(directory).expanduser()
     if not d.is_dir():
         raise SubmissionError("submission folder not found", where=str(d),
                               fix="point at a folder holding submission.json and the predictions files")
-    gt = find_gt([d], gt_dir)
+    inspected = inspect_submission(d)
+    try:
+        gt = find_gt([d], gt_dir)
+    except SubmissionError:
+        if gt_dir is not None or not inspected.issues:
+            raise
+        inspected.notes.append("not validated against a ground truth: no readable predictions file names a "
+                               "protocol (fix the problems above, or pass --gt GT_DIR)")
+        return _finish(inspected)
     cache = ensure_dir(Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir())
-    return check_submission(d, gt, cache)
+    return check_submission(d, gt, cache, inspected=inspected)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -462,7 +869,9 @@ class PairResult:
 
     @property
     def excludes_zero(self) -> bool:
-        return self.ci_low > 0 or self.ci_high < 0
+        """Significant: the interval lies on one side of zero and has a width (a zero-width interval, every
+        resample equal, says nothing; the rule of ``stats.bootstrap``)."""
+        return (self.ci_low > 0 or self.ci_high < 0) and self.ci_high > self.ci_low
 
     def to_dict(self) -> dict[str, Any]:
         return {"delta": self.delta, "ci_low": self.ci_low, "ci_high": self.ci_high,
@@ -684,13 +1093,19 @@ def build_leaderboard(submissions_dir: str | Path, gt_dir: str | Path | None = N
     subs = list_submissions(submissions_dir)
     gt = find_gt(subs, gt_dir)
     cache = ensure_dir(Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir())
+    if figures and not _plots_available():
+        figures = False
+        if progress is not None:
+            progress("figures left out: matplotlib is not installed (pip install \"spvtp-bench[plots]\")")
     checks = []
     for sub in subs:
         chk = check_submission(sub, gt, cache, keys=(metric,))
         checks.append(chk)
         if progress is not None:
-            progress(f"{sub.name}: {'ranked' if chk.ok else f'{len(chk.issues)} problem(s)'}"
+            progress(f"{chk.name}: {'ranked' if chk.ok else f'{len(chk.issues)} problem(s)'}"
                      + (" (cached)" if chk.cached else ""))
+            for n in chk.notes:
+                progress(f"  {n}")
     valid = [(i, c) for i, c in enumerate(checks) if c.ok]
     scored: list[tuple[int, VariantScore]] = [(i, c.primary_score) for i, c in valid if c.primary_score is not None]
     ids = {i: _entry_id(i, c.name) for i, c in enumerate(checks)}
@@ -711,7 +1126,7 @@ def build_leaderboard(submissions_dir: str | Path, gt_dir: str | Path | None = N
                 means.append(sc.summaries[scope]["per_condition"][cond]["metrics"][metric])
             rankings[f"{scope}|{cond}"] = rank_view([ids[i] for i, _ in having], means, vals, gt.episode_keys[m],
                                                     metric, resamples, seed)
-    entries = [_entry(ids[i], c, gt, metric, resamples, seed, figures) for i, c in valid]
+    entries = [_entry(ids[i], c, gt, masks, resamples, seed, figures) for i, c in valid]
     invalid = [{"id": ids[i], "folder": c.name, "model": c.model, "issues": [x.to_dict() for x in c.issues]}
                for i, c in enumerate(checks) if not c.ok]
     data = {
@@ -732,18 +1147,34 @@ def build_leaderboard(submissions_dir: str | Path, gt_dir: str | Path | None = N
     return Leaderboard(data, checks)
 
 
-def default_build_time() -> str:
-    """The footer's build time: ``$SOURCE_DATE_EPOCH`` when set (reproducible builds), else now, in UTC."""
-    import datetime
-    import os
+#: the latest time a footer can show (9999-12-31 23:59:59 UTC)
+MAX_EPOCH = 253_402_300_799
 
-    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+
+def default_build_time() -> str:
+    """The footer's build time: ``$SOURCE_DATE_EPOCH`` when set (reproducible builds), else now, in UTC.
+
+    Raises:
+        ConfigError: ``SOURCE_DATE_EPOCH`` is not an integer number of seconds in [0, ``MAX_EPOCH``].
+    """
+    import datetime
+
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if not epoch:
+        return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     try:
-        when = datetime.datetime.fromtimestamp(int(epoch), datetime.timezone.utc) if epoch else None
-    except ValueError:
-        when = None
-    when = when or datetime.datetime.now(datetime.timezone.utc)
+        seconds = parse_int("SOURCE_DATE_EPOCH", epoch, lo=0, hi=MAX_EPOCH)
+    except ConfigError as exc:
+        raise ConfigError(f"{exc.what} (seconds since 1970-01-01 UTC)", where="environment",
+                          fix="set SOURCE_DATE_EPOCH to a Unix time such as $(git log -1 --format=%ct), or unset it") from None
+    when = datetime.datetime.fromtimestamp(seconds, datetime.timezone.utc)
     return when.strftime("%Y-%m-%d %H:%M UTC")
+
+
+def _plots_available() -> bool:
+    from . import plots
+
+    return plots.available()
 
 
 def _condition_order(c: str) -> tuple[int, str]:
@@ -779,13 +1210,13 @@ def read_phase_views(entry: Path) -> dict[str, dict[str, Any]] | None:
     """
     out: dict[str, dict[str, Any]] = {}
     try:
-        five = json.loads((entry / "phases" / "summary.json").read_text(encoding="utf-8"))
+        five = strict_json(entry / "phases" / "summary.json")
         for scope, per_cond in five["scopes"].items():
             for cond, per_phase in per_cond.items():
                 for phase, block in per_phase.items():
                     out.setdefault(f"phase/{phase}", {})[f"{scope}|{cond}"] = {
                         "metrics": block["metrics"], "std": block["metrics_std"]}
-        pp = json.loads((entry / "pick_place" / "summary.json").read_text(encoding="utf-8"))
+        pp = strict_json(entry / "pick_place" / "summary.json")
         for sub, per_split in pp["subsets"].items():
             for split, per_cond in per_split.items():
                 for cond, per_stage in per_cond.items():
@@ -798,8 +1229,9 @@ def read_phase_views(entry: Path) -> dict[str, dict[str, Any]] | None:
     return out or None
 
 
-def _entry(eid: str, chk: SubmissionCheck, gt: GroundTruth, metric: str, resamples: int, seed: int,
+def _entry(eid: str, chk: SubmissionCheck, gt: GroundTruth, masks: dict[str, np.ndarray], resamples: int, seed: int,
            figures: bool) -> dict[str, Any]:
+    """One ranked submission's data; every column of a scope's view comes from that scope's samples (``masks``)."""
     score = chk.primary_score
     assert score is not None and chk.card is not None
     views = {}
@@ -810,6 +1242,15 @@ def _entry(eid: str, chk: SubmissionCheck, gt: GroundTruth, metric: str, resampl
                 views[f"{scope}|{cond}"] = view
     fde = {c: (seeds, arr[..., score.keys.index(DEFAULT_METRIC)]) for c, (seeds, arr) in score.values.items()}
     effects = condition_effects(fde, gt.episode_keys, resamples, seed)
+    reliance: dict[str, dict[str, Any]] = {}
+    for scope, m in masks.items():
+        if not any(c in fde for c in RELIANCE_CONDITIONS):
+            reliance[scope] = {}
+            continue
+        per = effects if scope == "all" else condition_effects(
+            {c: (seeds, arr[:, m]) for c, (seeds, arr) in fde.items() if c in RELIANCE_CONDITIONS or c == DEFAULT_CONDITION},
+            gt.episode_keys[m], resamples, seed)
+        reliance[scope] = {c: per[c] for c in RELIANCE_CONDITIONS if c in per}
     others = {}
     for v, other in chk.scores.items():
         if v != chk.primary:  # the primary is chosen: only ranked submissions get an entry
@@ -820,11 +1261,11 @@ def _entry(eid: str, chk: SubmissionCheck, gt: GroundTruth, metric: str, resampl
         "id": eid, "folder": chk.name, "model": chk.model, "card": card, "variant": score.variant,
         "files_model": first["model"], "predictor_options": first.get("predictor_options"),
         "seeds": first["seeds"], "conditions": list(score.values), "views": views,
-        "effects": effects, "reliance": {c: effects[c] for c in RELIANCE_CONDITIONS if c in effects},
+        "effects": effects, "reliance": reliance,
         "horizon": {c: [[round(float(x), 6) if np.isfinite(x) else None for x in row] for row in h]
                     for c, h in score.horizon.items()},
         "other_variants": others, "phases": read_phase_views(score.entry),
-        "files": [str(Path(f).relative_to(chk.directory)) for f in score.files],
+        "files": [_rel(f, chk.directory) for f in score.files], "duplicates": dict(score.duplicates),
     }
     e["figures"] = _figures(e, score, (resamples, seed)) if figures else {}
     return e
@@ -847,12 +1288,28 @@ def _figures(e: dict[str, Any], score: VariantScore, bootstrap: tuple[int, int])
     for name, make in made.items():
         tag = sha256_bytes(canonical_json({"name": name, "model": e["model"], "v": plots.PLOTS_VERSION,
                                            "mpl": plots.matplotlib_version(), "bootstrap": list(bootstrap)}))[:16]
-        path = score.entry / f"figure-{name}-{tag}.png"
-        if not path.is_file():
+        path = score.entry / FIGURES_DIR / f"{name}-{tag}.png"
+        stamp = path.with_suffix(".sha256")
+        png = None
+        try:  # a cached figure is used only when its bytes are the ones drawn
+            if not path.is_symlink() and not stamp.is_symlink():
+                data = path.read_bytes()
+                if hashlib.sha256(data).hexdigest() == stamp.read_text(encoding="ascii").strip():
+                    png = data
+        except OSError:
+            png = None
+        if png is None:
             fig = make()
-            plots.save_png(fig, path)
-            plots.close(fig)
-        out[name] = base64.b64encode(path.read_bytes()).decode("ascii")
+            try:
+                for p in (path, stamp):
+                    if p.is_symlink():
+                        p.unlink()
+                plots.save_png(fig, ensure_dir(path.parent) / path.name)
+            finally:
+                plots.close(fig)
+            png = path.read_bytes()
+            atomic_write_text(stamp, hashlib.sha256(png).hexdigest() + "\n")
+        out[name] = base64.b64encode(png).decode("ascii")
     return out
 
 
@@ -890,6 +1347,14 @@ def _params(n: Any) -> str:
     return str(n)
 
 
+def _files_text(e: dict[str, Any]) -> str:
+    text = ", ".join(e["files"])
+    dup = e.get("duplicates") or {}
+    if dup:
+        text += "; counted once: " + ", ".join(f"{f} (the rows of {k})" for f, k in dup.items())
+    return text
+
+
 def _detail(e: dict[str, Any], data: dict[str, Any]) -> str:
     card = e["card"]
     link = card.get("link")
@@ -900,7 +1365,7 @@ def _detail(e: dict[str, Any], data: dict[str, Any]) -> str:
             ("Prompt variant", _e(e["variant"] or "(not recorded)")),
             ("Model name in the files", _e(e["files_model"])),
             ("Link", f'<a href="{_e(link)}" rel="noopener noreferrer nofollow">{_e(link)}</a>' if link else "none"),
-            ("Files", _e(", ".join(e["files"])))]
+            ("Files", _e(_files_text(e)))]
     parts = [f'<section class="detail" id="{_e(e["id"])}">', f"<h3>{_e(e['model'])}</h3>",
              '<table class="card">' + "".join(f"<tr><th>{k}</th><td>{v}</td></tr>" for k, v in rows) + "</table>"]
     if card.get("notes"):
@@ -963,24 +1428,34 @@ def public_data(data: dict[str, Any]) -> dict[str, Any]:
     return {**data, "entries": [{**e, "figures": sorted(e.get("figures") or {})} for e in data["entries"]]}
 
 
+#: the template's slots: ``/*CSS*/``, ``/*JS*/`` and ``@@NAME@@``
+_SLOT = re.compile(r"/\*(CSS|JS)\*/|@@([A-Z]+)@@")
+
+
+def fill_template(template: str, slots: dict[str, str]) -> str:
+    """Every slot of ``template`` replaced in one pass over the template only: text put into a slot (a model
+    name ``@@DETAILS@@``, CSS or JavaScript holding a slot's spelling) is never searched again.
+
+    Raises:
+        KeyError: the template names a slot ``slots`` lacks.
+    """
+    return _SLOT.sub(lambda m: slots[m.group(1) or m.group(2)], template)
+
+
 def render_page(data: dict[str, Any]) -> str:
     """The self-contained HTML page: inline CSS and JavaScript, the data embedded, nothing fetched."""
     built = f" · built {_e(data['built_at'])}" if data.get("built_at") else ""
     main = data["rankings"].get(f"all|{DEFAULT_CONDITION}", {}).get("order", [])
     ranked = sorted(data["entries"], key=lambda e: (main.index(e["id"]) if e["id"] in main else len(main), e["id"]))
     details = "\n".join(_detail(e, data) for e in ranked)
-    return (_asset("leaderboard.html")
-            .replace("/*CSS*/", _asset("leaderboard.css"))
-            .replace("/*JS*/", _asset("leaderboard.js"))
-            .replace("@@DATA@@", embed_json(public_data(data)))
-            .replace("@@RULE@@", _e(data["ranking_rule"]))
-            .replace("@@DETAILS@@", details)
-            .replace("@@INVALID@@", _invalid(data))
-            .replace("@@FOOTER@@", f"protocol {_e(data['protocol_id'])} · spvtp-bench {_e(data['tool_version'])}"
-                                   f"{built}")
-            .replace("@@SUMMARY@@", _e(f"{len(data['entries'])} ranked, {len(data['invalid'])} not ranked; "
-                                       f"{data['protocol']['n_samples']} validation samples in "
-                                       f"{data['protocol']['n_episodes']} episodes")))
+    return fill_template(_asset("leaderboard.html"), {
+        "CSS": _asset("leaderboard.css"), "JS": _asset("leaderboard.js"),
+        "DATA": embed_json(public_data(data)), "RULE": _e(data["ranking_rule"]), "DETAILS": details,
+        "INVALID": _invalid(data),
+        "FOOTER": f"protocol {_e(data['protocol_id'])} · spvtp-bench {_e(data['tool_version'])}{built}",
+        "SUMMARY": _e(f"{len(data['entries'])} ranked, {len(data['invalid'])} not ranked; "
+                      f"{data['protocol']['n_samples']} validation samples in {data['protocol']['n_episodes']} episodes"),
+    })
 
 
 def write_site(board: Leaderboard, out: str | Path) -> tuple[Path, Path]:

@@ -25,7 +25,9 @@ from typing import TYPE_CHECKING, Any
 
 from .. import __version__
 from ..errors import ConfigError
+from ..values import control_characters
 from .reference import REFERENCE_ROOT
+from .tables import fmt_num
 
 if TYPE_CHECKING:
     from .results import Results
@@ -80,7 +82,8 @@ Cell = tuple["Num | None", ...]
 
 
 def fmt(value: float, decimals: int, signed: bool = False) -> str:
-    return f"{value:+.{decimals}f}" if signed else f"{value:.{decimals}f}"
+    """``value`` with ``decimals`` (a ``+`` sign when ``signed``); never a signed zero such as ``-0.00``."""
+    return fmt_num(value, decimals, signed)
 
 
 @dataclass(frozen=True)
@@ -304,8 +307,10 @@ def normalize_latex(text: str) -> str:
 
 @dataclass(frozen=True)
 class TableView:
-    """A table ready to render: the paper's layout, with its rows (the paper's and added ones), a caption, and
-    ``sources`` (one line per origin) and ``notes`` (rows that could not be built, and why)."""
+    """A table ready to render: the paper's layout, with its rows (the paper's and added ones), a caption (LaTeX:
+    the paper's, detached from the paper's references once rows are added, plus ``caption_note``, plain text, on
+    where added rows come from), ``sources`` (one line per origin) and ``notes`` (rows that could not be built,
+    and why)."""
 
     table: PaperTable
     parts: tuple[Part, ...]
@@ -313,15 +318,64 @@ class TableView:
     sources: tuple[str, ...]
     notes: tuple[str, ...]
     added: bool
+    caption_note: str = ""
 
     @property
     def label(self) -> str:
         return self.table.label
 
+    @property
+    def verbatim(self) -> bool:
+        """The paper's table as printed: its rows only, its caption and its ``\\label``."""
+        return not self.added and self.caption_note == ""
+
+    @property
+    def latex_label(self) -> str:
+        """The paper's label for the paper's table; ``tab:spvtp-<label>`` for a table with other rows, so the
+        output never redefines the paper's labels in a document that cites the paper's tables."""
+        return self.table.latex_label if self.verbatim else f"tab:spvtp-{self.table.label}"
+
+
+def detach_caption(latex: str) -> str:
+    """A paper caption without references into the paper: ``Table~\\ref{tab:x}`` becomes "the paper's Table x",
+    ``Appendix~\\ref{sec:y}`` "the paper's appendix (y)", citations are dropped (they are undefined in any other
+    document)."""
+    s = re.sub(r"(?:Appendix\s+)?Table~\\ref\{tab:([^}]*)\}", lambda m: "the paper's Table " + _latex_escape(m[1]),
+               latex)
+    s = re.sub(r"Appendix~\\ref\{sec:([^}]*)\}", lambda m: "the paper's appendix (" + _latex_escape(m[1]) + ")", s)
+    s = re.sub(r"~?\\cite\{[^}]*\}", "", s)
+    return re.sub(r"\\(?:ref|eqref|label)\{[^}]*\}", "", s)
+
+
+def visible(text: str) -> str:
+    """``text`` on one line: each control or format character (newline, NUL, U+2028, a bidi override ...)
+    shown as ``[U+000A]``, so no value can start a new line in any output."""
+    bad = set(control_characters(text))
+    return "".join(f"[U+{ord(c):04X}]" if c in bad else c for c in text) if bad else text
+
 
 def _latex_escape(text: str) -> str:
+    """Plain text as LaTeX text: every special character escaped, control characters shown (``visible``)."""
     return re.sub(r"([\\&%$#_{}~^])", lambda m: {"\\": r"\textbackslash{}", "~": r"\textasciitilde{}",
-                                                  "^": r"\textasciicircum{}"}.get(m[1], "\\" + m[1]), text)
+                                                  "^": r"\textasciicircum{}"}.get(m[1], "\\" + m[1]), visible(text))
+
+
+def latex_comment(text: str) -> str:
+    """Plain text for a ``%`` comment line: one line (``visible``), so nothing after it is live LaTeX."""
+    return visible(text)
+
+
+#: what starts markup inside a line (a cell, a caption, a list item): emphasis, code, links, strike, math, pipes
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]|~$])")
+
+
+def md_escape(text: str) -> str:
+    """Plain text as Markdown inline text (a table cell, a caption, a list item): backslash escapes for the
+    punctuation that starts inline markup (``|``, ``*``, ``_``, backquotes, brackets, ``~``, ``$``), HTML
+    entities for ``&``, ``<``, ``>``, control characters shown (``visible``), so a value can neither break a
+    table nor carry markup or HTML."""
+    s = _MD_SPECIAL.sub(r"\\\1", visible(text))
+    return s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def _best_bold(rows: list[Row], columns: tuple[Column, ...]) -> list[Row]:
@@ -348,30 +402,38 @@ def _best_bold(rows: list[Row], columns: tuple[Column, ...]) -> list[Row]:
 
 
 def _bold_pass(table: PaperTable, groups: list[Group], columns: tuple[Column, ...]) -> list[Group]:
-    if table.bold != "best":
+    """Bold the best cell of each column within each group, for every table with a direction per column (also the
+    tables the paper prints without bold); the bootstrap table keeps "the interval excludes zero"."""
+    if table.bold == "excludes_zero":
         return groups
     return [replace(g, rows=tuple(_best_bold(list(g.rows), columns))) for g in groups]
 
 
 def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results] = (),
-                allow_mixed_protocols: bool = False) -> TableView:
+                allow_mixed_protocols: bool = False, only_fitting: bool = False) -> TableView:
     """The table in the paper's layout: the paper's rows (unless ``paper`` is False) and, for each of ``results``
-    (score outputs, reference summaries or compare reports), its rows built as the table's own rows are.
+    (score outputs, reference summaries or compare reports), its rows built as the table's own rows are; with
+    ``only_fitting``, only for the results that fit what the table compares (``results.fit_reason``).
 
-    With added rows, bold is recomputed (the best cell of each column, within a group, at the printed precision;
-    for the bootstrap table, the intervals that exclude zero); the paper's rows alone keep the paper's bold.
+    With added rows, bold is recomputed (the best cell of each column, within a group, at the printed precision,
+    also in the tables the paper prints without bold; for the bootstrap table, the intervals that exclude zero);
+    the paper's rows alone keep the paper's bold.
 
     Raises:
         ConfigError: added rows come from more than one protocol id and ``allow_mixed_protocols`` is False.
     """
-    from .results import rows_for
+    from .results import fit_reason, rows_for
 
+    notes: list[str] = []
+    if only_fitting:
+        reasons = [(r, fit_reason(table, r)) for r in results]
+        results = [r for r, why in reasons if why is None]
+        notes = [why for _, why in reasons if why is not None]
     pids = {r.protocol_id: r for r in results if r.protocol_id}
     if len(pids) > 1 and not allow_mixed_protocols:
         listed = "; ".join(f"{r.name}: {pid[:12]}" for pid, r in pids.items())
         raise ConfigError(f"table {table.label}: rows from different protocols ({listed})",
                           fix="score every model on one protocol, or pass --mix-protocols if you mean to mix them")
-    notes: list[str] = []
     parts = []
     any_added = False
     used: dict[str, Results] = {}
@@ -402,10 +464,11 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
         parts.append(replace(part, groups=tuple(groups)))
     shown = list(used.values())
     sources = _sources(table, paper, shown)
-    caption = table.caption
+    caption, note = table.caption, ""
     if any_added or not paper:
-        caption += " " + _latex_escape(_caption_note(table, paper, shown))
-    return TableView(table, tuple(parts), caption, tuple(sources), tuple(dict.fromkeys(notes)), any_added)
+        note = _caption_note(table, paper, shown)
+        caption = detach_caption(table.caption) + " " + _latex_escape(note)
+    return TableView(table, tuple(parts), caption, tuple(sources), tuple(dict.fromkeys(notes)), any_added, note)
 
 
 def _synthetic(res: Results) -> bool:
@@ -419,11 +482,11 @@ def _caption_note(table: PaperTable, paper: bool, results: Sequence[Results]) ->
     parts = []
     if shown:
         by_origin: dict[tuple[str, str], list[str]] = {}
-        for r in shown:
-            where = r.origin if r.origin != "results" else r.path
+        for r in shown:  # no paths: a caption is published, the rows' comments and notes say where they came from
+            where = "results given" if r.origin == "results" else r.origin
             by_origin.setdefault((where, (r.protocol_id or "?")[:12]), []).append(r.name)
         parts.append("Rows added by spvtp-bench " + __version__ + ": " + "; ".join(
-            f"{', '.join(names)} from {where} (protocol {pid})" for (where, pid), names in by_origin.items()) + ".")
+            f"{', '.join(names)} ({where}, protocol {pid})" for (where, pid), names in by_origin.items()) + ".")
     synth = [r for r in shown if _synthetic(r)]
     unknown = [r for r in shown if r.protocol_id and not _synthetic(r)]
     if paper and synth:
@@ -514,9 +577,9 @@ def part_latex(part: Part) -> str:
 def render_latex(view: TableView) -> str:
     """A ``table`` environment: the paper's caption (plus where added rows come from), label and tabulars."""
     env = "table*" if len(view.parts[0].columns) > 6 or len(view.parts) > 1 else "table"
-    lines = [f"% spvtp-bench {__version__} tables: {view.label}", *(f"% rows: {s}" for s in view.sources),
-             *(f"% note: {n}" for n in view.notes), f"\\begin{{{env}}}[t]", "  \\centering",
-             f"  \\caption{{{view.caption}}}", f"  \\label{{{view.table.latex_label}}}"]
+    lines = [f"% spvtp-bench {__version__} tables: {view.label}",
+             *(f"% rows: {latex_comment(s)}" for s in view.sources), *(f"% note: {latex_comment(n)}" for n in view.notes),
+             f"\\begin{{{env}}}[t]", "  \\centering", f"  \\caption{{{view.caption}}}", f"  \\label{{{view.latex_label}}}"]
     for i, part in enumerate(view.parts):
         if i:
             lines.append("  \\vspace{2pt}")
@@ -541,24 +604,27 @@ def latex_to_text(text: str) -> str:
 
 def render_markdown(view: TableView) -> str:
     """A pipe table per part, bold as ``**``, with the caption above and the sources and notes below."""
-    out = [f"**Table `{view.label}`** ({view.table.section}). {latex_to_text(view.caption)}", ""]
+    caption = md_escape(latex_to_text(view.caption if view.verbatim else detach_caption(view.table.caption)))
+    if view.caption_note:
+        caption += " " + md_escape(view.caption_note)
+    out = [f"**Table `{view.label}`** ({md_escape(view.table.section)}). {caption}", ""]
     for part in view.parts:
         if len(view.parts) > 1:
-            out.append(f"*{part.name}*")
+            out.append(f"*{md_escape(part.name)}*")
             out.append("")
-        head = [*part.stub, *(c.label for c in part.columns)]
+        head = [md_escape(x) for x in (*part.stub, *(c.label for c in part.columns))]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
         for g in part.groups:
             for ri, r in enumerate(g.rows):
-                cells = [r.name, *(_plain_cell(cell, c, True) for cell, c in zip(r.cells, part.columns))]
+                cells = [md_escape(r.name), *(_plain_cell(cell, c, True) for cell, c in zip(r.cells, part.columns))]
                 if g.name is not None:
-                    cells.insert(0, g.name if ri == 0 else "")
-                out.append("| " + " | ".join(x.replace("|", "\\|") for x in cells) + " |")
+                    cells.insert(0, md_escape(g.name) if ri == 0 else "")
+                out.append("| " + " | ".join(cells) + " |")
         out.append("")
-    out += ["Rows:", *(f"- {s}" for s in view.sources)]
+    out += ["Rows:", *(f"- {md_escape(s)}" for s in view.sources)]
     if view.notes:
-        out += ["", "Notes:", *(f"- {n}" for n in view.notes)]
+        out += ["", "Notes:", *(f"- {md_escape(n)}" for n in view.notes)]
     return "\n".join(out) + "\n"
 
 
@@ -690,9 +756,9 @@ def make_tables(labels: Sequence[str] = (), paper: bool = True, rows: Sequence[s
         raise ConfigError("nothing to show: --no-paper and no --row or --reference",
                           fix="pass --row NAME=RESULTS, --reference SCALE, or drop --no-paper")
     views = []
-    for label in chosen:
+    for label in chosen:  # tables chosen for the results take only the results that fit them
         view = build_table(load_paper_table(label), paper=paper, results=loaded,
-                           allow_mixed_protocols=allow_mixed_protocols)
+                           allow_mixed_protocols=allow_mixed_protocols, only_fitting=bool(loaded) and not labels)
         if extra_notes:
             view = replace(view, notes=view.notes + tuple(extra_notes))
         views.append(view)
@@ -706,8 +772,9 @@ def make_tables(labels: Sequence[str] = (), paper: bool = True, rows: Sequence[s
 
 def write_tables(views: Sequence[TableView], fmt_name: str, out: str | Path) -> list[Path]:
     """Each view as ``OUT/<label>.<ext>`` (a CSV per part), written atomically; returns the paths."""
-    from ..io import atomic_write_text, ensure_dir
+    from ..io import atomic_write_text, ensure_dir, refuse_protected_output
 
+    refuse_protected_output(out, "tables")
     folder = ensure_dir(Path(out).expanduser())
     written = []
     for v in views:

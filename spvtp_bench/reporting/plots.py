@@ -400,6 +400,40 @@ def load_predictions(paths: Sequence[str | Path], gt: Any) -> Any:
     return validated(expand_paths(list(paths)), gt, allow_partial=True)
 
 
+def model_files(path: str | Path) -> list[Path]:
+    """The predictions files of one model argument, read as the leaderboard reads a folder.
+
+    A submission folder (one holding ``submission.json``) stands for the files of its ranked variant at any depth
+    (``interventions/`` included; files that repeat another's rows exactly counted once); any other folder for
+    its ``*.parquet`` files; a file for itself.
+
+    Raises:
+        SubmissionError: a submission folder whose files the leaderboard would not group (several variants and
+            no ``primary_variant``, an unreadable file, a link outside it).
+    """
+    from ..scoring import expand_paths
+    from .leaderboard import SUBMISSION_FILE, drop_identical_duplicates, inspect_submission
+
+    p = Path(path).expanduser()
+    if not (p.is_dir() and (p / SUBMISSION_FILE).is_file()):
+        return expand_paths([p])
+    chk = inspect_submission(p)
+    folder_codes = ("no_predictions", "not_parquet", "ambiguous_variant", "unknown_variant", "outside_link")
+    bad = [i for i in chk.issues if i.code in folder_codes]
+    if bad or not chk.chosen:
+        first = bad[0] if bad else None
+        raise SubmissionError(first.message if first else "no ranked variant", where=first.file if first else str(p),
+                              fix=first.fix if first else "run `spvtp-bench submit-check` on the folder")
+    return drop_identical_duplicates(chk.variants[chk.primary])[0]
+
+
+def load_model(path: str | Path, gt: Any) -> Any:
+    """Validated ``Predictions`` of one model argument (``model_files``)."""
+    from ..scoring import validated
+
+    return validated(model_files(path), gt, allow_partial=True)
+
+
 def pick_group(preds: Any, condition: str, seed: int | None) -> tuple[int | None, np.ndarray, np.ndarray]:
     """(seed, GT rows (n,), actions (n, H, 10)) of one condition and seed (default: the first seed)."""
     if condition not in preds.conditions:
@@ -475,7 +509,8 @@ def synthetic_truth(data_root: str | Path | None, key: str) -> dict[str, int] | 
 # one call per figure kind (what ``spvtp-bench plot KIND`` runs)
 
 
-def _gt(gt_dir: str | Path | None, predictions: Sequence[str | Path] = ()) -> Any:
+def _gt(gt_dir: str | Path | None, predictions: Sequence[str | Path] = (), models: bool = False) -> Any:
+    """``gt_dir``, or the registered bundle of the predictions' protocol (``models``: each a model argument)."""
     from ..scoring import expand_paths, resolve_gt
     from ..submission import load_gt
 
@@ -483,7 +518,8 @@ def _gt(gt_dir: str | Path | None, predictions: Sequence[str | Path] = ()) -> An
         return load_gt(gt_dir)
     if not predictions:
         raise SubmissionError("no ground-truth bundle given", fix="pass --gt GT_DIR")
-    return resolve_gt(expand_paths(list(predictions)), None)
+    files = [f for m in predictions for f in model_files(m)] if models else expand_paths(list(predictions))
+    return resolve_gt(files, None)
 
 
 def _stem(kind: str, *parts: Any) -> str:
@@ -559,10 +595,10 @@ def plot_horizon(models: Sequence[str | Path], out: str | Path, gt_dir: str | Pa
                  condition: str = "correct") -> list[Path]:
     """Error against future step h, one line per model (each argument: one model's file or folder)."""
     _require()
-    gt = _gt(gt_dir, models[:1])
+    gt = _gt(gt_dir, models[:1], models=True)
     curves: dict[str, FloatArray] = {}
     for m in models:
-        preds = load_predictions([m], gt)
+        preds = load_model(m, gt)
         pick_group(preds, condition, None)
         label = preds.label if preds.label not in curves else f"{preds.label} [{Path(m).name}]"
         curves[label] = model_horizon(preds, gt, condition)
@@ -594,20 +630,29 @@ def model_effects(preds: Any, gt: Any, resamples: int, seed: int) -> dict[str, d
 
 def plot_interventions(models: Sequence[str | Path], out: str | Path, gt_dir: str | Path | None = None,
                        resamples: int = 10_000, seed: int = 0) -> list[Path]:
-    """FDE change per prompt condition with bootstrap intervals, one marker per model."""
+    """FDE change per prompt condition with bootstrap intervals, one marker per model.
+
+    Each model argument is read as the leaderboard reads it (``model_files``: a submission folder's
+    ``interventions/`` files count); a model with no condition besides the correct prompt is refused, never
+    drawn as an empty legend entry.
+    """
     from ..scoring import check_bootstrap_options
 
     _require()
     check_bootstrap_options(resamples, seed)
-    gt = _gt(gt_dir, models[:1])
+    gt = _gt(gt_dir, models[:1], models=True)
     effects: dict[str, dict[str, Any]] = {}
     for m in models:
-        preds = load_predictions([m], gt)
+        preds = load_model(m, gt)
         if "correct" not in preds.conditions:
             raise SubmissionError("the predictions have no rows under the correct prompt, the baseline of every "
                                   "change", where=str(m), fix="add the correct condition (spvtp-bench interventions)")
-        effects[preds.label if preds.label not in effects else f"{preds.label} [{Path(m).name}]"] = \
-            model_effects(preds, gt, resamples, seed)
+        per = model_effects(preds, gt, resamples, seed)
+        if not per:
+            raise SubmissionError(f"model {preds.label!r} has no prompt conditions besides 'correct': nothing to draw",
+                                  where=str(m), fix="add its intervention files (spvtp-bench interventions), or "
+                                  "leave it out")
+        effects[preds.label if preds.label not in effects else f"{preds.label} [{Path(m).name}]"] = per
     fig = interventions_figure(effects)
     try:
         return save_figure(fig, out, "interventions")

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import tempfile
 from dataclasses import dataclass, field, replace
@@ -18,6 +19,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..errors import ConfigError, SubmissionError
+from ..values import check_text, quote
 from .reference import REFERENCE_ROOT
 
 if TYPE_CHECKING:
@@ -55,6 +57,7 @@ class Results:
     per_sample: Path | None = None
     origin: str = "results"
     scored_from: str | None = None
+    horizon: Path | None = None  # all/horizon.csv of a score output (the error against future step h)
 
     @property
     def head(self) -> dict[str, Any]:
@@ -117,24 +120,135 @@ def _read_json(path: Path) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise SubmissionError(f"not valid JSON ({exc.msg}, line {exc.lineno})", where=str(path),
                               fix="point at a file spvtp-bench wrote") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SubmissionError(f"cannot read the file ({type(exc).__name__})", where=str(path),
+                              fix="point at a file spvtp-bench wrote") from None
     if not isinstance(doc, dict):
         raise SubmissionError("not a JSON object", where=str(path), fix="point at a file spvtp-bench wrote")
     return doc
 
 
-def _summary(path: Path) -> dict[str, Any]:
-    doc = _read_json(path)
+#: metrics that are errors (never negative) and rates (percent, in [0, 100])
+_RATE_SUFFIX = "_pct"
+_ROUNDING = 1e-9  # a mean of rates in [0, 100] can come out a float's rounding above 100
+_FIX_SUMMARY = "re-run `spvtp-bench score`; never edit its outputs by hand"
+
+
+def _bad_number(key: str, value: Any, std: bool) -> str | None:
+    """Why ``value`` cannot be the metric ``key`` (a mean, or a std over seeds when ``std``), or None."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"is not a number ({quote(value, 40)})"
+    if not math.isfinite(value):
+        return f"is {value}, not a finite number"
+    if value < -_ROUNDING:
+        return "is negative" if key == "n_samples" or std else "is negative (an error or a count cannot be)"
+    if key.endswith(_RATE_SUFFIX) and value > 100 + _ROUNDING and not std:
+        return f"is {value:g}, outside [0, 100] percent"
+    if key == "n_samples" and not float(value).is_integer():
+        return "is not a whole number"
+    return None
+
+
+def check_metric_blocks(doc: Any, where: str, path: str = "") -> None:
+    """Every ``metrics`` / ``metrics_std`` block in ``doc`` (at any depth) holds finite, possible values: errors and
+    counts not negative, rates in [0, 100]; and every ``coverage`` fraction is in [0, 1].
+
+    Raises:
+        SubmissionError: the first impossible value, with its place in the file.
+    """
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            at = f"{path}/{k}" if path else str(k)
+            if k in ("metrics", "metrics_std") and isinstance(v, dict):
+                for m, x in v.items():
+                    why = _bad_number(str(m), x, k == "metrics_std")
+                    if why is not None:
+                        raise SubmissionError(f"{m} {why} (at {at}/{m})", where=where, fix=_FIX_SUMMARY)
+                continue
+            if k == "coverage" and isinstance(v, dict):
+                f = v.get("fraction")
+                if isinstance(f, (int, float)) and not isinstance(f, bool) and not (
+                        math.isfinite(f) and 0.0 <= f <= 1.0):
+                    raise SubmissionError(f"coverage fraction {quote(f, 40)} is outside [0, 1] (at {at})",
+                                          where=where, fix=_FIX_SUMMARY)
+            check_metric_blocks(v, where, at)
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            check_metric_blocks(v, where, f"{path}/{i}")
+    elif isinstance(doc, float) and not math.isfinite(doc):
+        raise SubmissionError(f"{doc} is not a finite number (at {path or 'top level'})", where=where,
+                              fix=_FIX_SUMMARY)
+
+
+@cache
+def _summary_validator() -> Any:
+    import jsonschema
+
+    from ..data.layout import load_schema
+
+    return jsonschema.Draft202012Validator(load_schema("summary.schema.json"))
+
+
+def check_summary(doc: dict[str, Any], where: str) -> dict[str, Any]:
+    """``doc`` as a valid score summary: the summary schema, then finite and possible values (``check_metric_blocks``).
+
+    Raises:
+        SubmissionError: one line naming the first problem and where it is.
+    """
     if doc.get("schema") != SUMMARY_SCHEMA:
-        raise SubmissionError(f"not a score summary (schema {doc.get('schema')!r}, expected {SUMMARY_SCHEMA!r})",
-                              where=str(path), fix="point at a folder written by `spvtp-bench score`")
+        raise SubmissionError(f"not a score summary (schema {quote(doc.get('schema'), 60)}, expected "
+                              f"{SUMMARY_SCHEMA!r})", where=where, fix="point at a folder written by `spvtp-bench score`")
+    errors = sorted(_summary_validator().iter_errors(doc), key=lambda e: [str(x) for x in e.path])
+    if errors:
+        e = errors[0]
+        at = "/".join(map(str, e.path)) or "top level"
+        msg = e.message if len(e.message) <= 200 else e.message[:200] + "..."
+        raise SubmissionError(f"not a valid score summary: {msg} (at {at})", where=where, fix=_FIX_SUMMARY)
+    check_metric_blocks(doc, where)
     return doc
+
+
+def _summary(path: Path) -> dict[str, Any]:
+    return check_summary(_read_json(path), str(path))
 
 
 def _optional(path: Path, schema: str) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     doc = _read_json(path)
-    return doc if doc.get("schema") == schema else None
+    if doc.get("schema") != schema:
+        return None
+    check_metric_blocks(doc, str(path))
+    return doc
+
+
+def check_compare(doc: dict[str, Any], where: str) -> dict[str, Any]:
+    """A ``compare --out`` report whose every metric has a finite delta inside a finite interval.
+
+    Raises:
+        SubmissionError: a missing or impossible value, with its place in the file.
+    """
+    metrics = doc.get("metrics")
+    if not isinstance(metrics, dict) or not metrics:
+        raise SubmissionError("a compare report without metrics", where=where, fix="re-run `spvtp-bench compare --out`")
+    for m, r in metrics.items():
+        if not isinstance(r, dict):
+            raise SubmissionError(f"metric {quote(m, 40)} is not an object", where=where,
+                                  fix="re-run `spvtp-bench compare --out`")
+        for k in ("delta", "ci_low", "ci_high"):
+            x = r.get(k)
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise SubmissionError(f"{m} {k} is {quote(x, 40)}, not a finite number (at metrics/{m}/{k})",
+                                      where=where, fix="re-run `spvtp-bench compare --out`")
+        if not r["ci_low"] <= r["ci_high"]:
+            raise SubmissionError(f"{m}: ci_low is above ci_high (at metrics/{m})", where=where,
+                                  fix="re-run `spvtp-bench compare --out`")
+        if not isinstance(r.get("excludes_zero"), bool):
+            raise SubmissionError(f"{m} excludes_zero is not true or false (at metrics/{m}/excludes_zero)",
+                                  where=where, fix="re-run `spvtp-bench compare --out`")
+    return doc
 
 
 def load_score_folder(folder: Path, name: str, shown: str | None = None, origin: str = "results") -> Results:
@@ -147,13 +261,15 @@ def load_score_folder(folder: Path, name: str, shown: str | None = None, origin:
         if f.is_file():
             s = _read_json(f)
             if s.get("schema") == SUMMARY_SCHEMA:
-                summaries[sub.name] = s
+                summaries[sub.name] = check_summary(s, str(f))
                 scenes.append(sub.name)
     per_sample = folder / "per_sample.parquet"
+    horizon = folder / "all" / "horizon.csv"
     return Results(name=name, path=shown or str(folder), kind="score", summaries=summaries, scenes=tuple(scenes),
                    phases=_optional(folder / "phases" / "summary.json", PHASE_SCHEMA),
                    pick_place=_optional(folder / "pick_place" / "summary.json", PICK_PLACE_SCHEMA),
-                   per_sample=per_sample if per_sample.is_file() else None, origin=origin)
+                   per_sample=per_sample if per_sample.is_file() else None, origin=origin,
+                   horizon=horizon if horizon.is_file() else None)
 
 
 def score_into(paths: list[Path], out: Path, gt_dir: str | Path | None) -> None:
@@ -178,13 +294,33 @@ def split_spec(spec: str) -> tuple[str | None, str]:
     return None, spec
 
 
+#: the longest name a row set may have (it becomes a row label of every table it fills)
+NAME_LIMIT = 100
+
+
 def load_results(spec: str, gt_dir: str | Path | None = None) -> Results:
     """Results named by ``NAME=PATH`` (or ``PATH``, named after it).
 
     PATH is a ``score`` output folder (or its ``all/summary.json``), a single summary JSON, a folder of per-seed
-    predictions files (scored here, against ``gt_dir`` or the registered bundle), or a ``compare --out`` report.
+    predictions files (scored here, against ``gt_dir`` or the registered bundle), or a ``compare --out`` report;
+    every summary is checked against the summary schema and for impossible values (``check_summary``).
+
+    Raises:
+        ConfigError: a name with a control character or longer than ``NAME_LIMIT`` characters.
+        SubmissionError: PATH missing, not one of the above, or holding an invalid summary or report.
     """
     name, raw = split_spec(spec)
+    if name is not None:
+        check_text("a results name (NAME of NAME=PATH)", name, NAME_LIMIT, where=quote(spec, 80))
+    res = _load_results(name, raw, gt_dir)
+    try:
+        check_text("the results name taken from the path", res.name, NAME_LIMIT, where=quote(raw, 80))
+    except ConfigError as exc:
+        raise ConfigError(exc.what, where=exc.where, fix="give it a short one-line name: NAME=PATH") from None
+    return res
+
+
+def _load_results(name: str | None, raw: str, gt_dir: str | Path | None) -> Results:
     path = Path(raw).expanduser()
     label = name or (path.name if path.name not in ("", "all", "summary.json") else path.resolve().name)
     if not path.exists():
@@ -200,8 +336,9 @@ def load_results(spec: str, gt_dir: str | Path | None = None) -> Results:
         return _scored([path], label, raw, gt_dir)
     doc = _read_json(path)
     if doc.get("difference") == "A - B" and "metrics" in doc:
-        return Results(name=name or path.stem, path=raw, kind="compare", compare=doc)
+        return Results(name=name or path.stem, path=raw, kind="compare", compare=check_compare(doc, raw))
     if doc.get("schema") == SUMMARY_SCHEMA:
+        check_summary(doc, raw)
         folder = path.parent.parent
         if path.name == "summary.json" and path.parent.name == "all":
             return load_score_folder(folder, name or folder.resolve().name, str(folder))
@@ -276,13 +413,13 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
             elif sub.suffix == ".json":
                 doc = _read_json(sub)
                 if doc.get("schema") == SUMMARY_SCHEMA:
-                    out.append(Results(name=f"SPOT ({sub.stem})", path=str(sub), kind="score",
-                                       summaries={"all": doc}, origin=origin))
+                    out.append(Results(name=f"SPOT ({sub.stem})", path=_shown(sub, reference_root), kind="score",
+                                       summaries={"all": check_summary(doc, str(sub))}, origin=origin))
         for f in sorted((spot / "interventions").glob("*.json"), key=lambda p: natural_key(p.name)):
             doc = _read_json(f)  # one checkpoint under every prompt condition: the intervention tables' rows
             if doc.get("schema") == SUMMARY_SCHEMA:
                 out.append(Results(name=f"SPOT ({f.stem}, interventions)", path=_shown(f, reference_root), kind="score",
-                                   summaries={"all": doc}, origin=origin))
+                                   summaries={"all": check_summary(doc, str(f))}, origin=origin))
     notes.append(f"the simple baselines' reference rows ({origin}) hold the all scope of one seed: no per-scene, "
                  "phase, pick/place or bootstrap rows")
     return out, notes
@@ -421,3 +558,54 @@ def rows_for(table: PaperTable, part: Part, group: Group | None, res: Results) -
     elif missing:
         notes.append(f"{res.name}: none of this table's conditions ({', '.join(missing)}) is in {res.path}")
     return rows, notes
+
+
+#: source keys a results folder can stand for: what the model is, its prompt variant, its prompt condition
+_RECORDED = ("model", "variant", "condition")
+
+
+def compared_settings(table: PaperTable) -> list[str]:
+    """The settings a table's rows differ in (source keys with more than one value; a key some rows lack counts),
+    leaving out those that only describe the model of a table of models (external-baselines' ``inputs``)."""
+    rows = [r.source for p in table.parts for g in p.groups for r in g.rows]
+    keys = sorted({k for src in rows for k in src}, key=lambda k: (k not in _RECORDED, k))
+    varied = [k for k in keys if len({repr(src.get(k)) for src in rows}) > 1]
+    if "model" not in varied:
+        return varied
+
+    def per_model(k: str) -> bool:
+        return all(len({repr(src.get(k)) for src in rows if src.get("model") == m}) == 1
+                   for m in {src.get("model") for src in rows})
+
+    return [k for k in varied if k in _RECORDED or not per_model(k)]
+
+
+def _normalized(text: str) -> str:
+    return re.sub(r"[^a-z0-9=]+", "", text.lower())
+
+
+def fit_reason(table: PaperTable, res: Results) -> str | None:
+    """Why ``res`` does not belong in ``table`` when tables are chosen for it (``report``, ``tables`` without
+    ``--table``), or None when it does.
+
+    It belongs when it is named after one of the table's rows (``DINOv2-Small=DIR``); otherwise when the table
+    compares only what a results folder records (models, prompt variants, prompt conditions) and, for a table of
+    the prompt conditions of one checkpoint, the results hold one of those conditions besides the correct prompt.
+    """
+    if table.inputs == "compare" or res.compare is not None:
+        return None  # cell_for says why a compare report and a score output do not mix
+    names = {_normalized(r.name) for p in table.parts for g in p.groups for r in g.rows}
+    names |= {_normalized(f"{g.name}/{r.name}") for p in table.parts for g in p.groups if g.name for r in g.rows}
+    if _normalized(res.name) in names:
+        return None
+    other = [k for k in compared_settings(table) if k not in _RECORDED]
+    if other:
+        return (f"{res.name}: not added: the table compares {', '.join(other)}, which score outputs do not record "
+                f"(name the results after one of its rows to add them, or ask for the table with --table)")
+    compared = compared_settings(table)
+    if compared == ["condition"]:
+        wanted = [c for c in table.user_conditions if c != "correct"]
+        if not any(c in res.conditions for c in wanted):
+            return (f"{res.name}: not added: the table compares prompt conditions ({', '.join(wanted)}) and "
+                    f"{res.path} holds none of them")
+    return None

@@ -1,8 +1,29 @@
-"""Plain-text tables: score summaries and bootstrap comparisons."""
+"""Plain-text tables: score summaries and bootstrap comparisons.
+
+Every number goes through ``fmt_num``, so no table prints a signed zero (``-0.00``); prompt conditions are listed
+in the paper's order (``condition_order``: correct, shuffles, swap, jitters, scales, missing prompts).
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import Any
+
+
+def fmt_num(value: float, decimals: int, signed: bool = False) -> str:
+    """``value`` with ``decimals`` decimals (and its sign when ``signed``), never a signed zero: a value that rounds
+    to zero prints as ``0.00`` (``+0.00`` when signed), whatever side of zero it lies on."""
+    text = f"{value:+.{decimals}f}" if signed else f"{value:.{decimals}f}"
+    if text[:1] == "-" and float(text) == 0.0:
+        text = ("+" if signed else "") + text[1:]
+    return text
+
+
+def condition_order(conditions: Iterable[str]) -> list[str]:
+    """The conditions in the paper's order (``harness.prompts.CONDITIONS``), unknown ones last by name."""
+    from ..harness.prompts import CONDITIONS
+
+    return sorted(conditions, key=lambda c: (CONDITIONS.index(c) if c in CONDITIONS else len(CONDITIONS), c))
 
 #: (summary key, column header, decimals)
 MAIN_COLUMNS = (
@@ -29,24 +50,31 @@ def render(rows: list[list[str]], header: list[str]) -> str:
 def _cell(mean: float | None, std: float | None, dec: int) -> str:
     if mean is None:
         return "--"
-    return f"{mean:.{dec}f}" if std is None else f"{mean:.{dec}f}±{std:.{dec}f}"
+    return fmt_num(mean, dec) if std is None else f"{fmt_num(mean, dec)}±{fmt_num(std, dec)}"
 
 
-def score_table(summaries: dict[str, dict[str, Any]]) -> str:
-    """One row per (condition, scope): mean ± std over seeds of the main metrics."""
+def score_head(summaries: dict[str, dict[str, Any]]) -> str:
+    """The line above the score tables: model, variant, protocol, seeds and coverage."""
+    first = summaries["all"]
+    cov = first["coverage"]
+    return (f"model {first['model']}  variant {first.get('variant') or '(not recorded)'}  "
+            f"protocol {first['protocol_id'][:12]}  seeds {first['seeds']}  "
+            f"coverage {cov['n_scored']}/{cov['n_total']} ({100 * cov['fraction']:.1f}%)")
+
+
+def score_table(summaries: dict[str, dict[str, Any]], head: bool = True) -> str:
+    """One row per (condition, scope), conditions in the paper's order: mean ± std over seeds of the main metrics
+    (below ``score_head`` unless ``head`` is False)."""
     rows = []
     first = summaries["all"]
-    for cond in first["conditions"]:
+    for cond in condition_order(first["conditions"]):
         for scope, s in summaries.items():
             c = s["per_condition"][cond]
             m, sd = c["metrics"], c["metrics_std"]
             rows.append([f"{cond}/{scope}", str(m["n_samples"]), *[_cell(m[k], sd[k], d) for k, _, d in MAIN_COLUMNS]])
-    cov = first["coverage"]
-    head = (f"model {first['model']}  variant {first.get('variant') or '(not recorded)'}  "
-            f"protocol {first['protocol_id'][:12]}  seeds {first['seeds']}  "
-            f"coverage {cov['n_scored']}/{cov['n_total']} ({100 * cov['fraction']:.1f}%)")
     note = "\n(a±b: mean ± sample std over seeds, ddof 1)" if len(first["seeds"]) > 1 else ""
-    return head + "\n" + render(rows, ["condition/scope", "N", *[h for _, h, _ in MAIN_COLUMNS]]) + note
+    table = render(rows, ["condition/scope", "N", *[h for _, h, _ in MAIN_COLUMNS]]) + note
+    return f"{score_head(summaries)}\n{table}" if head else table
 
 
 def compare_table(result: dict[str, Any]) -> str:
@@ -55,7 +83,8 @@ def compare_table(result: dict[str, Any]) -> str:
     for k, r in result["metrics"].items():
         dec = 2 if k.endswith("_pct") else 4
         mark = "*" if r["excludes_zero"] else ""
-        rows.append([COMPARE_LABELS.get(k, k), f"{r['delta']:+.{dec}f}", f"[{r['ci_low']:+.{dec}f}, {r['ci_high']:+.{dec}f}]", mark])
+        rows.append([COMPARE_LABELS.get(k, k), fmt_num(r["delta"], dec, True),
+                     f"[{fmt_num(r['ci_low'], dec, True)}, {fmt_num(r['ci_high'], dec, True)}]", mark])
     a = result.get("label_a", result["model_a"])
     b = result.get("label_b", result["model_b"])
     cov = result.get("coverage")
@@ -77,21 +106,22 @@ def leaderboard_table(summaries: dict[str, dict[str, Any]]) -> str:
 
 
 def intervention_table(summary: dict[str, Any]) -> str:
-    """The paper's intervention / prompt-noise table: FDE, change in FDE vs the correct prompt, rotation,
-    G-end and Combined@5/10, one row per condition."""
-    from ..harness.prompts import CONDITIONS
-
+    """The paper's intervention / prompt-noise table, one row per condition in the paper's order: FDE (cm, 4
+    decimals as the paper's prompt-interventions table), the change in FDE against the correct prompt
+    (``100 (FDE_condition / FDE_correct - 1)``, %), rotation, G-end and Combined@5/10."""
     pc = summary["per_condition"]
     base = pc.get("correct", {}).get("metrics", {}).get("fde_cm")
     rows = []
-    order = sorted(pc, key=lambda c: (CONDITIONS.index(c) if c in CONDITIONS else len(CONDITIONS), c))
-    for cond in order:
-        s = pc[cond]
-        m = s["metrics"]
+
+    def num(v: float | None, dec: int) -> str:
+        return "--" if v is None else fmt_num(v, dec)
+
+    for cond in condition_order(pc):
+        m = pc[cond]["metrics"]
         if m["fde_cm"] is None:
             rows.append([cond, "--", "--", "--", "--", "--"])
             continue
-        delta = "--" if not base or cond == "correct" else f"{100 * (m['fde_cm'] - base) / base:+.2f}"
-        rows.append([cond, f"{m['fde_cm']:.4f}", delta, f"{m['rot_geo_deg']:.2f}", f"{m['g_end_pct']:.2f}",
-                     f"{m['combined5_pct']:.2f} / {m['combined10_pct']:.2f}"])
+        delta = "--" if not base or cond == "correct" else fmt_num(100.0 * (m["fde_cm"] / base - 1.0), 2, True)
+        rows.append([cond, fmt_num(m["fde_cm"], 4), delta, num(m["rot_geo_deg"], 2), num(m["g_end_pct"], 2),
+                     f"{num(m['combined5_pct'], 2)} / {num(m['combined10_pct'], 2)}"])
     return render(rows, ["condition", "FDE cm", "dFDE %", "Rot.geo deg", "G-end %", "Combined@5/10 %"])

@@ -11,6 +11,9 @@ where C and M count how often each seed and episode was drawn, T[s, e] is the su
 episode e under seed s and n_e its sample count. Because A and B share C and M, the difference is the same
 formula applied to T_A - T_B. Everything is matrix algebra over the resamples: no Python loop over them.
 The interval is the 2.5th and 97.5th percentile of the resampled differences (numpy's linear rule).
+
+A zero-width interval (every resample gave the same difference: one episode under one seed, say) says
+nothing about the spread, so it never counts as excluding zero (``BootstrapResult.zero_width``).
 """
 
 from __future__ import annotations
@@ -20,6 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..types import FloatArray, IntArray
+
+#: an interval narrower than this (relative to its magnitude, at least 1) is zero-width: float rounding of
+#: resamples that are all the same difference, never evidence of a real effect
+ZERO_WIDTH_RTOL = 1e-12
 
 
 def episode_totals(values: FloatArray, episode_idx: IntArray, n_episodes: int) -> tuple[FloatArray, FloatArray]:
@@ -76,8 +83,15 @@ class BootstrapResult:
     samples: FloatArray  # (B, K)
 
     @property
+    def zero_width(self) -> np.ndarray:
+        """(K,) True where the interval has no width: every resample gave (up to rounding) the same difference."""
+        scale = np.maximum(1.0, np.maximum(np.abs(self.lo), np.abs(self.hi)))
+        return np.asarray((self.hi - self.lo) <= ZERO_WIDTH_RTOL * scale, bool)
+
+    @property
     def excludes_zero(self) -> np.ndarray:
-        return (self.lo > 0) | (self.hi < 0)
+        """(K,) True where the interval lies wholly above or below zero and is not ``zero_width``."""
+        return np.asarray(((self.lo > 0) | (self.hi < 0)) & ~self.zero_width, bool)
 
 
 def paired_bootstrap(

@@ -1,5 +1,5 @@
 """Synthetic EgoSPT: a procedural generator that writes the exact processed layout."""
 
-from .generator import SCALES, generate, plan_episodes, read_truth
+from .generator import SCALES, generate, plan_episodes, read_truth, simulated_index
 
-__all__ = ["SCALES", "generate", "plan_episodes", "read_truth"]
+__all__ = ["SCALES", "generate", "plan_episodes", "read_truth", "simulated_index"]

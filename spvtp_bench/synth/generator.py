@@ -22,11 +22,14 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..data.layout import EpisodeKey
+from ..data.config import SampleConfig
+from ..data.episodes import Episode, EpisodeIndex, Problem, episode_from_parts
+from ..data.layout import Annotation, EpisodeKey
+from ..data.video import VideoInfo
 from ..data.writer import write_episode
 from ..errors import ConfigError
 from ..io import dumps_pretty, stable_int
-from .render import Primitive, Renderer, vecmat
+from .render import FisheyeCamera, Primitive, Renderer, vecmat
 from .scene import (
     FORK_HEIGHT_M,
     FORKS,
@@ -67,6 +70,20 @@ SCALES = {
     "small": Scale("small", {s: math.ceil(n / 10) for s, n in FULL_EPISODES.items()}, None, 256, 144, 0.64),
     "full": Scale("full", dict(FULL_EPISODES), None, 1024, 576, 1.0),
 }
+
+
+def resolve_scale(scale: str, width: int | None = None, height: int | None = None) -> Scale:
+    """The scale's settings with the video size overridden (``--width``/``--height``), checked."""
+    if scale not in SCALES:
+        raise ConfigError(f"unknown scale {scale!r}", fix=f"use one of {', '.join(SCALES)}")
+    sc = SCALES[scale]
+    if width or height:
+        w, h = width or sc.width, height or sc.height
+        if w % 128 or h % 2 or h < 32:
+            raise ConfigError(f"resolution {w}x{h}: the width must be a multiple of 128 and the height even (>= 32)",
+                              fix="e.g. --width 1920 --height 1080 (other widths break byte-reproducible encoding)")
+        sc = Scale(sc.name, sc.episodes_per_scene, sc.n_tasks, w, h, sc.time_scale)
+    return sc
 
 
 @dataclass(frozen=True)
@@ -118,12 +135,12 @@ def _static_primitives(layout: Layout, skip: str | None) -> list[Primitive]:
     return prims
 
 
-def _box_px(prims: list[Primitive], R: np.ndarray, c: np.ndarray, renderer: Renderer) -> list[float]:
+def _box_px(prims: list[Primitive], R: np.ndarray, c: np.ndarray, cam: FisheyeCamera) -> list[float]:
     """Pixel box of the primitives' outlines at their heights and at the table (height 0), clipped."""
     pts = [p.outline(24) for p in prims]
     pts += [np.concatenate([q[:, :1], np.zeros_like(q[:, :1]), q[:, 2:]], 1) for q in pts]
-    uv = renderer.cam.project_world(np.concatenate(pts), R, c)
-    W, H = renderer.cam.width, renderer.cam.height
+    uv = cam.project_world(np.concatenate(pts), R, c)
+    W, H = cam.width, cam.height
     x1, y1 = np.clip(uv.min(0), 0, [W, H])
     x2, y2 = np.clip(uv.max(0), 0, [W, H])
     return [round(float(v), 1) for v in (x1, y1, x2, y2)]
@@ -181,7 +198,7 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
     """Simulate and render one episode; returns frames, arrays, annotation and truth."""
     sim = simulate_episode(plan, seed, scale)
     layout, traj, times, pos, R, g = sim["layout"], sim["traj"], sim["times"], sim["pos"], sim["R"], sim["g"]
-    obj, tgt = sim["truth"]["object_id"], sim["truth"]["target_id"]
+    obj = sim["truth"]["object_id"]
     n_video = len(times)
     ph = sim["phase_times_s"]
     attach_s, detach_s = ph["pick_contact"], ph["place_contact"]
@@ -205,20 +222,27 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
                                    index=FORKS.index(obj))
         frames[i] = renderer.render(R[i], pos[i], static + fork, float(g[i]))
 
-    f0 = int(sim["valid_indices"][0])
-    obj_prims = fork_primitives(fork0, index=FORKS.index(obj))
-    tgt_prims = receptacle_primitives(layout.objects[tgt])
-    obj_box = _box_px(obj_prims, R[f0], pos[f0], renderer)
-    tgt_box = _box_px(tgt_prims, R[f0], pos[f0], renderer)
     return {
         "frames": frames,
         "valid_indices": sim["valid_indices"],
         "pose_interp": sim["pose_interp"],
         "gripper_widths": sim["gripper_widths"],
-        "annotation": {"object": obj_box, "target": tgt_box, "boxes": [obj_box, tgt_box],
-                       "image_size": {"width": scale.width, "height": scale.height}},
+        "annotation": episode_annotation(sim, scale, renderer.cam),
         "truth": sim["truth"],
     }
+
+
+def episode_annotation(sim: dict[str, Any], scale: Scale, cam: FisheyeCamera) -> dict[str, Any]:
+    """The ``annotations_merged.json`` entry (without ``video``) of a simulated episode: true boxes at frame 0."""
+    layout, pos, R = sim["layout"], sim["pos"], sim["R"]
+    obj, tgt = sim["truth"]["object_id"], sim["truth"]["target_id"]
+    f0 = int(sim["valid_indices"][0])
+    obj_prims = fork_primitives(layout.objects[obj], index=FORKS.index(obj))
+    tgt_prims = receptacle_primitives(layout.objects[tgt])
+    obj_box = _box_px(obj_prims, R[f0], pos[f0], cam)
+    tgt_box = _box_px(tgt_prims, R[f0], pos[f0], cam)
+    return {"object": obj_box, "target": tgt_box, "boxes": [obj_box, tgt_box],
+            "image_size": {"width": scale.width, "height": scale.height}}
 
 
 _RENDERERS: dict[tuple[int, int], Renderer] = {}
@@ -256,13 +280,7 @@ def generate(
     if workers < 1:
         raise ConfigError(f"workers must be >= 1, got {workers}", fix="pass --workers 1 or more")
     plans = plan_episodes(scale, seed)
-    sc = SCALES[scale]
-    if width or height:
-        w, h = width or sc.width, height or sc.height
-        if w % 128 or h % 2 or h < 32:
-            raise ConfigError(f"resolution {w}x{h}: the width must be a multiple of 128 and the height even (>= 32)",
-                              fix="e.g. --width 1920 --height 1080 (other widths break byte-reproducible encoding)")
-        sc = Scale(sc.name, sc.episodes_per_scene, sc.n_tasks, w, h, sc.time_scale)
+    sc = resolve_scale(scale, width, height)
     tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -300,6 +318,43 @@ def generate(
         if tmp.exists():
             shutil.rmtree(tmp)
     return out
+
+
+def simulated_index(scale: str, seed: int, keys: list[str], cfg: SampleConfig, width: int | None = None,
+                    height: int | None = None) -> EpisodeIndex:
+    """The episodes ``keys`` of ``synth --scale scale --seed seed`` as the loader would read them, without video.
+
+    Everything the loader keeps of an episode (arrays, annotation, the stream's size and frame count) is what
+    ``generate`` writes, computed by the same functions without rendering a frame, and checked by the loader's
+    own rules (``episode_from_parts``). ``spvtp-bench gt --synthetic`` builds a ground-truth bundle from it
+    that is byte-identical to the bundle of the rendered data (``tests/synth/test_synth_gt.py``): the
+    paper-size protocol in minutes instead of hours.
+    """
+    sc = resolve_scale(scale, width, height)
+    plans = {p.key: p for p in plan_episodes(scale, seed)}
+    unknown = sorted(set(keys) - set(plans))
+    if unknown:
+        raise ConfigError(f"{len(unknown)} episode(s) are not in synthetic {scale} seed {seed}, first {unknown[0]}",
+                          fix="pass the manifest of this scale and data seed (protocols/synthetic-<scale>/)")
+    cam = FisheyeCamera(sc.width, sc.height)
+    root = Path(f"<synthetic {scale}, seed {seed}, {sc.width}x{sc.height}, no video>")
+    episodes: list[Episode] = []
+    problems: list[Problem] = []
+    for key in sorted(EpisodeKey.parse(k) for k in keys):
+        sim = simulate_episode(plans[str(key)], seed, sc)
+        entry = json.loads(dumps_pretty(episode_annotation(sim, sc, cam)))  # as read back from the JSON file
+        annotation = Annotation(key=key, raw_key=key.rel_video, object_box_px=tuple(entry["object"]),  # type: ignore[arg-type]
+                                target_box_px=tuple(entry["target"]),  # type: ignore[arg-type]
+                                image_width=sc.width, image_height=sc.height)
+        info = VideoInfo(width=sc.width, height=sc.height, fps=float(FPS), n_frames=sim["truth"]["n_video_frames"])
+        arrays = {"valid_indices": np.asarray(sim["valid_indices"], dtype=np.int64),
+                  "pose_interp": np.asarray(sim["pose_interp"], dtype=np.float64),
+                  "gripper_widths": np.asarray(sim["gripper_widths"], dtype=np.float64)}
+        ep, probs = episode_from_parts(key, key.directory(root), annotation, info, arrays, cfg)
+        problems += probs
+        if ep is not None:
+            episodes.append(ep)
+    return EpisodeIndex(root=root, config=cfg, episodes=episodes, problems=problems, n_found=len(keys))
 
 
 def read_truth(root: str | Path) -> dict[str, Any]:

@@ -233,3 +233,59 @@ def test_tiny_data_on_disk_matches_the_simulation(tiny_root) -> None:  # type: i
         np.testing.assert_array_equal(ep.strided_gripper_m, s["gripper_m"])
         np.testing.assert_array_equal(ep.strided_poses[:, :3, 3], s["positions"])
         np.testing.assert_array_equal(ep.strided_frames, s["frame_index"])
+
+
+# --- the appendix's values, pinned as literals (a test reading the constant would move with a bug) ---------------
+
+def test_parameters_are_the_appendix_values() -> None:
+    """Appendix "Five-Stage Phase Segmentation", with the project's own fixes (28 steps, 0.05 per step)."""
+    assert P.open_share == 0.12 and P.open_min_steps == 5 and P.closed_percentile == 10.0
+    assert P.closure_q == 0.25 and P.closure_window == (0.08, 0.78) and P.sustain_steps == (2, 5)
+    assert P.onset_q == 0.75 and P.onset_lookback == 0.20
+    assert P.pregrasp_lead == 0.10 and P.pregrasp_radius == 5
+    assert P.lift_share == 0.05 and P.lift_min_steps == 2
+    assert P.release_q == 0.40 and P.release_after == 0.55 and P.release_run == 2
+    assert P.release_onset_q == 0.20 and P.release_lookback == 0.20 and P.derivative_min == 0.05
+    assert P.placement_lead == 0.18 and P.placement_radius == 7
+    assert P.min_steps == 28 and P.min_motion_m == 0.015 and P.min_phase_steps == 2
+    assert P.fallback == (0.28, 0.38, 0.52, 0.78)
+
+
+def test_release_completion_only_after_55_percent() -> None:
+    """M = 50 (progress t / 49): a reopening already open at steps 24.. completes at step 27, the first step at or
+    after 55% progress (27 / 49 = 0.551); from 50% on it would be step 25 (25 / 49 = 0.510)."""
+    g = gripper_profile(M=50, close=(10, 13), release=(23, 25))
+    pos = path_from_increments(np.full(49, 0.01))
+    r = segment_five_phase(g, pos)
+    assert (r.path, r.release_rule) == ("detector", "reopening")
+    assert r.events["release_complete"] == 27
+    assert reference_segment(g, pos)[0] == "detector"
+
+
+def test_an_episode_of_exactly_28_steps_is_segmented() -> None:
+    """"Too short" is fewer than 28 steps: 27 steps take the fallback, 28 the detector."""
+    for M, path, reason in ((27, "fallback", "too_short"), (28, "detector", "")):
+        g = gripper_profile(M=M, close=(10, 12), release=(20, 22))
+        r = segment_five_phase(g, path_from_increments(np.full(M - 1, 0.01)))
+        assert (r.path, r.reason) == (path, reason), M
+
+
+def test_open_level_window_is_every_step_of_the_first_12_percent() -> None:
+    """M = 54: 0.12 M = 6.48, so the open level is the median of the 7 steps t < 6.48 (rounded up), not of 6
+    (half up). A slow opening ramp 0.080, 0.079, ... makes the two differ: 0.077 against 0.0775."""
+    M = 54
+    g = gripper_profile(M=M, close=(20, 23), release=(40, 43))
+    g[:11] = 0.080 - 0.001 * np.arange(11)
+    r = segment_five_phase(g, path_from_increments(np.full(M - 1, 0.01)))
+    assert r.open_m == pytest.approx(0.077, abs=1e-12)
+
+
+def test_boundary_frames_follow_the_frame_index() -> None:
+    g, pos = five_phase_episode()
+    r = segment_five_phase(g, pos)
+    assert r.boundary_frames is None and r.to_dict()["boundary_frames"] is None
+    frames = 3 * np.arange(50) + 7
+    d = r.with_frames(frames).to_dict()
+    assert d["boundaries"] == [14, 21, 26, 31] and d["boundary_frames"] == [49, 70, 85, 100]
+    with pytest.raises(ValueError, match="frame index"):
+        r.with_frames(frames[:-1])

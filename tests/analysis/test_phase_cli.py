@@ -124,3 +124,30 @@ def test_compare_bootstraps_each_group(tiny_gt: Path, tmp_path: Path) -> None:
     g = res["groups"]["phase/placement"]
     assert g["n_samples"] == int(np.sum(lab.endpoint_phase == 4)) and g["metrics"]["fde_cm"]["delta"] < 0
     assert res["groups"]["phase/approach"]["metrics"] is None  # no tiny chunk ends in the approach
+
+
+def test_phases_json_gives_boundaries_in_steps_and_raw_frames(tiny_gt: Path, tmp_path: Path) -> None:
+    """segmentation.json: ``boundaries`` (strided steps) with ``boundary_frames`` (raw frames), and each contact's
+    ``*_step`` with ``*_frame``, the same values as episodes.csv and the bundle's frame index."""
+    code, out = run("phases", str(tiny_gt), "--out", str(tmp_path / "ph"))
+    assert code == 0, out
+    gt = load_gt(tiny_gt)
+    doc = json.loads((tmp_path / "ph" / "segmentation.json").read_text())
+    csv = pd.read_csv(tmp_path / "ph" / "episodes.csv").set_index("episode_key")
+    assert set(doc["episodes"]) == set(csv.index) == set(gt.episodes)
+    for key, e in doc["episodes"].items():
+        f = np.asarray(gt.episodes[key]["frame_index"])
+        five, pp = e["five_phase"], e["pick_place"]
+        assert five["boundary_frames"] == [int(f[b]) for b in five["boundaries"]]
+        assert five["boundary_frames"] == [int(csv.loc[key, f"{n}_frame"]) for n in PHASES[1:]]
+        assert five["boundaries"] == [int(csv.loc[key, f"{n}_step"]) for n in PHASES[1:]]
+        for name in ("pick", "apex", "place"):
+            assert pp[f"{name}_frame"] == int(f[pp[f"{name}_step"]]) == int(csv.loc[key, f"{name}_frame"])
+
+
+def test_phases_never_writes_into_the_bundle(tiny_gt: Path) -> None:
+    before = sorted(p.name for p in tiny_gt.iterdir())
+    for out in (tiny_gt, tiny_gt / "phases"):
+        code, text = run("phases", str(tiny_gt), "--out", str(out))
+        assert code == 2 and text.startswith("error:") and "ground-truth bundle" in text and "Traceback" not in text
+    assert sorted(p.name for p in tiny_gt.iterdir()) == before

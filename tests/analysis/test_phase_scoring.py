@@ -148,3 +148,73 @@ def test_ground_truth_scores_perfectly_in_every_group(tiny_gt: Path) -> None:
         for block in rep["pick_place"]["subsets"]["all"][split]["correct"].values():
             assert block["metrics"]["fde_cm"] == 0.0 and block["metrics"]["s10_pct"] == pytest.approx(100.0)
     np.testing.assert_allclose(rep["horizon"]["all"]["correct"]["mean"][0], 0.0, atol=1e-5)
+
+
+def _segmentation(frames: dict[str, np.ndarray], contacts: dict[str, tuple[int, int, int]]):  # type: ignore[no-untyped-def]
+    """A hand-made ``BundleSegmentation``: per episode its raw frame index and (pick, apex, place) steps."""
+    from spvtp_bench.analysis.five_phase import DEFAULT_FIVE_PHASE, FivePhaseResult
+    from spvtp_bench.analysis.pick_place import DEFAULT_PICK_PLACE, PickPlaceResult
+    from spvtp_bench.analysis.segmentation import BundleSegmentation, EpisodeSegmentation
+
+    eps = {}
+    for key, f in frames.items():
+        M = len(f)
+        pick, apex, place = contacts[key]
+        five = FivePhaseResult(M, (M // 5, 2 * M // 5, 3 * M // 5, 4 * M // 5), "fallback", "too_short")
+        cont = PickPlaceResult(M, pick, place, apex, "gripper", "", 0.9, True)
+        eps[key] = EpisodeSegmentation(key, "scene1", np.asarray(f, np.int64), five, cont)
+    return BundleSegmentation("0" * 64, eps, DEFAULT_FIVE_PHASE, DEFAULT_PICK_PLACE)
+
+
+def test_contact_window_is_15_raw_frames_and_a_tie_goes_to_pick() -> None:
+    """The appendix's +-15 raw frames, pinned as a literal (the constant would move with a bug). Stride-3 frames
+    0, 3, 6, ...: pick at step 10 (frame 30), place at step 30 (frame 90) in "a"; in "b" step 15 is frame 46
+    (16 frames from the pick); in "c" pick at step 10 (frame 30) and place at step 20 (frame 60), so the
+    endpoint frame 45 is 15 frames from both."""
+    from spvtp_bench.analysis.segmentation import CONTACT_WINDOW_FRAMES
+
+    assert CONTACT_WINDOW_FRAMES == 15
+    a = 3 * np.arange(40)
+    b = a.copy()
+    b[15] = 46
+    seg = _segmentation({"a": a, "b": b, "c": a}, {"a": (10, 20, 30), "b": (10, 20, 30), "c": (10, 14, 20)})
+    H = 4
+    cases = [  # (episode, endpoint step, expected window stage)
+        ("a", 15, 0),  # frame 45: exactly 15 frames after the pick
+        ("a", 5, 0),  # frame 15: exactly 15 frames before the pick
+        ("a", 16, -1),  # frame 48: 18 from the pick, 42 from the place
+        ("a", 25, 1),  # frame 75: exactly 15 frames before the place
+        ("b", 15, -1),  # frame 46: 16 frames from the pick
+        ("c", 15, 0),  # frame 45: 15 frames from the pick and from the place: a tie goes to pick
+        ("c", 16, 1),  # frame 48: 18 from the pick, 12 from the place
+    ]
+    keys = np.array([k for k, _, _ in cases], dtype=object)
+    t = np.array([e - H for _, e, _ in cases])
+    lab = seg.sample_labels(keys, t, H)
+    assert lab.window.tolist() == [w for _, _, w in cases]
+    assert lab.half.tolist() == [0, 0, 0, 1, 0, 1, 1]  # endpoint before the apex: pick
+
+
+def test_horizon_std_over_seeds_is_the_sample_std(tiny_gt: Path) -> None:
+    """Two seeds: the std of each horizon-curve point is |a - b| / sqrt(2) (ddof 1), not |a - b| / 2."""
+    from spvtp_bench.analysis.five_phase import PHASES
+    from spvtp_bench.analysis.report import phase_report
+    from spvtp_bench.scoring import score_predictions
+    from spvtp_bench.submission import Predictions, load_gt
+
+    gt = load_gt(tiny_gt)
+    rows = np.arange(len(gt.sample_ids))
+    truth = gt.actions.astype(np.float64)
+    preds = {}
+    for seed in (0, 1):
+        a = truth.copy()
+        a[..., :3] += np.random.default_rng(seed).normal(0, 0.02 * (seed + 1), a[..., :3].shape)
+        preds[("correct", seed)] = (rows, a)
+    rep = phase_report(score_predictions(Predictions("noisy", gt.protocol_id, preds, []), gt))
+    block = rep["horizon"]["all"]["correct"]
+    assert block["groups"] == ["all", *PHASES]
+    per_seed = [per_sample_errors(preds[("correct", s)][1], truth)["pos_err_m"].mean(axis=0) * 100 for s in (0, 1)]
+    want = np.abs(per_seed[0] - per_seed[1]) / np.sqrt(2.0)
+    assert np.all(want > 0.01)
+    np.testing.assert_allclose(block["mean"][0, :, 0], (per_seed[0] + per_seed[1]) / 2, rtol=1e-5)
+    np.testing.assert_allclose(block["std"][0, :, 0], want, rtol=1e-5)

@@ -131,3 +131,26 @@ def test_episodes_under_five_steps_get_fixed_points_and_zero_confidence(M: int) 
     r = detect_pick_place(g, pos)
     assert (r.path, r.reason, r.confidence, r.high_confidence) == ("position", "too_short", 0.0, False)
     assert 0 <= r.pick_step <= r.apex_step <= r.place_step <= M - 1
+
+
+def test_confidence_equal_to_the_threshold_is_high() -> None:
+    """The high-confidence subset is confidence >= 0.8 (the paper's 183 of 257): an episode whose confidence equals
+    the threshold is in it, one just above the threshold's reach is not."""
+    from dataclasses import replace
+
+    assert DEFAULT_PICK_PLACE.high_confidence == 0.8
+    pos = pick_place_path()
+    g = gripper_profile(M=M, close=(16, 18), release=(41, 43))
+    conf = detect_pick_place(g, pos).confidence
+    at = detect_pick_place(g, pos, replace(DEFAULT_PICK_PLACE, high_confidence=conf))
+    assert at.confidence == conf and at.high_confidence
+    above = detect_pick_place(g, pos, replace(DEFAULT_PICK_PLACE, high_confidence=float(np.nextafter(conf, 2.0))))
+    assert not above.high_confidence
+
+
+def test_contact_frames_follow_the_frame_index() -> None:
+    r = detect_pick_place(gripper_profile(M=M, close=(16, 18), release=(41, 43)), pick_place_path())
+    assert r.frames is None and r.to_dict()["pick_frame"] is None
+    d = r.with_frames(3 * np.arange(M) + 1).to_dict()
+    assert (d["pick_frame"], d["apex_frame"], d["place_frame"]) == tuple(
+        3 * s + 1 for s in (r.pick_step, r.apex_step, r.place_step))

@@ -163,3 +163,82 @@ def test_center_crop_takes_the_centre_square(landscape: bool) -> None:
     squash = resize_rgb(img, 32, "squash").astype(int)
     red_side = squash[:, :8] if landscape else squash[:8, :]
     assert (red_side[..., 0] > 200).mean() > 0.5  # the squash keeps all three bands
+
+
+def _count_calls(monkeypatch: pytest.MonkeyPatch, module: object, name: str) -> list[int]:
+    calls: list[int] = []
+    real = getattr(module, name)
+
+    def counting(*a: object, **k: object) -> object:
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(module, name, counting)
+    return calls
+
+
+def test_a_checked_entry_is_served_again_without_reopening(tiny_root: Path, tmp_path: Path,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The speed fix: after the first checked read, `get` costs two stats, not a hash, resolve, checksum and load."""
+    import spvtp_bench.data.frames as frames_mod
+
+    ds = EgoSPTDataset(tiny_root, frames=False)
+    ep = ds.episodes[0]
+    FrameCache(tmp_path / "c").build(ep.video_path, ep.strided_frames, 32, "squash")
+    cache = FrameCache(tmp_path / "c")  # another process: the entry is not verified yet
+    checksums = _count_calls(monkeypatch, frames_mod, "_file_checksum")
+    loads = _count_calls(monkeypatch, frames_mod.np, "load")
+    first = cache.get(ep.video_path, ep.strided_frames, 32, "squash")
+    assert len(checksums) == 1  # checked once in this process
+    n_loads = len(loads)
+    monkeypatch.setattr(cache, "entry_path", lambda *a: pytest.fail("hashed and resolved again"))
+    for _ in range(3):
+        again = cache.get(ep.video_path, ep.strided_frames, 32, "squash")
+    assert again is first and len(checksums) == 1 and len(loads) == n_loads
+
+
+def test_a_fresh_entry_is_not_read_back_twice(tiny_root: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Writing an entry computes its checksum from the file once; serving it then needs no second pass."""
+    import spvtp_bench.data.frames as frames_mod
+
+    ds = EgoSPTDataset(tiny_root, frames=False)
+    ep = ds.episodes[0]
+    cache = FrameCache(tmp_path / "c")
+    checksums = _count_calls(monkeypatch, frames_mod, "_file_checksum")
+    got = cache.get(ep.video_path, ep.strided_frames, 32, "squash")
+    assert len(checksums) == 1
+    np.testing.assert_array_equal(got, decode_frames(ep.video_path, ep.strided_frames, 32))
+
+
+def test_a_changed_video_or_entry_is_never_served_from_memory(tiny_copy: Path, tmp_path: Path,
+                                                              caplog: pytest.LogCaptureFixture) -> None:
+    ds = EgoSPTDataset(tiny_copy, frames=False)
+    ep, other = ds.episodes[0], ds.episodes[1]
+    idx = ep.strided_frames[: min(len(ep.strided_frames), len(other.strided_frames))]
+    cache = FrameCache(tmp_path / "c")
+    before = np.array(cache.get(ep.video_path, idx, 32, "squash"))
+    ep.video_path.write_bytes(other.video_path.read_bytes())  # same path, new content
+    after = cache.get(ep.video_path, idx, 32, "squash")
+    np.testing.assert_array_equal(after, decode_frames(ep.video_path, idx, 32))
+    assert not np.array_equal(after, before)
+    entry = cache.entry_path(ep.video_path, idx, 32, "squash")
+    _flip_byte(entry, entry.stat().st_size - 1000)  # damaged after this cache checked and mapped it
+    import os
+
+    os.utime(entry, ns=(entry.stat().st_atime_ns, entry.stat().st_mtime_ns + 1_000_000))
+    with caplog.at_level("WARNING", logger="spvtp_bench.data"):
+        np.testing.assert_array_equal(cache.get(ep.video_path, idx, 32, "squash"), decode_frames(ep.video_path, idx, 32))
+    assert "rebuilding" in caplog.text
+
+
+def test_mapped_entries_are_bounded(tiny_root: Path, tmp_path: Path) -> None:
+    """Each mapped entry holds a file descriptor: at most `open_entries_limit()` stay open."""
+    from spvtp_bench.data.frames import open_entries_limit
+
+    assert 16 <= open_entries_limit() <= 1024
+    ds = EgoSPTDataset(tiny_root, frames=False)
+    cache = FrameCache(tmp_path / "c")
+    cache._open_max = 2
+    for ep in ds.episodes[:4]:
+        cache.get(ep.video_path, ep.strided_frames, 16, "squash")
+    assert len(cache._open) == 2

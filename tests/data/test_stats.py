@@ -62,3 +62,15 @@ def test_stats_cli_and_headline_figures(tiny_root: Path, tiny_manifest_path: Pat
     assert len(img) == 36 and ((rgb >= 0) & (rgb <= 255)).all()
     counts = pd.read_csv(out / "count_stats.csv")
     assert counts[counts.level == "scene"].episodes.sum() == 18
+
+
+def test_episode_durations_say_what_they_count(tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path) -> None:
+    """`valid_span_s` covers the valid frames only; the video (frames before and after them) is longer."""
+    from spvtp_bench.data.stats import compute_stats
+
+    compute_stats(tiny_root, load_manifest(tiny_manifest_path), tmp_path, image_stats=False)
+    eps = pd.read_csv(tmp_path / "episode_stats.csv")
+    assert "duration_s" not in eps.columns
+    np.testing.assert_allclose(eps.valid_span_s, (eps.last_valid_frame - eps.first_valid_frame + 1) / eps.fps, rtol=1e-5)
+    np.testing.assert_allclose(eps.video_duration_s, eps.video_frames / eps.fps, rtol=1e-5)  # CSV keeps 6 digits
+    assert (eps.video_duration_s > eps.valid_span_s).all()  # valid_indices start at frame 1-4 and end early

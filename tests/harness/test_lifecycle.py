@@ -141,3 +141,27 @@ def test_training_samples_never_carry_stand_in_frames(context: PredictorContext)
     assert s.first_frame is None and s.current_frame is None
     assert s.future.shape == (16, 10) and s.prompt_object.shape == (4,)
     assert context.train_dataset().variant == context.variant == "vision_bbox_and_bbox"
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_training_items_carry_the_correct_prompt_with_the_variants_constant_mask(
+        variant: str, context: PredictorContext) -> None:
+    """What the README and ``TrainingSamples`` promise: every documented field, the correct prompt, and one mask
+    for every item (the variant's coordinate roles), so a model fitted on it sees a constant mask column."""
+    import dataclasses
+
+    train = context.train_dataset(frames=False, variant=variant)
+    items = [train[i] for i in range(0, len(train), 7)]
+    assert [f.name for f in dataclasses.fields(items[0])] == [
+        "sample_id", "scene", "task", "episode", "t", "first_frame", "current_frame", "prompt_object",
+        "prompt_target", "history", "future", "is_final_chunk", "prompt_mask"]
+    _, _, use_obj, use_tgt, kind = VARIANTS[variant]
+    want = [use_obj and kind != "none", use_tgt and kind != "none"]
+    assert all(s.prompt_mask.tolist() == want for s in items)
+    episodes = {str(e.key): e for e in train.episodes}
+    for s in items:
+        obj, tgt = episodes[f"{s.scene}/{s.task}/{s.episode}"].annotation.normalised()
+        if kind == "box" and use_obj:
+            np.testing.assert_allclose(s.prompt_object, obj, atol=1e-6)  # the correct prompt, never intervened
+        if kind == "box" and use_tgt:
+            np.testing.assert_allclose(s.prompt_target, tgt, atol=1e-6)

@@ -119,7 +119,8 @@ def test_source_resolution_first_frame_on_request(spec: RunSpec, tmp_path: Path)
     b = rec.batches[0]
     ds = EgoSPTDataset(spec.data_root, manifest=spec.manifest, split="val", frames=False)
     info = probe_video(ds.episodes[0].video_path)
-    assert b.first_frame_source is not None and b.first_frame_source.shape == (len(b), info.height, info.width, 3)
+    assert b.first_frame_source is not None and len(b.first_frame_source) == len(b)
+    assert {a.shape for a in b.first_frame_source} == {(info.height, info.width, 3)}
     assert (b.first_frame_source[0] == np.array([255, 48, 48], np.uint8)).all(axis=-1).any()  # rendered object box
     assert (b.prompt_object.shape, b.prompt_mask.any()) == ((len(b), 0), False)  # vision_bbox: no coordinates
     plain = Recorder()
@@ -165,7 +166,7 @@ def test_the_first_frame_shows_the_intervened_prompt_of_the_run_seed(seed: int, 
             moved += not np.allclose(b.prompt_target[i], correct_tgt) or not np.allclose(b.prompt_object[i], correct_obj)
             raw = EpisodeReader(ep, ds.config).first_frame_source_resolution()
             drawn = render_boxes(raw, tuple(map(float, b.prompt_object[i])), tuple(map(float, b.prompt_target[i])))
-            src = b.first_frame_source[i][: raw.shape[0], : raw.shape[1]]  # type: ignore[index]
+            src = b.first_frame_source[i]  # type: ignore[index]
             np.testing.assert_array_equal(src, drawn)
             np.testing.assert_array_equal(b.first_frame[i], resize_rgb(drawn, ds.config.image_size, ds.config.resize))
         assert moved == len(pick), condition  # every checked prompt is intervened

@@ -166,3 +166,48 @@ def test_a_damaged_shard_file_is_reported_and_its_rank_redoes_it(spec: RunSpec, 
     assert run_predictor(Recorder(), sharded(spec, 1, 2), out, "rec", progress=False) == second
     assert run_predictor(Recorder(), sharded(spec, 0, 2), out, "rec", progress=False) == out
     assert out.read_bytes() == straight.read_bytes()
+
+
+def _keep_rows(path: Path, n: int) -> None:
+    """Rewrite ``path`` with its first ``n`` rows and the same metadata: a file that reads fine but is short."""
+    table = pq.read_table(path)
+    pq.write_table(table.slice(0, n), path)
+    assert pq.read_metadata(path).num_rows == n and pq.read_schema(path).metadata == table.schema.metadata
+
+
+def test_a_finished_part_with_too_few_rows_is_recomputed(spec: RunSpec, tmp_path: Path, small_parts: None) -> None:
+    """Issue 15, section 6: the runner must never accept a finished part file with fewer rows than its slice.
+
+    (Planted bug caught: dropping the row count from the part check in ``_RankState._check_file``.)"""
+    straight = run_predictor(Recorder(), spec, tmp_path / "straight.parquet", "rec", progress=False)
+    out = tmp_path / "p.parquet"
+    with pytest.raises(KeyboardInterrupt):
+        run_predictor(Exploding(after=5), spec, out, "rec", progress=False)  # parts 0 and 1 (16 each) finished
+    part = tmp_path / "p.parquet.partial" / "shard-0-of-1" / "part-00000.parquet"
+    _keep_rows(part, 10)
+    with pytest.raises(SubmissionError, match="10 rows, expected 16") as err:
+        run_predictor(Recorder(), spec, out, "rec", progress=False)
+    assert err.value.where == str(part) and not part.exists()
+    rec = Recorder()
+    assert run_predictor(rec, spec, out, "rec", progress=False) == out
+    assert sum(len(b) for b in rec.batches) == n_val(spec) - 16  # part 0 recomputed, part 1 kept
+    assert out.read_bytes() == straight.read_bytes()
+
+
+def test_a_finished_shard_with_too_few_rows_is_never_joined(spec: RunSpec, tmp_path: Path,
+                                                            caplog: pytest.LogCaptureFixture) -> None:
+    """A short shard file of another rank is removed (with a warning naming its --shard), never joined."""
+    straight = run_predictor(Recorder(), spec, tmp_path / "straight.parquet", "rec", progress=False)
+    out = tmp_path / "p.parquet"
+    first = run_predictor(Recorder(), sharded(spec, 0, 2), out, "rec", progress=False)
+    size = pq.read_metadata(first).num_rows
+    _keep_rows(first, size - 1)
+    second = run_predictor(Recorder(), sharded(spec, 1, 2), out, "rec", progress=False)
+    assert second.name == "shard-1-of-2.parquet" and not out.exists() and not first.exists()
+    assert f"{size - 1} rows, expected {size}" in caplog.text and "--shard 0/2" in caplog.text
+    _keep_rows(second, 3)  # its own rank's short shard: reported, removed, then redone
+    with pytest.raises(SubmissionError, match="rows, expected"):
+        run_predictor(Recorder(), sharded(spec, 1, 2), out, "rec", progress=False)
+    assert run_predictor(Recorder(), sharded(spec, 1, 2), out, "rec", progress=False) == second
+    assert run_predictor(Recorder(), sharded(spec, 0, 2), out, "rec", progress=False) == out
+    assert out.read_bytes() == straight.read_bytes()

@@ -101,7 +101,7 @@ def test_every_number_in_the_papers_discussion_is_a_claim() -> None:
     body = re.sub(r"(?m)^\s*%.*$", "", body)
     numbers = re.findall(r"(?<![\w.$])\d+\.\d+", body)
     assert len(numbers) > 50  # a guard that the section split still finds the prose
-    stated = {f"{abs(s.value):.{s.decimals}f}" for c in cl.claims() for s in c.stated}
+    stated = {f"{abs(s.value):.{s.decimals}f}" for c in cl.claims() if c.kind != "dataset" for s in c.stated}
     assert [n for n in numbers if n not in stated] == []
     for c in cl.claims():
         for s in c.stated:
@@ -206,7 +206,8 @@ def test_condition_claims_read_one_folders_conditions(tmp_path: Path) -> None:
 
 def test_a_condition_row_prefers_the_results_that_hold_its_condition(tmp_path: Path) -> None:
     """A model's correct-prompt folder over seeds and its interventions folder share a variant: the
-    intervention claims read the one that has the conditions, the correct-prompt claims the first given."""
+    intervention claims read the one that has the conditions (its correct prompt too, so every interval is
+    paired), the correct-prompt claims the first given."""
     seeds, _ = fake_score_folder(tmp_path / "seeds", "vision_bbox_and_bbox")
     conds = {"correct": 0.0, "shuffle-object": 1.0, "shuffle-target": 2.0, "swap": 3.0}
     iv, _ = fake_score_folder(tmp_path / "iv", "vision_bbox_and_bbox", conds, seeds=(42,))
@@ -215,8 +216,10 @@ def test_a_condition_row_prefers_the_results_that_hold_its_condition(tmp_path: P
     m = cl.Matcher([load_results(str(seeds)), load_results(str(iv))])
     t = cl.load_paper_table("prompt-interventions")
     assert m.for_row(t, None, "Object/target swap").path == str(iv) and not m.notes
-    assert m.for_row(t, None, "Correct BBox + visual").path == str(seeds)
-    assert m.notes == [f"several results have variant vision_bbox_and_bbox: used {Path(seeds).name}"]
+    assert m.for_row(t, None, "Correct BBox + visual").path == str(iv)
+    assert m.for_row(cl.load_paper_table("baseline-results"), None, "BBox + visual").path == str(seeds)
+    assert m.notes == [f"several results have variant vision_bbox_and_bbox: used {Path(iv).name}",
+                       f"several results have variant vision_bbox_and_bbox: used {Path(seeds).name}"]
 
 
 def test_mixed_protocols_are_refused(tmp_path: Path) -> None:
@@ -245,7 +248,7 @@ def test_claims_and_report_cli(tmp_path: Path) -> None:
     assert "f" * 64 in text and "spvtp-bench" in text and "`pb-bbv-lowers-pos-fde` | reproduced" in text
     assert "**Table `baseline-results`**" in text and "| mine |" in text
     tex = tmp_path / "rep" / "tables" / "baseline-results.tex"
-    assert tex.is_file() and "\\label{tab:baseline-results}" in tex.read_text()
+    assert tex.is_file() and "\\label{tab:spvtp-baseline-results}" in tex.read_text()  # not the paper's label
     assert not (tmp_path / "rep" / "tables" / "phase-analysis.tex").exists()  # nothing to fill it with
     assert "`phase-analysis`: mine: no phases/summary.json" in text
     saved = json.loads((tmp_path / "rep" / "claims.json").read_text())
@@ -260,3 +263,76 @@ def test_the_protocol_document_lists_every_claim_and_table() -> None:
     doc = (Path(__file__).resolve().parents[2] / "protocols" / "tables.md").read_text(encoding="utf-8")
     assert [c.id for c in cl.claims() if c.kind == "sentence" and f"`{c.id}`" not in doc] == []
     assert [label for label in TABLE_LABELS if f"`{label}`" not in doc] == []
+
+
+# ----------------------------------------------------------------------------------------------------------
+# what the details say, and the dataset paragraph
+
+
+def test_without_intervals_the_verdict_is_not_enough_data(tmp_path: Path) -> None:
+    """Unpaired seeds give no interval: the direction alone is "not enough data", never "reproduced"."""
+    bbv, _ = fake_score_folder(tmp_path / "bbv", "vision_bbox_and_bbox", seed=1)
+    none, _ = fake_score_folder(tmp_path / "none", "none", {"correct": 3.0}, seeds=(3, 4, 5), seed=1)
+    r = check([str(bbv), str(none)], "pb-bbv-lowers-pos-fde")
+    assert all("note" in iv and "unpaired seeds" in iv["note"] for iv in r["intervals"])
+    assert r["verdict"] == cl.NOT_ENOUGH and "has no interval" in r["detail"]
+    nops, _ = fake_score_folder(tmp_path / "nops", "none", {"correct": 3.0}, seed=1, per_sample=False)
+    r = check([str(bbv), str(nops)], "pb-bbv-lowers-pos-fde")
+    assert r["verdict"] == cl.NOT_ENOUGH and "per_sample.parquet missing" in r["intervals"][0]["note"]
+
+
+def test_details_name_the_users_results_not_the_papers_model(tmp_path: Path) -> None:
+    path, _ = fake_score_folder(tmp_path / "mine", "vision_bbox_and_bbox", seeds=(0,), per_sample=False)
+    code, out = run("claims", "--results", f"eval/mine={path}", "--claim", "ext-scene-hierarchy",
+                    "--claim", "ext-spot-best-translation", "--resamples", "1000", "--format", "json")
+    assert code == 0, out
+    rows = {r["id"]: r for r in json.loads(out)["claims"]}
+    r = rows["ext-scene-hierarchy"]
+    assert r["verdict"] != cl.MISSING and "eval/mine (as SPOT) Pos. (cm)" in r["detail"]
+    assert not re.search(r"(?<!as )SPOT", r["detail"] + " ".join(r["values"]))
+    assert all(k.startswith("external-baselines: eval/mine (as SPOT), ") for k in r["values"])
+    named, _ = fake_score_folder(tmp_path / "spot", "vision_bbox_and_bbox", seeds=(0,), per_sample=False)
+    r = check([f"SPOT={named}"], "ext-scene-hierarchy")
+    assert "(as SPOT)" not in r["detail"] and "SPOT Pos." in r["detail"]  # named after the row: its own name
+
+
+DATASET_IDS = ("ds-design-episodes", "ds-scene-episodes-total", "ds-split-episodes-total", "ds-scene-samples-total",
+               "ds-split-samples-total", "ds-samples-per-episode", "ds-samples-from-length", "ds-steps-about-50",
+               "ds-samples-about-110k")
+
+
+def test_claims_paper_checks_the_dataset_paragraph(paper: dict) -> None:
+    """45 x 20 + 45 x 20 + 22 x 45 x 1 = 2,790 episodes, not the statistics' 2,841 (931 / 919 / 991); "about 50
+    steps" against a mean of 59.7; the statistics' sample and episode counts add up."""
+    assert all(i in paper for i in DATASET_IDS)
+    d = paper["ds-design-episodes"]
+    assert d["stated"] == ["2,841", "931", "919", "991"] and d["recomputed"] == ["2,790", "900", "900", "990"]
+    assert d["agreement"] == cl.DISAGREES and d["per_value"] == [cl.DISAGREES] * 4
+    s = paper["ds-steps-about-50"]
+    assert s["recomputed"] == ["50", "59.7"] and s["per_value"] == [cl.AGREES, cl.DISAGREES]
+    for i in ("ds-scene-episodes-total", "ds-split-episodes-total"):
+        assert paper[i]["recomputed"] == ["2,841"] and paper[i]["agreement"] == cl.AGREES
+    for i in ("ds-scene-samples-total", "ds-split-samples-total"):
+        assert paper[i]["recomputed"] == ["112,856"] and paper[i]["agreement"] == cl.AGREES
+    assert paper["ds-samples-per-episode"]["recomputed"] == [f"{112_856 / 2_841:.2f}"]
+    assert paper["ds-samples-from-length"]["recomputed"] == ["39.70"]
+    assert paper["ds-samples-about-110k"]["agreement"] == cl.AGREES
+    code, out = run("claims", "--paper", "--claim", "ds-design-episodes")
+    assert code == 0 and "ds-design-episodes  [dataset text]  DISAGREES" in out
+    rows, _ = cl.check_results([], list(DATASET_IDS), resamples=1000)
+    assert rows == []  # results have no dataset numbers: --paper only
+
+
+@pytest.mark.skipif(not PAPER_SOURCE.is_file(), reason="the paper's source (../shared/reference) is not checked out")
+def test_the_dataset_numbers_are_the_papers() -> None:
+    """Each number of ``claims.DATASET`` is printed in the paper's dataset text, as the paper prints it."""
+    text = PAPER_SOURCE.read_text(encoding="utf-8")
+    printed = set(re.findall(r"\d[\d,]*(?:\.\d+)?", text))
+    for name, (value, half) in cl.DATASET.items():
+        shown = f"{value:,.1f}" if half else f"{value:,.0f}"
+        assert shown in printed or (name in ("horizon", "history") and f"={value:.0f}$" in text.replace(" ", "")), name
+    for phrase in ("45 object--target combinations and 20 episodes per combination",
+                   "22 randomly cluttered subscenes, each covering the 45 combinations with one episode",
+                   "about 50 trajectory steps", "roughly 110K", "approximately five seconds long at 30 fps",
+                   "stride 3"):
+        assert phrase in text, phrase

@@ -170,16 +170,29 @@ def test_pair_intervals_are_what_compare_gives(lb_built: tuple[Any, Path], lb_su
 
 
 def test_prompt_reliance_is_what_compare_gives(lb_built: tuple[Any, Path], lb_submissions: Path, tiny_gt: Path) -> None:
+    """All scenes and each scene: the columns of a view come from that view's samples (``compare``'s groups)."""
     board, _ = lb_built
     alpha = entry(board, "alpha")
-    assert set(alpha["reliance"]) == set(RELIANCE) and entry(board, "beta")["reliance"] == {}
+    assert set(alpha["reliance"]) == set(board.data["scopes"])
+    assert all(set(alpha["reliance"][s]) == set(RELIANCE) for s in board.data["scopes"])
+    assert all(entry(board, "beta")["reliance"][s] == {} for s in board.data["scopes"])
+    scenes = board.data["scopes"][1:]
     for cond in ("swap", "missing-target"):
-        ref = compare(lb_submissions / "alpha", lb_submissions / "alpha", gt_dir=tiny_gt, resamples=RESAMPLES, seed=0,
-                      condition=cond, condition_b="correct", allow_few_episodes=True)["metrics"]["fde_cm"]
-        r = alpha["reliance"][cond]
+        full = compare(lb_submissions / "alpha", lb_submissions / "alpha", gt_dir=tiny_gt, resamples=RESAMPLES, seed=0,
+                       condition=cond, condition_b="correct", allow_few_episodes=True,
+                       groups=lambda gt: {s: gt.scenes == s for s in scenes})
+        ref = full["metrics"]["fde_cm"]
+        r = alpha["reliance"]["all"][cond]
         assert (r["delta"], r["ci_low"], r["ci_high"]) == pytest.approx((ref["delta"], ref["ci_low"], ref["ci_high"]),
                                                                          rel=1e-9)
         assert r["delta_pct"] == pytest.approx(100 * r["delta"] / alpha["views"]["all|correct"]["metrics"]["fde_cm"])
+        for scene in scenes:
+            ref = full["groups"][scene]["metrics"]["fde_cm"]
+            r = alpha["reliance"][scene][cond]
+            assert (r["delta"], r["ci_low"], r["ci_high"]) == pytest.approx(
+                (ref["delta"], ref["ci_low"], ref["ci_high"]), rel=1e-9, abs=1e-12), (scene, cond)
+            assert r["value"] == pytest.approx(alpha["views"][f"{scene}|{cond}"]["metrics"]["fde_cm"], rel=1e-9)
+        assert len({round(alpha["reliance"][s][cond]["delta"], 9) for s in board.data["scopes"]}) > 1  # can fail
 
 
 def test_numbers_are_those_of_score(lb_built: tuple[Any, Path], lb_submissions: Path, tiny_gt: Path) -> None:

@@ -180,3 +180,68 @@ def test_row_links_to_its_detail_section(page: tuple[Any, dict[str, Any]]) -> No
     assert driver.execute_script("return location.hash") == f"#{target}"
     section = driver.find_element("id", target)
     assert "Per seed" in section.text and section.find_elements("css selector", "img")
+
+
+def _ids(driver: Any) -> list[str]:
+    return [str(r.get_attribute("data-id")) for r in _rows(driver)]
+
+
+def test_first_click_on_a_higher_is_better_column_sorts_high_first(page: tuple[Any, dict[str, Any]]) -> None:
+    """Planted bug: the first click on S@10 (higher is better) sorting ascending."""
+    driver, data = page
+    _select(driver, "scope", "all")
+    _select(driver, "condition", "correct")
+    _select(driver, "phase", "")
+    s10 = {e["id"]: e["views"]["all|correct"]["metrics"]["s10_pct"] for e in data["entries"]}
+    assert len(set(s10.values())) > 1  # the order can be wrong
+    _header(driver, "s10_pct").click()
+    shown = [s10[i] for i in _ids(driver)]
+    assert shown == sorted(s10.values(), reverse=True)
+    _header(driver, "s10_pct").click()
+    assert [s10[i] for i in _ids(driver)] == sorted(s10.values())
+    _header(driver, "rank").click()
+    assert _ids(driver) == data["rankings"]["all|correct"]["order"]
+
+
+def test_scene_view_reliance_columns_come_from_the_scene(page: tuple[Any, dict[str, Any]]) -> None:
+    """Under a scene, the ΔFDE columns are that scene's (issue 15, section 8), not the all-scenes numbers."""
+    driver, data = page
+    alpha = next(e for e in data["entries"] if e["folder"] == "alpha")
+    for scope in data["scopes"]:
+        _select(driver, "scope", scope)
+        row = next(r for r in _rows(driver) if r.get_attribute("data-id") == alpha["id"])
+        rel = alpha["reliance"][scope]["swap"]
+        assert _cell(row, "rel:swap").split()[0] == f"{rel['delta']:+.2f}", scope
+    _select(driver, "scope", "all")
+
+
+def test_phase_view_order_follows_the_metric_direction(page: tuple[Any, dict[str, Any]], lb_built: tuple[Any, Path],
+                                                       lb_submissions: Path, tiny_gt: Path,
+                                                       tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Planted bug: the phase view's order (no tiers: by the primary metric) ignoring the metric's direction.
+
+    On a page ranked by S@10 (higher is better) a phase view lists the highest S@10 first.
+    """
+    from spvtp_bench.reporting.leaderboard import build_leaderboard, write_site
+    from tests.reporting.fake_submissions import RESAMPLES
+
+    driver, _ = page
+    board, site = lb_built
+    cache = next(iter(board.checks[0].scores.values())).entry.parent  # the scored entries: nothing is rescored
+    s10_site = tmp_path_factory.mktemp("s10site")
+    s10 = build_leaderboard(lb_submissions, gt_dir=tiny_gt, metric="s10_pct", resamples=RESAMPLES, cache_dir=cache,
+                            figures=False)
+    write_site(s10, s10_site)
+    try:
+        driver.get((s10_site / "index.html").resolve().as_uri())
+        checked = 0
+        for group in [p["key"] for p in s10.data["phases"]]:
+            _select(driver, "phase", group)
+            by_id = {e["id"]: e["phases"][group]["all|correct"]["metrics"]["s10_pct"] for e in s10.data["entries"]
+                     if "all|correct" in e["phases"][group]}
+            want = sorted(by_id, key=lambda i: (by_id[i] is None, -(by_id[i] or 0.0), i))  # missing values last
+            assert _ids(driver) == want, group
+            checked += len({v for v in by_id.values() if v is not None}) > 1
+        assert checked  # some view where the direction matters
+    finally:
+        driver.get((site / "index.html").resolve().as_uri())

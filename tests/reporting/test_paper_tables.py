@@ -182,9 +182,11 @@ def test_a_new_row_is_mean_and_std_over_seeds_in_the_papers_rounding(fakes: dict
         assert cell[0].std == pytest.approx(std, rel=1e-12), col
     md = render(view, "markdown")
     mean, std = expected_metric(df, "correct", "fde_cm")
-    assert f"| {mean:.2f} ± {std:.2f} |" in md
+    mine_line = next(line for line in md.splitlines() if line.startswith("| mine |"))
+    assert f" {mean:.2f} ± {std:.2f}" in mine_line or f"**{mean:.2f} ± {std:.2f}**" in mine_line  # bold: the best
     latex = render(view, "latex")
-    assert f"mine & ${expected_metric(df, 'correct', 'pos_l2_cm')[0]:.2f}\\!\\pm\\!" in latex
+    pos = expected_metric(df, "correct", "pos_l2_cm")[0]
+    assert f"mine & ${pos:.2f}\\!\\pm\\!" in latex or f"mine & $\\mathbf{{{pos:.2f}\\!\\pm\\!" in latex
     assert "mine: results: score output" in md and "protocol ffffffffffff" in md
 
 
@@ -325,7 +327,8 @@ def test_tables_cli_scores_a_predictions_folder_and_takes_a_compare_report(tiny_
                     "--format", "latex")
     assert code == 0, out
     fde = json.loads((ev / "all" / "summary.json").read_text())["metrics"]["fde_cm"]
-    assert "raw & " in out and f"${fde:.2f}\\!\\pm\\!" in out and "(scored here)" in out
+    assert "raw & " in out and "(scored here)" in out
+    assert f"${fde:.2f}\\!\\pm\\!" in out or f"$\\mathbf{{{fde:.2f}\\!\\pm\\!" in out  # bold when the best
     code, out = run("compare", str(pred_a), str(pred_b), "--gt", str(tiny_gt), "--resamples", "1000",
                     "--allow-few-episodes", "--out", str(tmp_path / "c.json"))
     assert code == 0, out

@@ -254,3 +254,46 @@ def test_plot_without_matplotlib_says_how_to_get_it(perfect: Path, tmp_path: Pat
     monkeypatch.setattr(plots, "available", lambda: False)
     code, text = run("plot", "horizon", str(perfect), "--out", str(tmp_path))
     assert code == 2 and "spvtp-bench[plots]" in text
+
+
+def _submission_with_interventions_folder(d: Path, gt: Any) -> Path:
+    """A submission as a new user makes it: predict's seed0.parquet, and interventions' files in interventions/
+    (its correct.parquet holds exactly seed0.parquet's rows)."""
+    import json
+
+    from tests.reporting.fake_submissions import card
+
+    d.mkdir(parents=True)
+    (d / "submission.json").write_text(json.dumps(card("mine", training_seeds=[0])))
+    acts = noisy(gt, 1, 0.02)
+    write_predictions(d / "seed0.parquet", gt.sample_ids, acts, gt.protocol_id, "mine", seed=0, variant="bbox")
+    (d / "interventions").mkdir()
+    write_predictions(d / "interventions" / "correct.parquet", gt.sample_ids, acts, gt.protocol_id, "mine", seed=0,
+                      condition="correct", variant="bbox")
+    write_predictions(d / "interventions" / "swap.parquet", gt.sample_ids, noisy(gt, 2, 0.05), gt.protocol_id, "mine",
+                      seed=0, condition="swap", variant="bbox")
+    return d
+
+
+def test_plot_interventions_reads_a_submission_folder_as_the_leaderboard(tiny_gt: Path, tmp_path: Path,
+                                                                         lb_submissions: Path) -> None:
+    gt = load_gt(tiny_gt)
+    sub = _submission_with_interventions_folder(tmp_path / "subs" / "mine", gt)
+    assert [f.relative_to(sub).as_posix() for f in plots.model_files(sub)] == \
+        ["interventions/correct.parquet", "interventions/swap.parquet"]  # seed0.parquet: the same rows, once
+    code, text = run("plot", "interventions", str(lb_submissions / "alpha"), str(sub), "--gt", str(tiny_gt),
+                     "--resamples", "1000", "--out", str(tmp_path / "figs"))
+    assert code == 0, text
+    assert (tmp_path / "figs" / "interventions.png").is_file()
+
+
+def test_plot_interventions_refuses_a_model_with_nothing_to_draw(perfect: Path, tiny_gt: Path, tmp_path: Path,
+                                                                 lb_submissions: Path) -> None:
+    """A model with only the correct prompt was drawn as a legend entry without markers, exit 0."""
+    code, text = run("plot", "interventions", str(lb_submissions / "alpha"), str(perfect), "--gt", str(tiny_gt),
+                     "--resamples", "1000", "--out", str(tmp_path / "figs"))
+    assert code == 2 and "Traceback" not in text, text
+    (line,) = [ln for ln in text.splitlines() if ln.startswith("error:")]
+    assert "model 'perfect (bbox)' has no prompt conditions besides 'correct': nothing to draw" in line
+    assert str(perfect) in line
+    assert not (tmp_path / "figs" / "interventions.png").exists()

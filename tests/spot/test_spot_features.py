@@ -71,7 +71,7 @@ def train_samples(tiny_root: Path, tiny_manifest_path: Path) -> HarnessSamples:
 
 
 def _store(directory: Path, bb: Backbone) -> FeatureStore:
-    return FeatureStore(directory, cache_identity(bb.cfg, state_sha256(bb.model), bb.token_shape))
+    return FeatureStore(directory, cache_identity(bb.cfg, state_sha256(bb.model), bb))
 
 
 def test_cache_equals_online_and_is_built_once(train_samples: HarnessSamples, vit_weights: Path, tmp_path: Path) -> None:

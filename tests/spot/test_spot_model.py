@@ -62,7 +62,11 @@ def test_cpu_preset_shrinks_and_overrides_apply() -> None:
     m, t = preset("cpu", "none", {"head": "diffusion", "history": 0, "global_batch": 32})
     assert m.dim < 768 and m.backbone_image_size < 224 and m.variant == "none"
     assert (m.head, m.history, t.global_batch) == ("diffusion", 0, 32)
-    assert set(PRESETS) == {"paper", "cpu"}
+    assert set(PRESETS) == {"paper", "cpu", "cpu-pretrained", "cpu-finetune", "tiny"}
+    pre, _ = preset("cpu-pretrained")
+    fine, ft = preset("cpu-finetune")
+    assert (pre.backbone, pre.freeze_backbone, pre.backbone_stage) == ("tf_efficientnet_lite0", True, 3)
+    assert (fine.backbone, fine.freeze_backbone, fine.backbone_frozen_blocks) == ("tf_efficientnet_lite0", False, 8)
 
 
 @pytest.mark.parametrize("bad, msg", [({"head": "gan"}, "unknown head"), ({"dims": 3}, "did you mean 'dim'"),
@@ -201,6 +205,46 @@ def test_diffusion_target_and_ddim_sampling() -> None:
     z = torch.randn(2, 16, 10)
     cond, valid = model.encode(make_inputs("bbox", B=2))
     assert torch.isfinite(model.sample(cond, valid, z)).all()
+
+
+def _reference_ddim(model: SpotPolicy, fake, z: torch.Tensor, prediction: str) -> torch.Tensor:  # noqa: ANN001
+    """DDIM (eta = 0) written out from the papers: the cosine schedule of Nichol & Dhariwal (betas capped at 0.999),
+    "leading" timesteps T // n apart, x_0 and eps from the model output, then the deterministic update."""
+    T, n = model.cfg.diffusion_train_steps, model.cfg.diffusion_inference_steps
+
+    def alpha_bar(t: float) -> float:
+        return math.cos((t + 0.008) / 1.008 * math.pi / 2) ** 2
+
+    betas = [min(1 - alpha_bar((i + 1) / T) / alpha_bar(i / T), 0.999) for i in range(T)]
+    abar = np.cumprod([1 - b for b in betas])
+    ratio = T // n
+    x = z.double()
+    for k in [i * ratio for i in range(n)][::-1]:
+        a_t = abar[k]
+        a_prev = abar[k - ratio] if k - ratio >= 0 else 1.0
+        out = fake(x.float(), torch.full((z.shape[0],), k / T), None, None).double()
+        if prediction == "epsilon":
+            eps, x0 = out, (x - math.sqrt(1 - a_t) * out) / math.sqrt(a_t)
+        else:
+            x0, eps = out, (x - math.sqrt(a_t) * out) / math.sqrt(1 - a_t)
+        x = math.sqrt(a_prev) * x0 + math.sqrt(1 - a_prev) * eps
+    return model.denormalize(x.float())
+
+
+@pytest.mark.parametrize("prediction", ["epsilon", "sample"])
+def test_ddim_sampling_equals_a_reference_loop(prediction: str) -> None:
+    """DDIM must sample with the schedule and prediction type the DDPM trained with (a scheduler built with another
+    beta schedule, or without the prediction type, fails here)."""
+    model = build(tiny_config(head="diffusion", diffusion_prediction=prediction)).eval()
+    model.set_normalization(np.full(10, 0.1), np.full(10, 2.0))
+
+    def fake(x, t, cond, valid):  # noqa: ANN001, ANN202 - a smooth stand-in for the trained generator
+        return 0.5 * x + 0.2 * t[:, None, None]
+
+    model.generator.forward = fake  # type: ignore[method-assign]
+    z = torch.randn(3, 16, 10, generator=torch.Generator().manual_seed(1))
+    got = model.sample(torch.zeros(3, 1, 32), torch.ones(3, 1, dtype=torch.bool), z)
+    torch.testing.assert_close(got, _reference_ddim(model, fake, z, prediction), rtol=1e-4, atol=1e-4)
 
 
 def test_sinusoidal_time_reference() -> None:

@@ -107,6 +107,19 @@ def test_an_interrupted_run_resumes_exactly(stop: str, tiny_run: Path, tiny_root
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
+def test_resume_restores_the_saved_rng_state(tiny_root: Path, tiny_manifest_path: Path, vit_weights: Path,
+                                            feature_dir: Path, tmp_path: Path) -> None:
+    """With dropout the global RNG matters: a resume that re-seeds instead of restoring it diverges."""
+    cfg, tc = tiny_config(dropout=0.3), tiny_train(epochs=2)
+    straight = tmp_path / "straight"
+    train_run(tiny_root, tiny_manifest_path, straight, vit_weights, feature_dir, cfg=cfg, tc=tc)
+    out = tmp_path / "resumed"
+    train_run(tiny_root, tiny_manifest_path, out, vit_weights, feature_dir, cfg=cfg, tc=tc, stop_after_steps=3)
+    train_run(tiny_root, tiny_manifest_path, out, vit_weights, feature_dir, cfg=cfg, tc=tc, resume=True)
+    a, b = _weights(latest_checkpoint(straight)), _weights(latest_checkpoint(out))  # type: ignore[arg-type]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
 def test_refusals_leave_the_run_alone(tiny_run: Path, tiny_root: Path, tiny_manifest_path: Path, vit_weights: Path,
                                       feature_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
@@ -138,7 +151,7 @@ def test_cached_items_equal_online_items(tiny_root: Path, tiny_manifest_path: Pa
 
     policy, run, _ = load_policy(tiny_run)
     samples = HarnessSamples(str(tiny_root), tiny_manifest_path, "train", "vision_bbox_and_bbox", SampleConfig(), None)
-    ident = cache_identity(policy.cfg, run["backbone"]["weights_sha256"], policy.backbone.token_shape)
+    ident = cache_identity(policy.cfg, run["backbone"]["weights_sha256"], policy.backbone)
     cached = TrainItems(samples, policy.cfg, 0, FeatureStore(feature_dir, ident))
     online = TrainItems(samples, policy.cfg, 0, None)
     collate = torch.utils.data.default_collate

@@ -110,3 +110,22 @@ def test_resamples_validation_episodes_not_samples() -> None:
     boot = flat[r.integers(0, len(flat), (2000, len(flat)))].mean(1)
     sample_width = np.subtract(*np.percentile(boot, [97.5, 2.5]))
     assert res.hi[0] - res.lo[0] > 1.5 * sample_width
+
+
+@pytest.mark.parametrize("S, E", [(1, 1), (2, 1)], ids=["one-seed-one-episode", "equal-seeds-one-episode"])
+def test_a_zero_width_interval_never_excludes_zero(S: int, E: int) -> None:
+    """Every resample is the same difference (one episode; seeds equal): [d, d] with d != 0 is no evidence."""
+    rng = np.random.default_rng(6)
+    a = np.repeat(rng.normal(1.0, 0.1, (1, 7, 3)), S, axis=0)
+    b = np.zeros_like(a)
+    res = paired_bootstrap(a, b, np.zeros(7, np.int64), n_resamples=1000, seed=0)
+    assert np.all(res.lo == res.hi) and np.all(res.lo > 0)
+    assert res.zero_width.all() and not res.excludes_zero.any()
+
+
+def test_a_narrow_but_real_interval_still_excludes_zero() -> None:
+    """The zero-width rule is for no width at all, not for a tight interval far from zero."""
+    rng = np.random.default_rng(7)
+    a, b, ep = fake_values(rng, 2, 20)
+    res = paired_bootstrap(a * 1e-3 + 5.0, b * 1e-3, ep, n_resamples=1000, seed=0)
+    assert not res.zero_width.any() and res.excludes_zero.all()

@@ -56,8 +56,14 @@
     if (col.key === "variant") { return e.variant || ""; }
     if (col.key === "seeds") { return e.seeds.length; }
     if (col.kind === "metric") { return view && view.metrics ? view.metrics[col.key] : null; }
-    if (col.kind === "reliance") { var r = e.reliance[col.condition]; return r ? r.delta : null; }
+    if (col.kind === "reliance") { var r = reliance(e, col.condition); return r ? r.delta : null; }
     return null;
+  }
+
+  // the prompt-reliance result of the view's scope: a scene's columns come from that scene's samples
+  function reliance(e, condition) {
+    var per = e.reliance && e.reliance[state.scope];
+    return per ? (per[condition] || null) : null;
   }
 
   function fmt(v, d) { return v === null || v === undefined ? "\u2013" : Number(v).toFixed(d); }
@@ -71,8 +77,11 @@
     function base(a, b) {
       var ia = order.indexOf(a.id), ib = order.indexOf(b.id);
       if (ia !== ib) { return ia - ib; }
+      // no ranking (a phase view): by the primary metric in its direction, missing values last, then by id
       var pa = data.primary_metric, va = viewOf(a).metrics[pa], vb = viewOf(b).metrics[pa];
-      if (va !== vb) { return (data.higher_is_better ? -1 : 1) * ((va === null) - (vb === null) || va - vb); }
+      var na = va === null || va === undefined, nb = vb === null || vb === undefined;
+      if (na !== nb) { return na ? 1 : -1; }
+      if (!na && va !== vb) { return (data.higher_is_better ? -1 : 1) * (va - vb); }
       return a.id < b.id ? -1 : 1;
     }
     list.sort(function (a, b) {
@@ -132,7 +141,7 @@
           td = el("td", fmt(v, d) + (sd !== null && sd !== undefined ? " \u00b1 " + fmt(sd, d) : ""));
           if (c.key === data.primary_metric) { td.className = "primary"; }
         } else if (c.kind === "reliance") {
-          var rel = e.reliance[c.condition];
+          var rel = reliance(e, c.condition);
           td = el("td", rel ? (rel.delta >= 0 ? "+" : "") + fmt(rel.delta, 2) : "\u2013");
           if (rel) {
             td.appendChild(el("span", " [" + fmt(rel.ci_low, 2) + ", " + fmt(rel.ci_high, 2) + "]", "ci"));
