@@ -37,8 +37,7 @@ class Sleepy:
 def main() -> None:
     from spvtp_bench.harness.registry import load_predictor
     from spvtp_bench.harness.runner import RunSpec, open_validation, run_predictor
-    from spvtp_bench.protocol import synthetic_manifest
-    from spvtp_bench.synth import generate
+    from spvtp_bench.synth import generate, synthetic_manifest
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch-size", type=int, default=64)

@@ -5,7 +5,9 @@ Usage: python benchmarks/bench_spot.py [--root DATA_ROOT --scale small] [--prese
 
 Goals (2-core machine, ``cpu`` preset): backbone calls per unique frame 1 during the cache build and 0 in a
 cached epoch; a cached training step >= 5x faster than an online one (frozen ViT); data loading < 10% of a
-cached step; peak memory of a training run < 8 GiB.
+cached step; peak memory of a training run < 8 GiB. ``--preset cpu-pretrained`` measures the pretrained
+EfficientNet-Lite0's cache build (frames/s) the same way; ``--preset cpu-finetune`` (a trainable backbone, no
+cache) measures training samples/s with the backbone in every step and the minutes a seed takes.
 """
 
 from __future__ import annotations
@@ -28,28 +30,32 @@ def main() -> None:
     ap.add_argument("--online-steps", type=int, default=4, help="online (no cache) training steps to time")
     ap.add_argument("--infer", type=int, default=256, help="validation samples to predict")
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's, the core count)")
+    ap.add_argument("--weights", default=None, help="--backbone-weights (default: the preset's, else random init)")
     args = ap.parse_args()
     import torch
 
     if args.threads:
         torch.set_num_threads(args.threads)
 
-    from spvtp_baselines.spot.configuration import preset
+    from spvtp_baselines.spot.configuration import PRESET_WEIGHTS, preset
     from spvtp_baselines.spot.features import FeatureStore, frame_keys
     from spvtp_baselines.spot.predictor import SpotPredictor
     from spvtp_baselines.spot.training import TrainJob, build_feature_cache, train
 
     from spvtp_bench.data.config import SampleConfig
     from spvtp_bench.harness.runner import RunSpec, run_predictor
-    from spvtp_bench.protocol import synthetic_manifest
-    from spvtp_bench.synth import generate
+    from spvtp_bench.synth import generate, synthetic_manifest
 
     work = Path(tempfile.mkdtemp(prefix="spvtp-spot-bench-"))
     try:
         root = Path(args.root) if args.root else generate(work / "data", scale=args.scale, seed=0)
         manifest = synthetic_manifest(args.scale)
         model, tc = preset(args.preset)
+        weights = args.weights or PRESET_WEIGHTS.get(args.preset)
         frames_dir, feats = str(work / "frames"), str(work / "features")
+        if not model.freeze_backbone:
+            finetune(args, root, manifest, model, tc, weights, work, frames_dir)
+            return
 
         # 1. the cache build: every unique frame through the backbone once
         from spvtp_baselines.spot.data import HarnessSamples
@@ -58,15 +64,16 @@ def main() -> None:
         train_s.prepare()
         t0 = time.perf_counter()
         fdir, encoded = build_feature_cache(str(root), manifest, model, splits=("train",), feature_cache=feats,
-                                            frame_cache_dir=frames_dir, device="cpu", progress=False)
+                                            frame_cache_dir=frames_dir, device="cpu", progress=False,
+                                            backbone_weights=weights)
         build_s = time.perf_counter() - t0
         keys = set()
         for s in range(0, len(train_s), 256):
             b = train_s.batch(list(range(s, min(len(train_s), s + 256))))
             keys |= {k.tobytes() for k in frame_keys(b.first_frame)} | {k.tobytes() for k in frame_keys(b.current_frame)}
         store = FeatureStore(fdir, json.loads((Path(fdir) / "cache.json").read_text()))
-        print(f"{args.preset} preset: {model.backbone} at {model.backbone_image_size} px, D={model.dim}, "
-              f"global batch {tc.global_batch}; {len(train_s)} training samples, {len(keys)} unique frames")
+        print(f"{args.preset} preset: {model.backbone} ({weights or 'random init'}) at {model.backbone_image_size} px, "
+              f"D={model.dim}, global batch {tc.global_batch}; {len(train_s)} training samples, {len(keys)} unique frames")
         print(f"cache build: {encoded} frames in {build_s:.1f} s ({encoded / build_s:.1f} frames/s), "
               f"backbone calls per unique frame {encoded / len(keys):.2f} (goal 1)")
         print(f"cache on disk: {store.bytes_on_disk() / len(store) / 1024:.1f} KiB per frame "
@@ -74,6 +81,7 @@ def main() -> None:
 
         # 2. cached training steps (the val split is cached too, inside train)
         job = TrainJob(str(root), manifest, str(work / "run"), model, tc, seed=0, feature_cache=feats,
+                       backbone_weights=weights,
                        frame_cache_dir=frames_dir, device="cpu", progress=False, stop_after_steps=args.steps)
         t0 = time.perf_counter()
         r = train(job)
@@ -91,7 +99,7 @@ def main() -> None:
         print(f"  peak memory of the process so far: {rss_gib:.2f} GiB (goal < 8)")
 
         # 3. online steps: the frozen backbone runs every step
-        job_online = TrainJob(str(root), manifest, str(work / "run-online"), model, tc, seed=0,
+        job_online = TrainJob(str(root), manifest, str(work / "run-online"), model, tc, seed=0, backbone_weights=weights,
                               use_feature_cache=False, frame_cache_dir=frames_dir, device="cpu", progress=False,
                               stop_after_steps=args.online_steps)
         ro = train(job_online)
@@ -110,6 +118,30 @@ def main() -> None:
             print(f"inference: {args.infer / dt:.1f} samples/s through `predict` ({label})")
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def finetune(args: argparse.Namespace, root: Path, manifest: object, model: object, tc: object, weights: str | None,
+             work: Path, frames_dir: str) -> None:
+    """A trainable backbone: every step runs it forward and backward on the first and current frames."""
+    from spvtp_baselines.spot.data import HarnessSamples
+    from spvtp_baselines.spot.training import TrainJob, train
+
+    from spvtp_bench.data.config import SampleConfig
+
+    train_s = HarnessSamples(str(root), manifest, "train", model.variant, SampleConfig(), frames_dir)  # type: ignore[attr-defined]
+    train_s.prepare()
+    job = TrainJob(str(root), manifest, str(work / "run-ft"), model, tc, seed=0, backbone_weights=weights,  # type: ignore[arg-type]
+                   use_feature_cache=False, frame_cache_dir=frames_dir, device="cpu", progress=False,
+                   stop_after_steps=args.steps)
+    r = train(job)
+    rate = r.samples / (r.seconds_data + r.seconds_compute)
+    per_seed = len(train_s) * tc.epochs / rate / 60  # type: ignore[attr-defined]
+    print(f"{args.preset} preset: {model.backbone} ({weights or 'random init'}) at {model.backbone_image_size} px, "  # type: ignore[attr-defined]
+          f"frozen blocks {model.backbone_frozen_blocks}, D={model.dim}; {len(train_s)} training samples")  # type: ignore[attr-defined]
+    print(f"fine-tuned training: {rate:.1f} samples/s over {r.global_step} steps (backbone forward and backward "
+          f"every step); ~{per_seed:.0f} min per seed for {tc.epochs} epochs; data loading "  # type: ignore[attr-defined]
+          f"{100 * r.seconds_data / (r.seconds_data + r.seconds_compute):.1f}% of a step")
+    print(f"  peak memory of the process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20:.2f} GiB")
 
 
 if __name__ == "__main__":

@@ -109,8 +109,7 @@ def main() -> None:
     # feature-cache build on a synthesised tiny EgoSPT at 224 px (decode + render + backbone + fp16 write)
     from spvtp_baselines.spot.training import build_feature_cache
 
-    from spvtp_bench.protocol import synthetic_manifest
-    from spvtp_bench.synth import generate
+    from spvtp_bench.synth import generate, synthetic_manifest
 
     if args.no_cache_build:
         print(json.dumps(report, indent=2))

@@ -44,11 +44,11 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
     from .errors import DataError
     from .harness.registry import load_predictor, model_name
     from .harness.runner import RunSpec, open_validation, run_predictor
-    from .protocol import synthetic_manifest, write_manifest
-    from .reporting.tables import leaderboard_table
+    from .protocol import write_manifest
+    from .reporting.text import leaderboard_table
     from .scoring import score
     from .submission import build_gt, register_gt
-    from .synth import generate
+    from .synth import generate, synthetic_manifest
 
     out = Path(out)
     root = out / f"egospt-{scale}"

@@ -9,16 +9,15 @@ for ``floor`` to reach one task still keeps one. (Before spvtp-bench 0.2 the cou
 5 tasks per scene and 317 episodes at full size; rule id ``scene-task, v1``. The current rule id is
 ``scene-task, v2``.) The product is floored with a 1e-9 tolerance so that e.g. ``0.29 * 100`` gives 29, not 28.
 
-The manifest is JSON. Its ``sha256`` is taken over the canonical JSON (sorted keys, no whitespace) of every
-field except ``sha256`` and ``created_with``; loading verifies it and refuses any episode in both splits.
+The manifest file itself (format, hash, ``load_manifest``, ``write_manifest``) is ``data.manifest``; its names are
+exported here too, so ``spvtp_bench.protocol`` is the one place a user imports the split from. The synthetic
+datasets' manifests are ``synth.manifests.synthetic_manifest``.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections import defaultdict
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -26,12 +25,24 @@ import numpy as np
 
 from . import __version__
 from .data.layout import EpisodeKey
-from .errors import ConfigError, ManifestError
-from .io import atomic_write_json, canonical_json, sha256_bytes, stable_int
+from .data.manifest import (
+    MANIFEST_FORMAT,
+    MANIFEST_VERSION,
+    UNHASHED_FIELDS,
+    SplitManifest,
+    _hash_content,
+    load_manifest,
+    verify_manifest,
+    write_manifest,
+)
+from .errors import ConfigError
+from .io import stable_int
 
-MANIFEST_FORMAT = "spvtp-split-manifest"
-MANIFEST_VERSION = 1
-UNHASHED_FIELDS = ("sha256", "created_with")
+__all__ = [
+    "MANIFEST_FORMAT", "MANIFEST_VERSION", "SPLIT_RULE", "UNHASHED_FIELDS", "SplitManifest", "build_manifest",
+    "load_manifest", "manifest_for_root", "n_val_tasks", "split_tasks", "verify_manifest", "write_manifest",
+]
+
 #: recorded in every manifest; v1 rounded the validation task count half up
 SPLIT_RULE = "scene-task, v2"
 
@@ -60,35 +71,6 @@ def split_tasks(keys: list[EpisodeKey], seed: int, val_ratio: float) -> dict[str
         order = [names[i] for i in rng.permutation(len(names))]
         out[scene] = sorted(order[: n_val_tasks(len(names), val_ratio)])
     return out
-
-
-@dataclass(frozen=True)
-class SplitManifest:
-    """A frozen, hashed train/validation split."""
-
-    content: dict[str, Any]
-
-    @property
-    def sha256(self) -> str:
-        return str(self.content["sha256"])
-
-    @property
-    def params(self) -> dict[str, Any]:
-        return dict(self.content["params"])
-
-    def keys(self, split: str) -> list[str]:
-        """Episode keys of ``"train"``, ``"val"`` or ``"all"``."""
-        if split == "all":
-            return sorted(self.content["train"]["episodes"] + self.content["val"]["episodes"])
-        return list(self.content[split]["episodes"])
-
-    def split_of(self) -> dict[str, str]:
-        """Episode key -> ``"train"`` / ``"val"``."""
-        return {k: s for s in ("train", "val") for k in self.content[s]["episodes"]}
-
-
-def _hash_content(content: dict[str, Any]) -> str:
-    return sha256_bytes(canonical_json({k: v for k, v in content.items() if k not in UNHASHED_FIELDS}))
 
 
 def build_manifest(keys: list[EpisodeKey], seed: int = 42, val_ratio: float = 0.1) -> SplitManifest:
@@ -125,57 +107,9 @@ def build_manifest(keys: list[EpisodeKey], seed: int = 42, val_ratio: float = 0.
     return verify_manifest(content, "<built>")
 
 
-def verify_manifest(content: dict[str, Any], where: str) -> SplitManifest:
-    """Check format, hash and disjointness; return the manifest."""
-    if not isinstance(content, dict) or content.get("format") != MANIFEST_FORMAT:
-        raise ManifestError("not a split manifest (format field missing or wrong)", where=where,
-                            fix="create one with `spvtp-bench split DATA_ROOT --out split_manifest.json`")
-    for field in ("sha256", "params", "train", "val"):
-        if field not in content:
-            raise ManifestError(f"manifest lacks the {field!r} field", where=where, fix="regenerate the manifest")
-    actual = _hash_content(content)
-    if actual != content["sha256"]:
-        raise ManifestError(
-            f"manifest hash mismatch: recorded {str(content['sha256'])[:12]}..., content hashes to {actual[:12]}...",
-            where=where,
-            fix="the manifest was edited; regenerate it with `spvtp-bench split` instead of editing it",
-        )
-    both = sorted(set(content["train"]["episodes"]) & set(content["val"]["episodes"]))
-    if both:
-        raise ManifestError(f"{len(both)} episode(s) in both splits, first {both[0]}", where=where,
-                            fix="regenerate the manifest with `spvtp-bench split`")
-    return SplitManifest(content)
-
-
-def load_manifest(path: str | Path) -> SplitManifest:
-    """Read and verify ``split_manifest.json``."""
-    p = Path(path)
-    if not p.is_file():
-        raise ManifestError("manifest file not found", where=str(p),
-                            fix="create one with `spvtp-bench split DATA_ROOT --out split_manifest.json`")
-    try:
-        content = json.loads(p.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ManifestError(f"not valid JSON ({exc})", where=str(p), fix="regenerate the manifest") from None
-    return verify_manifest(content, str(p))
-
-
-def write_manifest(manifest: SplitManifest, path: str | Path) -> None:
-    """Write the manifest atomically."""
-    atomic_write_json(path, manifest.content)
-
-
 def manifest_for_root(root: str | Path, seed: int, val_ratio: float) -> SplitManifest:
     """Scan a data root and split its usable episodes."""
     from .data.episodes import scan_data_root
 
     index = scan_data_root(root)
     return build_manifest([e.key for e in index.episodes], seed=seed, val_ratio=val_ratio)
-
-
-def synthetic_manifest(scale: str, data_seed: int = 0, seed: int = 42, val_ratio: float = 0.1) -> SplitManifest:
-    """The split of a synthetic dataset, computed from its episode plan (no rendering needed)."""
-    from .synth import plan_episodes
-
-    keys = [EpisodeKey(p.scene, p.task, p.episode) for p in plan_episodes(scale, data_seed)]
-    return build_manifest(keys, seed=seed, val_ratio=val_ratio)

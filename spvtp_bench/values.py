@@ -28,6 +28,15 @@ def quote(value: Any, limit: int = QUOTE_LIMIT) -> str:
     return f"{text[:limit]}... ({len(text) - limit:,} more characters)"
 
 
+def shown(value: Any, limit: int = QUOTE_LIMIT) -> str:
+    """``value`` as message text: as it is when short and printable, else ``quote`` (repr, cut to ``limit``
+    characters), so no message repeats a long or multi-line value."""
+    text = str(value)
+    if len(text) <= limit and not control_characters(text):
+        return text
+    return quote(text, limit)
+
+
 def control_characters(text: str) -> list[str]:
     """The control and format characters of ``text`` (NUL, newline, U+2028, bidi overrides ...), in order."""
     return [c for c in text if unicodedata.category(c) in ("Cc", "Cf", "Zl", "Zp")]

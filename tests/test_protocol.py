@@ -11,7 +11,8 @@ from click.testing import CliRunner
 from spvtp_bench.cli import main
 from spvtp_bench.data.layout import EpisodeKey
 from spvtp_bench.errors import ConfigError, ManifestError
-from spvtp_bench.protocol import build_manifest, load_manifest, n_val_tasks, synthetic_manifest
+from spvtp_bench.protocol import build_manifest, load_manifest, n_val_tasks
+from spvtp_bench.synth import synthetic_manifest
 
 PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"
 
@@ -96,7 +97,7 @@ def test_hash_verified_on_load(tmp_path: Path, tiny_manifest_path: Path) -> None
 
 
 def test_overlap_refused_even_with_matching_hash(tmp_path: Path, tiny_manifest_path: Path) -> None:
-    from spvtp_bench.protocol import _hash_content
+    from spvtp_bench.data.manifest import _hash_content
 
     data = json.loads(tiny_manifest_path.read_text())
     data["val"]["episodes"].append(data["train"]["episodes"][0])
@@ -108,7 +109,7 @@ def test_overlap_refused_even_with_matching_hash(tmp_path: Path, tiny_manifest_p
 
 
 def test_frozen_synthetic_manifests_are_current(tiny_manifest_path: Path) -> None:
-    """Regenerate with: spvtp-bench reference --scale <scale> ... (or reporting.reference.freeze_manifest(scale))"""
+    """Regenerate with: spvtp-bench reference --scale <scale> ... (or spvtp_bench.reference.freeze_manifest(scale))"""
     for scale in ("tiny", "small", "full"):
         frozen = load_manifest(PROTOCOLS / f"synthetic-{scale}" / "split_manifest.json")
         assert frozen.content == synthetic_manifest(scale).content

@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
+from spvtp_bench import reference
 from spvtp_bench.metrics.core import METRIC_KEYS
-from spvtp_bench.reporting import reference
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 README = Path(__file__).resolve().parents[1] / "README.md"

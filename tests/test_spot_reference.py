@@ -18,8 +18,8 @@ from click.testing import CliRunner
 
 from spvtp_bench.cli import main
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.reporting import spot_reference as sr
-from spvtp_bench.reporting.reference import TABLE_LABELS
+from spvtp_bench.reference import TABLE_LABELS
+from spvtp_bench.reference import spot as sr
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 SPOT = REFERENCE / "synthetic-small" / "spot"
@@ -261,7 +261,7 @@ def test_committed_claims_report_checks_the_papers_prompting_claims() -> None:
 
 
 def test_paper_tables_take_the_spot_reference_rows() -> None:
-    from spvtp_bench.reporting.paper_tables import make_tables
+    from spvtp_bench.reporting.paper.render import make_tables
 
     prompting, interventions, phases = make_tables(["baseline-results", "prompt-interventions", "phase-analysis"],
                                                    reference="small")

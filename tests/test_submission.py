@@ -653,7 +653,7 @@ def test_every_validation_code_is_documented() -> None:
     """A code that ``validate`` can report (``bad_text`` say) has a row in protocols/predictions.md's table."""
     import re
 
-    import spvtp_bench.submission as submission
+    import spvtp_bench.submission.validate as submission
 
     source = Path(submission.__file__).read_text()
     codes = set(re.findall(r'Issue\(\s*"([a-z_]+)"', source)) | {c for c, _, _ in submission.CONTRACT_RULES}

@@ -196,9 +196,6 @@ def verify_checkpoint(ck: Path) -> dict[str, Any]:
     sp = ck / "state.json"
     fix = "delete this checkpoint folder; the previous one is used"
     state = _read_json(sp, "checkpoint state.json", fix)
-    if (ck / LEGACY_STATE_FILE).exists() and not (ck / STATE_TENSORS).exists():
-        raise ConfigError(f"checkpoint holds the pickled {LEGACY_STATE_FILE} of spvtp-bench 0.2, which is never loaded",
-                          where=str(ck), fix=f"re-save it with `spvtp-bench spot migrate {ck.parent.parent}`")
     _schema_error(state, STATE_SCHEMA, "checkpoint state.json", sp)
     for name, digest in state["files"].items():
         f = ck / name

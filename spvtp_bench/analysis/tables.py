@@ -1,12 +1,12 @@
 """Plain-text tables of the phase analysis, in the form of the paper's Tables ``phase-analysis``,
 ``pick-place-analysis`` and ``pick-place-high-confidence``; and the segmentation diagnostics. Numbers go through
-``reporting.tables.fmt_num`` (never a signed zero), conditions are in the paper's order."""
+``reporting.text.fmt_num`` (never a signed zero), conditions are in the paper's order."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from ..reporting.tables import condition_order, fmt_num, render
+from ..reporting.text import condition_order, fmt_num, render
 from .five_phase import PHASE_LABELS, PHASES
 
 

@@ -26,8 +26,8 @@ def command(paper: bool, results: tuple[str, ...], ids: tuple[str, ...], gt_dir:
     """The paper's quantitative claims: recomputed from its tables (--paper), or checked on your results."""
     from ..errors import ConfigError
     from ..io import atomic_write_text, check_output_path, refuse_protected_output
-    from ..reporting import claims as cl
-    from ..reporting.results import load_results
+    from ..reporting.paper import claims as cl
+    from ..reporting.paper.results import load_results
 
     if paper == bool(results):
         raise ConfigError("pass exactly one of --paper and --results", fix="e.g. `spvtp-bench claims --paper`")

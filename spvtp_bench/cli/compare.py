@@ -8,7 +8,7 @@ import click
 
 from ..analysis.report import compare_with_phases
 from ..analysis.tables import compare_groups_table
-from ..reporting.tables import compare_table
+from ..reporting.text import compare_table
 from ..scoring import MIN_EPISODES, MIN_RESAMPLES, compare
 
 

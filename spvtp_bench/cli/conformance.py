@@ -10,7 +10,7 @@ import click
 from ..harness.conformance import run_conformance
 from ..harness.registry import load_predictor, parse_args
 from ..harness.runner import RunSpec
-from ..protocol import load_manifest, synthetic_manifest
+from ..protocol import load_manifest
 
 
 @click.command("conformance")
@@ -23,7 +23,7 @@ from ..protocol import load_manifest, synthetic_manifest
 def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str | None, manifest: str | None,
             variant: str, samples: int) -> None:
     """Check a predictor: shape, finiteness, determinism, batch/order invariance, leakage."""
-    from ..synth import generate
+    from ..synth import generate, synthetic_manifest
 
     predictor = load_predictor(predictor_spec, parse_args(predictor_args))
     with tempfile.TemporaryDirectory(prefix="spvtp-conf-") as tmp:

@@ -6,7 +6,7 @@ from typing import Any
 
 import click
 
-from ..reporting import plots
+from ..reporting import figures
 
 
 def _done(paths: list[Any]) -> None:
@@ -38,7 +38,7 @@ def episode(predictions: tuple[str, ...], gt_dir: str | None, out: str, episode:
 
     Each chunk is composed with the ground-truth pose at its t, so no drift accumulates.
     """
-    _done(plots.plot_episode(list(predictions), out, gt_dir=gt_dir, episode=episode, condition=condition, seed=seed,
+    _done(figures.plot_episode(list(predictions), out, gt_dir=gt_dir, episode=episode, condition=condition, seed=seed,
                              data_root=data_root))
 
 
@@ -52,7 +52,7 @@ def episode(predictions: tuple[str, ...], gt_dir: str | None, out: str, episode:
 def chunk(predictions: tuple[str, ...], gt_dir: str | None, out: str, sample_id: str | None, condition: str,
           seed: int | None, data_root: str | None) -> None:
     """One sample: prompts, current frame, predicted vs ground-truth chunk and per-step errors."""
-    _done(plots.plot_chunk(list(predictions), out, gt_dir=gt_dir, sample_id=sample_id, condition=condition, seed=seed,
+    _done(figures.plot_chunk(list(predictions), out, gt_dir=gt_dir, sample_id=sample_id, condition=condition, seed=seed,
                            data_root=data_root))
 
 
@@ -66,7 +66,7 @@ def horizon(models: tuple[str, ...], gt_dir: str | None, out: str, condition: st
     A submission folder (holding submission.json) stands for its ranked variant's files at any depth, as the
     leaderboard reads it.
     """
-    _done(plots.plot_horizon(list(models), out, gt_dir=gt_dir, condition=condition))
+    _done(figures.plot_horizon(list(models), out, gt_dir=gt_dir, condition=condition))
 
 
 @command.command("interventions")
@@ -80,7 +80,7 @@ def interventions(models: tuple[str, ...], gt_dir: str | None, out: str, resampl
     Each MODELS argument is a predictions file, a folder, or a submission folder (read as the leaderboard reads
     it: its interventions/ files count); a model with nothing besides the correct prompt is refused.
     """
-    _done(plots.plot_interventions(list(models), out, gt_dir=gt_dir, resamples=resamples, seed=seed))
+    _done(figures.plot_interventions(list(models), out, gt_dir=gt_dir, resamples=resamples, seed=seed))
 
 
 @command.command("phases")
@@ -91,7 +91,7 @@ def interventions(models: tuple[str, ...], gt_dir: str | None, out: str, resampl
               help="Synthetic data root, to draw the true boundaries (synth_truth.json).")
 def phases(gt_dir: str, out: str, episode: str | None, data_root: str | None) -> None:
     """Gripper openness and EE speed with the detected phases and contacts (the segmentation diagnostic)."""
-    _done(plots.plot_phases(gt_dir, out, episode=episode, data_root=data_root))
+    _done(figures.plot_phases(gt_dir, out, episode=episode, data_root=data_root))
 
 
 @command.command("prompts")
@@ -102,4 +102,4 @@ def phases(gt_dir: str, out: str, episode: str | None, data_root: str | None) ->
 @click.option("--seed", default=0, show_default=True, help="Run seed of the interventions.")
 def prompts(data_root: str, manifest: str, out: str, episode: str | None, seed: int) -> None:
     """A first frame with the boxes as each prompt variant and condition renders them."""
-    _done(plots.plot_prompts(data_root, manifest, out, episode=episode, seed=seed))
+    _done(figures.plot_prompts(data_root, manifest, out, episode=episode, seed=seed))

@@ -19,7 +19,7 @@ import click
 def command(scale: str, work: str, width: int | None, height: int | None, reference_root: str | None,
             readme: str | None, readme_only: bool) -> None:
     """Regenerate reference_results/synthetic-SCALE/ (baselines, statistics, interventions) from the code."""
-    from ..reporting import reference
+    from .. import reference
 
     root = reference_root or reference.REFERENCE_ROOT
     if not readme_only:

@@ -21,7 +21,7 @@ def command(results: tuple[str, ...], out: str, reference: str | None, no_paper:
             resamples: int, seed: int, mix_protocols: bool) -> None:
     """One Markdown report: every paper table your results fit, the claims' verdicts, protocol ids, and the
     horizon figure (with matplotlib, the [plots] extra; the report says when it is left out)."""
-    from ..reporting.report import write_report
+    from ..reporting.paper.report import write_report
 
     done = write_report(list(results), out, reference=reference, gt_dir=gt_dir, paper=not no_paper,
                         resamples=resamples, seed=seed, allow_mixed_protocols=mix_protocols)

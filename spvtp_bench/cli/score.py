@@ -6,7 +6,7 @@ import click
 
 from ..analysis.report import score_with_phases
 from ..analysis.tables import phase_table, pick_place_table
-from ..reporting.tables import intervention_table, score_head, score_table
+from ..reporting.text import intervention_table, score_head, score_table
 
 
 @click.command("score")

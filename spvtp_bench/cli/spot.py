@@ -203,7 +203,8 @@ def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, 
                       **kw: Any) -> None:
     """Run SPOT's reference runs (train, predict, score, compare, interventions) and write
     reference_results/synthetic-SCALE/spot/ with the exact commands."""
-    from ..reporting import reference, spot_reference
+    from .. import reference
+    from ..reference import spot as spot_reference
 
     o = spot_reference.Options(scale=scale, runs=tuple(_parse_run(r) for r in runs) or spot_reference.RUNS,
                                settings=tuple(kw.pop("settings")), **kw)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..reporting.paper_tables import FORMATS, TABLE_LABELS
+from ..reporting.paper.tables import FORMATS, TABLE_LABELS
 
 
 @click.command("tables")
@@ -29,7 +29,7 @@ def command(labels: tuple[str, ...], paper: bool, rows: tuple[str, ...], referen
 
     Each table says where every row comes from; with --row and no --table, only the tables your results fill.
     """
-    from ..reporting.paper_tables import make_tables, render, write_tables
+    from ..reporting.paper.render import make_tables, render, write_tables
 
     views = make_tables(labels, paper=paper, rows=rows, reference=reference, gt_dir=gt_dir,
                         allow_mixed_protocols=mix_protocols)

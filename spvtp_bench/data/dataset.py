@@ -17,6 +17,7 @@ from ..types import BoolArray, Float32Array, UInt8Array
 from .config import SampleConfig
 from .episodes import Episode, EpisodeIndex, scan_data_root
 from .frames import FrameCache, FrameSource
+from .manifest import SplitManifest, load_manifest
 from .samples import SampleRef, build_sample_refs, episode_actions
 
 log = logging.getLogger("spvtp_bench.data")
@@ -80,8 +81,6 @@ class EgoSPTDataset:
         cache_dir: str | Path | None = None,
         frames: bool = True,
     ) -> None:
-        from ..protocol import SplitManifest, load_manifest
-
         self.config = config or SampleConfig()
         self.root = Path(root).expanduser()
         keys: list[str] | None = None
@@ -103,8 +102,6 @@ class EgoSPTDataset:
         ``spvtp-bench gt --synthetic`` builds its ground truth this way from the generator's arrays; the
         index must hold exactly the ``split`` episodes of ``manifest`` that passed the loader's checks.
         """
-        from ..protocol import SplitManifest
-
         self = cls.__new__(cls)
         self.config = index.config
         self.root = index.root

@@ -12,8 +12,8 @@ from click.testing import CliRunner
 
 from spvtp_bench.cli import main
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.reporting import claims as cl
-from spvtp_bench.reporting.results import load_results
+from spvtp_bench.reporting.paper import claims as cl
+from spvtp_bench.reporting.paper.results import load_results
 from spvtp_bench.stats.bootstrap import paired_bootstrap
 from tests.reporting.paper_fakes import fake_score_folder
 
@@ -258,7 +258,7 @@ def test_claims_and_report_cli(tmp_path: Path) -> None:
 
 
 def test_the_protocol_document_lists_every_claim_and_table() -> None:
-    from spvtp_bench.reporting.paper_tables import TABLE_LABELS
+    from spvtp_bench.reporting.paper.tables import TABLE_LABELS
 
     doc = (Path(__file__).resolve().parents[2] / "protocols" / "tables.md").read_text(encoding="utf-8")
     assert [c.id for c in cl.claims() if c.kind == "sentence" and f"`{c.id}`" not in doc] == []

@@ -358,7 +358,7 @@ def test_rows_digest_ignores_order_not_content(tmp_path: Path, tiny_gt: Path) ->
 
 def test_figures_left_out_without_matplotlib_are_announced(tmp_path: Path, tiny_gt: Path, lb_submissions: Path,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
-    from spvtp_bench.reporting import plots
+    from spvtp_bench.reporting import figures as plots
 
     monkeypatch.setattr(plots, "available", lambda: False)
     subs = tmp_path / "subs"

@@ -21,20 +21,17 @@ from click.testing import CliRunner
 from spvtp_bench.cli import main
 from spvtp_bench.data.layout import load_schema
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.reporting.paper_tables import (
+from spvtp_bench.reporting.paper.render import build_table, make_tables, part_latex, render
+from spvtp_bench.reporting.paper.results import load_results, reference_dir
+from spvtp_bench.reporting.paper.tables import (
     PAPER_DIR,
     TABLE_LABELS,
     bold_mismatches,
-    build_table,
     load_paper_table,
-    make_tables,
     normalize_latex,
     paper_latex,
-    part_latex,
-    render,
     table_from_dict,
 )
-from spvtp_bench.reporting.results import load_results, reference_dir
 from tests.reporting.paper_fakes import SCENES, expected_metric, fake_score_folder
 
 PAPER_SOURCE = Path(__file__).resolve().parents[2].parent / "shared" / "reference" / "spvtp-paper.tex"
@@ -276,7 +273,7 @@ def test_a_phase_table_says_when_its_input_does_not_exist(fakes: dict) -> None:
 @pytest.fixture(scope="module")
 def tiny_eval(tiny_gt: Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     """Two prompt variants of a noisy model, three seeds, correct and shuffled-target, scored with every output."""
-    from spvtp_bench.reporting.results import score_into
+    from spvtp_bench.reporting.paper.results import score_into
     from spvtp_bench.submission import load_gt, write_predictions
     from tests.reporting.fake_submissions import noisy
 

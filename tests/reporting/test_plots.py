@@ -11,7 +11,7 @@ from click.testing import CliRunner
 
 from spvtp_bench.cli import main
 from spvtp_bench.geometry import actions_from_relative, matrix_from_rot6d, relative_pose, rotation_about_axis
-from spvtp_bench.reporting import plots
+from spvtp_bench.reporting import figures as plots
 from spvtp_bench.submission import load_gt, write_predictions
 from tests.reporting.fake_submissions import noisy
 

@@ -11,8 +11,10 @@ import pytest
 from click.testing import CliRunner
 
 from spvtp_bench.cli import main
-from spvtp_bench.reporting.paper_tables import TABLE_LABELS, build_table, load_paper_table, make_tables, render
-from spvtp_bench.reporting.results import fit_reason, load_results
+from spvtp_bench.reporting.paper.render import build_table, make_tables, render
+from spvtp_bench.reporting.paper.results import load_results
+from spvtp_bench.reporting.paper.rows import fit_reason
+from spvtp_bench.reporting.paper.tables import TABLE_LABELS, load_paper_table
 from tests.reporting.paper_fakes import fake_score_folder
 
 IV = {"correct": 0.0, "shuffle-object": 1.0, "shuffle-target": 2.0, "swap": 3.0}
@@ -96,7 +98,7 @@ def test_report_draws_the_horizon_figure(eval_dir: Path, tmp_path: Path) -> None
 
 def test_report_says_when_figures_are_left_out_without_matplotlib(eval_dir: Path, tmp_path: Path,
                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    from spvtp_bench.reporting import plots
+    from spvtp_bench.reporting import figures as plots
 
     monkeypatch.setattr(plots, "available", lambda: False)
     code, out = run("report", "--results", f"mine={eval_dir}", "--resamples", "1000", "--out", str(tmp_path / "r"))

@@ -11,9 +11,10 @@ import pytest
 from click.testing import CliRunner
 
 from spvtp_bench.cli import main
-from spvtp_bench.reporting.paper_tables import build_table, fmt, load_paper_table, render
-from spvtp_bench.reporting.results import load_results
-from spvtp_bench.reporting.tables import compare_table, fmt_num, intervention_table, score_table
+from spvtp_bench.reporting.paper.render import build_table, render
+from spvtp_bench.reporting.paper.results import load_results
+from spvtp_bench.reporting.paper.tables import fmt, load_paper_table
+from spvtp_bench.reporting.text import compare_table, fmt_num, intervention_table, score_table
 from tests.reporting.paper_fakes import fake_score_folder
 
 

@@ -12,14 +12,9 @@ from click.testing import CliRunner
 
 from spvtp_bench.cli import main
 from spvtp_bench.errors import ConfigError, SubmissionError
-from spvtp_bench.reporting.paper_tables import (
-    build_table,
-    latex_to_text,
-    load_paper_table,
-    md_escape,
-    render,
-)
-from spvtp_bench.reporting.results import Results, load_results
+from spvtp_bench.reporting.paper.render import build_table, latex_to_text, render
+from spvtp_bench.reporting.paper.results import Results, load_results
+from spvtp_bench.reporting.paper.tables import load_paper_table, md_escape
 from tests.reporting.paper_fakes import fake_score_folder
 
 INJECTION = "zz\n\\input{/etc/passwd}\n%"

@@ -16,8 +16,8 @@ pytest.importorskip("accelerate")
 from click.testing import CliRunner  # noqa: E402
 
 from spvtp_bench.cli import main  # noqa: E402
-from spvtp_bench.reporting import spot_reference as sr  # noqa: E402
-from spvtp_bench.reporting.results import reference_results  # noqa: E402
+from spvtp_bench.reference import spot as sr  # noqa: E402
+from spvtp_bench.reporting.paper.results import reference_results  # noqa: E402
 
 MICRO = ['backbone_kwargs={"depth": 1, "embed_dim": 48, "num_heads": 2}', "backbone_image_size=28", "dim=32",
          "fusion_layers=1", "fusion_heads=2", "decoder_layers=1", "decoder_heads=2", "global_batch=8", "epochs=1",

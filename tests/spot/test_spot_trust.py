@@ -120,6 +120,7 @@ def test_a_pre_0_3_run_is_refused_with_the_migration_and_migrates(run_copy: Path
     _rehash(ck)
     with pytest.raises(ConfigError, match="pickled training_state.pt of spvtp-bench 0.2.*spvtp-bench spot migrate"):
         read_training_state(ck)
+    load_policy(run_copy)  # predicting needs only the safetensors weights: a 0.2 run still predicts
     r = CliRunner().invoke(main, ["spot", "migrate", str(run_copy)])
     assert r.exit_code == 0, r.output
     assert not (ck / LEGACY_STATE_FILE).exists()

@@ -28,9 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
-from .paper_tables import PaperTable, bold_mismatches, fmt, load_paper_table, md_escape
-from .results import Results, compared_settings
+from ...errors import ConfigError
+from .results import Results
+from .rows import cell_for, compared_settings
+from .tables import TABLE_LABELS, PaperTable, bold_mismatches, fmt, load_paper_table, md_escape
 
 V = Mapping[str, Any]  # ref name -> value (None where a partial claim lacks it)
 Holds = Callable[[V], "bool | None | tuple[bool | None, str]"]
@@ -938,8 +939,6 @@ def _consistency() -> list[Claim]:
                                            **{f"d{i}": R(PN, r, "dFDE (%)") for i, r in enumerate(NOISE)}},
         compute=lambda v: [rel(v[f"f{i}"], v["c"]) for i in range(len(NOISE))],
         paper_only=True, kind="consistency"))
-    from .paper_tables import TABLE_LABELS
-
     for label in TABLE_LABELS:
         out.append(Claim(f"bold-{label}", label, "consistency", f"what bold marks in {label}", "", {},
                          paper_only=True, kind="bold"))
@@ -1282,8 +1281,6 @@ class Located:
 
 def locate(ref: Ref, m: Matcher) -> Located | str:
     """The user's value for ``ref``, or why there is none."""
-    from .results import cell_for
-
     if ref.table is None:
         res = m.for_role(ref.row)
         if res is None:
@@ -1318,7 +1315,7 @@ def _per_sample(path: str) -> Any:
     import pandas as pd
     import pyarrow.parquet as pq
 
-    from ..metrics.core import VALUE_KEYS
+    from ...metrics.core import VALUE_KEYS
 
     cols = ["condition", "seed", "sample_id", "episode_key", "scene", *VALUE_KEYS]
     df: pd.DataFrame = pq.read_table(path, columns=cols).to_pandas()
@@ -1328,8 +1325,8 @@ def _per_sample(path: str) -> Any:
 
 def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> dict[str, Any] | str:
     """The hierarchical paired bootstrap interval of ``a - b`` from the two results' ``per_sample.parquet``."""
-    from ..scoring import MIN_EPISODES
-    from ..stats.bootstrap import paired_bootstrap
+    from ...scoring import MIN_EPISODES
+    from ...stats.bootstrap import paired_bootstrap
 
     if not a.scope or not b.scope:
         return "no interval: phase and pick/place cells have no per-sample file to resample"
@@ -1392,7 +1389,7 @@ def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, se
 
     The details name the user's results, never the paper's row they stand for alone: ``mine (as SPOT)``.
     """
-    from ..scoring import MIN_EPISODES
+    from ...scoring import MIN_EPISODES
 
     base = {"id": claim.id, "table": claim.table, "section": claim.section, "kind": claim.kind, "text": claim.text,
             "form": claim.form}
@@ -1483,7 +1480,7 @@ def _own_names(claim: Claim, located: Mapping[str, Located]) -> Callable[[str], 
 def check_results(results: Sequence[Results], ids: Sequence[str] | None = None, resamples: int = 10_000,
                   seed: int = 0, allow_mixed_protocols: bool = False) -> tuple[list[dict[str, Any]], list[str]]:
     """Every sentence claim (not the paper's own consistency checks) on the results; returns rows and notes."""
-    from ..scoring import check_bootstrap_options
+    from ...scoring import check_bootstrap_options
 
     check_bootstrap_options(resamples, seed)
     pids = {r.protocol_id for r in results if r.protocol_id}

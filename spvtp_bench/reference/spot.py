@@ -44,7 +44,8 @@ from typing import Any
 from ..analysis.five_phase import PHASES
 from ..errors import ConfigError
 from ..io import atomic_write_json, atomic_write_text
-from .reference import PROTOCOLS_ROOT, REFERENCE_ROOT, intervention_changes, scale_dir
+from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from .baselines import intervention_changes, scale_dir
 
 #: the runs of section 4: (variant, seeds)
 RUNS: tuple[tuple[str, tuple[int, ...]], ...] = (

@@ -1,7 +1,9 @@
-"""Plain-text tables: score summaries and bootstrap comparisons.
+"""Shared wording of every renderer: metric and condition labels, number formats, and the terminal tables.
 
-Every number goes through ``fmt_num``, so no table prints a signed zero (``-0.00``); prompt conditions are listed
-in the paper's order (``condition_order``: correct, shuffles, swap, jitters, scales, missing prompts).
+The one low module the renderers use (``analysis.tables``, the leaderboard, the figures, the paper's tables), so
+no renderer imports another. Every number goes through ``fmt_num``, so no table prints a signed zero
+(``-0.00``); prompt conditions are listed in the paper's order (``condition_order``: correct, shuffles, swap,
+jitters, scales, missing prompts).
 """
 
 from __future__ import annotations
@@ -125,3 +127,30 @@ def intervention_table(summary: dict[str, Any]) -> str:
         rows.append([cond, fmt_num(m["fde_cm"], 4), delta, num(m["rot_geo_deg"], 2), num(m["g_end_pct"], 2),
                      f"{num(m['combined5_pct'], 2)} / {num(m['combined10_pct'], 2)}"])
     return render(rows, ["condition", "FDE cm", "dFDE %", "Rot.geo deg", "G-end %", "Combined@5/10 %"])
+
+
+#: (key, label, unit, decimals) of every metric of the paper, in table order: the main table's metrics first
+METRICS = (
+    ("pos_l2_cm", "Pos.L2", "cm", 2), ("fde_cm", "FDE", "cm", 2), ("rot_geo_deg", "Rot.geo", "deg", 2),
+    ("grip_l1_mm", "Grip.L1", "mm", 2), ("s2_pct", "S@2", "%", 1), ("s5_pct", "S@5", "%", 1),
+    ("s10_pct", "S@10", "%", 1), ("g_end_pct", "G-end", "%", 1), ("combined10_pct", "C@10", "%", 1),
+    ("rot_geo_end_deg", "Rot.geo end", "deg", 2), ("rot6d_l2", "Rot6D L2", "", 4), ("r10_pct", "R@10", "%", 1),
+    ("r20_pct", "R@20", "%", 1), ("combined5_pct", "C@5", "%", 1),
+)
+
+
+def higher_is_better(metric: str) -> bool:
+    """Success rates (``*_pct``) rank high first; errors rank low first."""
+    return metric.endswith("_pct")
+
+
+def metric_label(metric: str) -> str:
+    for k, label, unit, _ in METRICS:
+        if k == metric:
+            return f"{label} ({unit})" if unit else label
+    return metric
+
+
+def fmt_cell(value: Any, decimals: int) -> str:
+    """A leaderboard cell: ``value`` with ``decimals`` decimals, or an en dash when there is none."""
+    return "–" if value is None else f"{value:.{decimals}f}"

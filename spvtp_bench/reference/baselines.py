@@ -1,15 +1,5 @@
-"""Regenerate the committed reference results and the README passages that quote them.
-
-Everything under ``reference_results/synthetic-<scale>/`` and every generated block of ``README.md`` comes from
-:func:`regenerate` and :func:`readme_blocks`; nothing is typed in by hand. ``tests/test_reference.py`` runs the
-same code on the tiny scale and compares with the committed files, and checks that the README's blocks are the
-rendering of the committed JSON.
-
-Regenerate (see CONTRIBUTING.md, "Golden files")::
-
-    spvtp-bench reference --scale tiny  --work /tmp/ref-tiny
-    spvtp-bench reference --scale small --work /tmp/ref-small --readme README.md
-    spvtp-bench reference --scale full --width 128 --height 72 --work /tmp/ref-full --readme README.md
+"""The baselines' reference results: regenerate ``reference_results/synthetic-<scale>/`` from the code (the demo's
+pipeline, then prompt-retrieval under every prompt condition) and render the README passages that quote them.
 
 A scale's folder holds ``<baseline>.json`` (the baseline's ``all/summary.json``), ``stats.json`` (the dataset's
 ``stats/summary.json``), ``timing.json`` (how long each stage took on the machine that ran it, for the record) and
@@ -19,26 +9,22 @@ A scale's folder holds ``<baseline>.json`` (the baseline's ``all/summary.json``)
 from __future__ import annotations
 
 import json
-import re
 import time
 from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text
+from ..io import atomic_write_json
+from ..paths import PROTOCOLS_ROOT, README, REFERENCE_ROOT
+from ..reporting.paper.results import BASELINE_LABELS as TABLE_LABELS
+from ..reporting.paper.results import INTERVENTION_MODEL
 
-REFERENCE_ROOT = Path(__file__).resolve().parents[2] / "reference_results"
-PROTOCOLS_ROOT = Path(__file__).resolve().parents[2] / "protocols"
-README = Path(__file__).resolve().parents[2] / "README.md"
-INTERVENTION_MODEL = "prompt-retrieval"
-#: the README table's order and labels
-TABLE_LABELS = {
-    "prompt-retrieval": "prompt-retrieval (history + prompt centres)",
-    "mean-chunk": "mean-chunk",
-    "nearest-neighbour": "nearest-neighbour (history only)",
-    "zero-motion": "zero-motion",
-    "constant-velocity": "constant-velocity",
-}
+__all__ = [
+    "INTERVENTION_MODEL", "PROTOCOLS_ROOT", "README", "REFERENCE_ROOT", "TABLE_COLUMNS", "TABLE_LABELS",
+    "freeze_manifest", "intervention_changes", "intervention_sentence", "reference_table", "regenerate", "scale_dir",
+    "stats_sentence",
+]
+
 TABLE_COLUMNS = [("pos_l2_cm", "Pos.L2 cm"), ("fde_cm", "FDE cm"), ("rot_geo_deg", "Rot.geo deg"),
                  ("grip_l1_mm", "Grip.L1 mm"), ("s10_pct", "S@10 %"), ("g_end_pct", "G-end %"),
                  ("combined10_pct", "C@10 %")]
@@ -50,7 +36,8 @@ def scale_dir(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> Path:
 
 def freeze_manifest(scale: str, protocols_root: str | Path = PROTOCOLS_ROOT) -> Path:
     """Write ``protocols/synthetic-<scale>/split_manifest.json`` from the episode plan (seed 0, split seed 42)."""
-    from ..protocol import synthetic_manifest, write_manifest
+    from ..protocol import write_manifest
+    from ..synth import synthetic_manifest
 
     path = Path(protocols_root) / f"synthetic-{scale}" / "split_manifest.json"
     write_manifest(synthetic_manifest(scale), path)
@@ -167,44 +154,3 @@ def stats_sentence(folder: Path) -> str:
             f"(30.3), {s['mean_strided_length']:.1f} strided steps (59.7) and {s['mean_samples_per_episode']:.1f} "
             f"samples (39.7) per episode, scene total variation between the splits {s['scene_tv_episodes']:.4f} over "
             f"episodes (0.0015).")
-
-
-def readme_blocks(reference_root: str | Path = REFERENCE_ROOT) -> dict[str, str]:
-    """Every generated README block, by name, from the committed reference JSON."""
-    blocks = {}
-    for scale in ("small", "full"):
-        folder = scale_dir(scale, reference_root)
-        if (folder / "stats.json").is_file():
-            blocks[f"reference-{scale}"] = reference_table(folder)
-            blocks[f"stats-{scale}"] = stats_sentence(folder)
-        if (folder / "interventions" / f"{INTERVENTION_MODEL}.json").is_file():
-            blocks[f"interventions-{scale}"] = intervention_sentence(folder)
-    from .spot_reference import spot_blocks
-
-    blocks.update(spot_blocks(reference_root))
-    return blocks
-
-
-_BLOCK = re.compile(r"(<!-- generated:(?P<name>[a-z0-9-]+) -->\n)(?P<body>.*?)\n?<!-- /generated -->", re.S)
-
-
-def read_blocks(text: str) -> dict[str, str]:
-    """The generated blocks of a README text, by name."""
-    return {m["name"]: m["body"] for m in _BLOCK.finditer(text)}
-
-
-def update_readme(readme: str | Path = README, reference_root: str | Path = REFERENCE_ROOT) -> list[str]:
-    """Rewrite the README's generated blocks in place; returns the names rewritten."""
-    path = Path(readme).expanduser()
-    text = path.read_text(encoding="utf-8")
-    blocks = readme_blocks(reference_root)
-    done: list[str] = []
-
-    def sub(m: re.Match[str]) -> str:
-        if m["name"] not in blocks:
-            return m.group(0)
-        done.append(m["name"])
-        return m.group(1) + blocks[m["name"]] + "\n<!-- /generated -->"
-
-    atomic_write_text(path, _BLOCK.sub(sub, text))
-    return done

@@ -257,7 +257,7 @@ def interventions_figure(effects: dict[str, dict[str, dict[str, Any]]], metric_l
     """FDE change per prompt condition against the correct prompt, with 95% paired bootstrap intervals.
 
     Args:
-        effects: model label -> condition -> ``{"delta", "ci_low", "ci_high"}`` (``leaderboard.condition_effects``).
+        effects: model label -> condition -> ``{"delta", "ci_low", "ci_high"}`` (``reporting.ranking.condition_effects``).
     """
     conds: list[str] = []
     for per in effects.values():
@@ -412,7 +412,7 @@ def model_files(path: str | Path) -> list[Path]:
             no ``primary_variant``, an unreadable file, a link outside it).
     """
     from ..scoring import expand_paths
-    from .leaderboard import SUBMISSION_FILE, drop_identical_duplicates, inspect_submission
+    from .submissions import SUBMISSION_FILE, drop_identical_duplicates, inspect_submission
 
     p = Path(path).expanduser()
     if not (p.is_dir() and (p / SUBMISSION_FILE).is_file()):
@@ -613,7 +613,7 @@ def model_effects(preds: Any, gt: Any, resamples: int, seed: int) -> dict[str, d
     """Every condition's FDE change against the correct prompt with its paired bootstrap interval."""
     from ..metrics.core import VALUE_KEYS
     from ..scoring import condition_values
-    from .leaderboard import condition_effects
+    from .ranking import condition_effects
 
     j = VALUE_KEYS.index("fde_cm")
     N = len(gt.sample_ids)

@@ -12,9 +12,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .. import __version__
-from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text, check_output_path, ensure_dir, refuse_protected_output
+from ... import __version__
+from ...errors import ConfigError
+from ...io import atomic_write_json, atomic_write_text, check_output_path, ensure_dir, refuse_protected_output
 
 if TYPE_CHECKING:
     from .results import Results
@@ -31,7 +31,7 @@ def horizon_curve(path: Path, condition: str = "correct") -> Any:
 
     import numpy as np
 
-    from ..analysis.phase_scoring import HORIZON_METRICS
+    from ...analysis.phase_scoring import HORIZON_METRICS
 
     rows = []
     try:
@@ -54,7 +54,7 @@ def horizon_curve(path: Path, condition: str = "correct") -> Any:
 def write_figures(results: Sequence[Results], folder: Path) -> tuple[list[Path], list[str]]:
     """``FOLDER/horizon.png`` and ``.pdf`` from the results' horizon curves; returns the files and what was left
     out (and why), one line each."""
-    from . import plots
+    from .. import figures as plots
 
     with_curves = [r for r in results if r.horizon is not None]
     if not with_curves:
@@ -84,8 +84,9 @@ def write_report(results: Sequence[str], out: str | Path, reference: str | None 
                  allow_mixed_protocols: bool = False) -> dict[str, Any]:
     """Write the report of ``results`` (``[NAME=]PATH`` each) into ``out``; returns what was written."""
     from . import claims as cl
-    from .paper_tables import TABLE_LABELS, build_table, load_paper_table, md_escape, render_latex, render_markdown
+    from .render import build_table, render_latex, render_markdown
     from .results import load_results, reference_results
+    from .tables import TABLE_LABELS, load_paper_table, md_escape
 
     if not results:
         raise ConfigError("no results to report on", fix="pass --results [NAME=]PATH (repeatable)")
