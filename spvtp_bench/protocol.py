@@ -31,6 +31,7 @@ from .data.manifest import (
     UNHASHED_FIELDS,
     SplitManifest,
     _hash_content,
+    check_manifest_output,
     load_manifest,
     verify_manifest,
     write_manifest,
@@ -40,7 +41,8 @@ from .io import stable_int
 
 __all__ = [
     "MANIFEST_FORMAT", "MANIFEST_VERSION", "SPLIT_RULE", "UNHASHED_FIELDS", "SplitManifest", "build_manifest",
-    "load_manifest", "manifest_for_root", "n_val_tasks", "split_tasks", "verify_manifest", "write_manifest",
+    "check_manifest_output", "load_manifest", "manifest_for_root", "n_val_tasks", "split_tasks", "verify_manifest",
+    "write_manifest",
 ]
 
 #: recorded in every manifest; v1 rounded the validation task count half up

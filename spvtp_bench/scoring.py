@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import ConfigError, SubmissionError
+from .errors import ConfigError, OutputError, SubmissionError
 from .io import atomic_path, atomic_write_json, check_output_path, ensure_dir, refuse_protected_output
 from .metrics.core import (
     METRIC_KEYS,
@@ -261,14 +261,66 @@ def check_score_output(out: str | Path) -> Path:
     return check_output_path(out, folder=True)
 
 
-def check_compare_output(out: str | Path) -> Path:
+def refuse_output_over_inputs(out: str | Path, inputs: Sequence[str | Path | None], what: str,
+                              option: str = "--out") -> None:
+    """Raise ``OutputError`` when ``out`` is one of ``inputs`` (the same file, through any link) or lies in (or
+    is) an input folder: no command writes over what it reads.
+
+    Inputs that do not exist (or are None) are skipped; the command reports them itself.
+    """
+    o = Path(out).expanduser().resolve()
+    for raw in inputs:
+        if raw is None:
+            continue
+        p = Path(raw).expanduser()
+        if not p.exists():
+            continue
+        if p.is_dir():
+            if o == p.resolve() or o.is_relative_to(p.resolve()):
+                raise OutputError(f"refusing to write the {what} into the input folder {p}", where=str(out),
+                                  fix=f"choose an {option} outside the folders the command reads")
+        elif o.exists() and o.samefile(p):
+            raise OutputError(f"refusing to write the {what} over its input {p}", where=str(out),
+                              fix=f"choose an {option} that is not one of the files the command reads")
+
+
+#: keys every ``compare`` report holds: an existing --out is replaced only when it has them all
+COMPARE_REPORT_KEYS = ("difference", "metrics", "model_a", "model_b", "protocol_id", "label_a", "label_b")
+
+
+def is_compare_report(path: Path) -> bool:
+    """Whether the file ``path`` is a JSON ``compare`` report (an object with every ``COMPARE_REPORT_KEYS`` key)."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(doc, dict) and doc.get("difference") == "A - B" and all(k in doc for k in COMPARE_REPORT_KEYS)
+
+
+def check_compare_output(out: str | Path, inputs: Sequence[str | Path | None] = ()) -> Path:
     """Check, before any work, that ``compare`` may write its JSON report to the file ``out``.
 
     Raises:
-        OutputError: ``out`` lies in a ground-truth bundle or a data root, or cannot be written.
+        OutputError: ``out`` is one of ``inputs`` (A, B, the bundle) or lies in an input folder, lies in a
+            ground-truth bundle or a data root, is an existing file that is not a compare report, or cannot be
+            written.
     """
     refuse_protected_output(out, "comparison report")
-    return check_output_path(out, folder=False)
+    refuse_output_over_inputs(out, inputs, "comparison report")
+    p = check_output_path(out, folder=False)
+    if p.exists() and not is_compare_report(p):
+        kind = "a parquet file" if p.suffix == ".parquet" or _magic(p) == b"PAR1" else "a file"
+        raise OutputError(f"refusing to overwrite {kind} that is not a compare report", where=str(p),
+                          fix="choose another --out path (a new file, or an earlier compare report)")
+    return p
+
+
+def _magic(path: Path) -> bytes:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(4)
+    except OSError:
+        return b""
 
 #: provenance columns at the end of every metrics.csv row
 PROVENANCE_COLUMNS = ("model", "variant", "protocol_id", "tool_version")
@@ -395,7 +447,7 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     """
     check_bootstrap_options(resamples, seed)
     if out is not None:
-        check_compare_output(out)
+        check_compare_output(out, (a, b, gt_dir))
     files_a, files_b = expand_paths([a]), expand_paths([b])
     gt = resolve_gt(list(files_a), gt_dir)
     pa_, pb_ = validated(files_a, gt, allow_partial), validated(files_b, gt, allow_partial)

@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from spvtp_bench.cli import main
 from spvtp_bench.metrics.core import METRIC_KEYS
+from tests.helpers import float_paths_note
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 
@@ -27,7 +28,7 @@ def test_demo_reproduces_reference_results(tiny_root: Path, tmp_path: Path) -> N
             continue
         ref = json.loads(ref_file.read_text())
         got = json.loads((out / "eval" / ref_file.stem / "all" / "summary.json").read_text())
-        assert got["protocol_id"] == ref["protocol_id"]
+        assert got["protocol_id"] == ref["protocol_id"], float_paths_note()
         for k in METRIC_KEYS:
             assert got["metrics"][k] == pytest.approx(ref["metrics"][k], rel=1e-6, abs=1e-9), (ref_file.stem, k)
     for name in ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval"):

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from spvtp_bench.errors import ConfigError
+from spvtp_bench.values import quote
 
 from .configuration import SpotConfig
 
@@ -54,6 +55,9 @@ def create_timm_model(cfg: SpotConfig) -> nn.Module:
         except TypeError:  # families without an img_size argument
             kwargs.pop("img_size")
             model = timm.create_model(cfg.backbone, **kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"timm model {cfg.backbone!r} does not take these backbone_kwargs ({quote(str(exc), 120)})",
+                          fix="remove the setting it names from backbone_kwargs") from None
     finally:
         torch.random.set_rng_state(state)
     return model
@@ -145,7 +149,11 @@ def read_state_dict(path: str | Path, backbone_name: str = "the backbone") -> di
 
             sd: Any = load_file(str(p))
         else:
-            sd = torch.load(str(p), map_location="cpu", weights_only=True)
+            import warnings
+
+            with warnings.catch_warnings():  # torch's note on the pickle protocol of a file it refuses anyway
+                warnings.simplefilter("ignore")
+                sd = torch.load(str(p), map_location="cpu", weights_only=True)
     except Exception as exc:
         raise ConfigError(f"cannot read the weights for timm model {backbone_name!r} ({type(exc).__name__})", where=str(p),
                           fix="the file is damaged or not a checkpoint; copy it again") from None

@@ -303,7 +303,11 @@ def migrate_run(run_dir: str | Path) -> list[Path]:
         if not legacy.is_file():
             continue
         try:
-            ts = torch.load(str(legacy), map_location="cpu", weights_only=True)
+            import warnings
+
+            with warnings.catch_warnings():  # torch's note on the pickle protocol of a file it refuses anyway
+                warnings.simplefilter("ignore")
+                ts = torch.load(str(legacy), map_location="cpu", weights_only=True)
         except Exception as exc:
             raise ConfigError(f"{LEGACY_STATE_FILE} holds more than tensors and plain containers, or is damaged "
                               f"({type(exc).__name__}); it was not loaded", where=str(legacy),
@@ -311,8 +315,17 @@ def migrate_run(run_dir: str | Path) -> list[Path]:
         state = _read_json(ck / "state.json", "checkpoint state.json", "retrain")
         if not isinstance(state, dict) or not isinstance(state.get("files"), dict):
             raise ConfigError("checkpoint state.json is not valid", where=str(ck / "state.json"), fix="retrain")
+        if not isinstance(ts, dict) or not {"optimizer", "scheduler", "rng_cpu"} <= set(ts):
+            raise ConfigError(f"{LEGACY_STATE_FILE} is not a SPOT training state (no optimizer, scheduler and rng_cpu)",
+                              where=str(legacy), fix="delete this checkpoint and resume from an earlier one, or retrain")
         files = {k: v for k, v in state["files"].items() if k != LEGACY_STATE_FILE}
-        files.update(write_training_state(ck, ts))
+        try:
+            files.update(write_training_state(ck, ts))
+        except TypeError as exc:  # a value no training state holds (bytes, complex ...)
+            for name in (STATE_TENSORS, STATE_JSON):
+                (ck / name).unlink(missing_ok=True)
+            raise ConfigError(f"{LEGACY_STATE_FILE} is not a SPOT training state ({exc})", where=str(legacy),
+                              fix="delete this checkpoint and resume from an earlier one, or retrain") from None
         atomic_write_json(ck / "state.json", {**state, "files": files})
         legacy.unlink()
         done.append(ck)
@@ -344,6 +357,17 @@ def save_checkpoint(run_dir: Path, name: str, model_state: dict[str, Any], train
     for old in list_checkpoints(run_dir)[:-keep]:
         shutil.rmtree(old, ignore_errors=True)
     return final
+
+
+def _load_tensors(path: Path) -> dict[str, Any]:
+    """The tensors of a safetensors file; one line naming the file when it is missing, truncated or not one."""
+    from safetensors.torch import load_file
+
+    try:
+        return load_file(str(path))
+    except Exception as exc:
+        raise ConfigError(f"cannot read {path.name} ({type(exc).__name__})", where=str(path),
+                          fix="the file is truncated or damaged; retrain or restore it") from None
 
 
 def check_tensors(own: dict[str, Any], have: dict[str, Any], where: Path, strict: bool) -> None:
@@ -391,7 +415,6 @@ def load_policy(run_or_checkpoint: str | Path, device: str = "cpu") -> tuple[Any
     Accepts a run folder (its newest checkpoint) or one checkpoint folder.
     """
     import torch
-    from safetensors.torch import load_file
 
     from .configuration import SpotConfig
     from .modeling import SpotPolicy
@@ -410,14 +433,10 @@ def load_policy(run_or_checkpoint: str | Path, device: str = "cpu") -> tuple[Any
     cfg = SpotConfig.from_dict(run["model"])
     with torch.random.fork_rng(devices=[]):
         model = SpotPolicy(cfg)
-    try:
-        sd = load_file(str(ck / MODEL_FILE))
-        if cfg.freeze_backbone:
-            bb = load_file(str(run_dir / "backbone.safetensors"))
-            sd.update({_backbone_prefix() + "model." + k: v for k, v in bb.items()})
-    except Exception as exc:
-        raise ConfigError(f"cannot read the checkpoint weights ({type(exc).__name__})", where=str(ck),
-                          fix="the files are truncated or damaged; retrain or restore them") from None
+    sd = _load_tensors(ck / MODEL_FILE)
+    if cfg.freeze_backbone:
+        bb = _load_tensors(run_dir / "backbone.safetensors")
+        sd.update({_backbone_prefix() + "model." + k: v for k, v in bb.items()})
     check_tensors(model.state_dict(), sd, ck, strict=True)
     model.load_state_dict(sd, strict=True)
     model.to(device).eval()

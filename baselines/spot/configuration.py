@@ -59,6 +59,29 @@ LIMITS = {"dim": 8192, "fusion_layers": 64, "fusion_heads": 128, "decoder_layers
           "backbone_stage": 64, "backbone_frozen_blocks": 1024}
 
 
+#: the ``timm.create_model`` arguments ``backbone_kwargs`` may set (architecture sizes of a test-sized or smaller
+#: backbone), each with its type and bound; anything else (``pretrained``, ``checkpoint_path``,
+#: ``pretrained_cfg_overlay``, ``features_only`` ...) is refused: weights come from ``--backbone-weights`` only, and
+#: nothing is downloaded
+BACKBONE_KWARGS: dict[str, tuple[type, float]] = {"depth": (int, 64), "embed_dim": (int, 4096), "num_heads": (int, 64),
+                                                  "mlp_ratio": (float, 16.0), "drop_path_rate": (float, 0.99),
+                                                  "drop_rate": (float, 0.99)}
+
+
+def _check_backbone_kwargs(kwargs: dict[str, Any]) -> None:
+    from spvtp_bench.values import quote
+
+    for key, value in kwargs.items():
+        _check(isinstance(key, str) and key in BACKBONE_KWARGS,
+               f"backbone_kwargs may not set {quote(key, 60)}",
+               f"use only {', '.join(BACKBONE_KWARGS)} (weights come from --backbone-weights)")
+        kind, top = BACKBONE_KWARGS[key]
+        ok = (isinstance(value, int) and not isinstance(value, bool)) if kind is int else (
+            isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value))
+        _check(ok and 0 <= value <= top, f"backbone_kwargs.{key} must be {'an integer' if kind is int else 'a number'} "
+               f"in [0, {top}], got {quote(value, 60)}", f"set backbone_kwargs.{key} within [0, {top}]")
+
+
 _NOUNS = {bool: "true or false", int: "an integer", float: "a finite number", str: "a string", dict: "a JSON object",
           tuple: "a list of numbers"}
 
@@ -168,6 +191,7 @@ class SpotConfig:
                "diffusion_inference_steps exceeds diffusion_train_steps", "use fewer DDIM steps")
         _check(self.feature_dtype in ("float16", "float32"), f"unknown feature dtype {self.feature_dtype!r}",
                "use float16 or float32")
+        _check_backbone_kwargs(self.backbone_kwargs)
 
     # Which prompt inputs the variant uses (the modules built follow from these).
     @property

@@ -23,17 +23,21 @@ import click
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Also write the report to this file.")
 def command(paper: bool, results: tuple[str, ...], ids: tuple[str, ...], gt_dir: str | None, resamples: int,
             seed: int, mix_protocols: bool, fmt_name: str, out: str | None) -> None:
-    """The paper's quantitative claims: recomputed from its tables (--paper), or checked on your results."""
+    """The paper's quantitative claims: recomputed from its tables (--paper), or checked on your results.
+
+    OUT must not be (or lie in) a --results path, the bundle or reference_results/, nor lie in a ground-truth
+    bundle or a data root; an existing JSON or parquet OUT is replaced only when it is an earlier claims output.
+    """
     from ..errors import ConfigError
-    from ..io import atomic_write_text, check_output_path, refuse_protected_output
+    from ..io import atomic_write_text
+    from ..paths import REFERENCE_ROOT
     from ..reporting.paper import claims as cl
-    from ..reporting.paper.results import load_results
+    from ..reporting.paper.results import load_results, split_spec
 
     if paper == bool(results):
         raise ConfigError("pass exactly one of --paper and --results", fix="e.g. `spvtp-bench claims --paper`")
-    if out is not None:
-        refuse_protected_output(out, "claims report")
-        check_output_path(out, folder=False)
+    if out is not None:  # never over an input, in a bundle or a data root, or over a JSON that is no claims output
+        cl.check_claims_output(out, [*(split_spec(r)[1] for r in results), gt_dir, REFERENCE_ROOT])
     if paper:
         rows = cl.check_paper(ids or None)
         text = (json.dumps(rows, indent=2) + "\n" if fmt_name == "json" else

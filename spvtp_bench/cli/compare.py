@@ -9,7 +9,7 @@ import click
 from ..analysis.report import compare_with_phases
 from ..analysis.tables import compare_groups_table
 from ..reporting.text import compare_table
-from ..scoring import MIN_EPISODES, MIN_RESAMPLES, compare
+from ..scoring import MIN_EPISODES, MIN_RESAMPLES, check_compare_output, compare
 
 
 @click.command("compare")
@@ -31,7 +31,13 @@ from ..scoring import MIN_EPISODES, MIN_RESAMPLES, compare
 def command(a: str, b: str, gt_dir: str | None, resamples: int, seed: int, condition: str | None,
             condition_b: str | None, allow_partial: bool, allow_few_episodes: bool, out: str | None,
             as_json: bool, phases: bool) -> None:
-    """Hierarchical paired bootstrap of A - B over seeds and validation episodes."""
+    """Hierarchical paired bootstrap of A - B over seeds and validation episodes.
+
+    OUT must not be A, B or the bundle (nor lie in their folders, a ground-truth bundle or a data root); an
+    existing OUT is replaced only when it is an earlier compare report.
+    """
+    if out is not None:
+        check_compare_output(out, (a, b, gt_dir))  # before the bootstrap
     run = compare_with_phases if phases else compare
     result = run(a, b, gt_dir=gt_dir, resamples=resamples, seed=seed, condition=condition, condition_b=condition_b,
                  allow_partial=allow_partial, allow_few_episodes=allow_few_episodes, out=out)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..reporting.leaderboard import DEFAULT_METRIC, build_leaderboard, default_build_time, write_site
+from ..reporting.leaderboard import DEFAULT_METRIC, build_leaderboard, check_site_out, default_build_time, write_site
 from ..scoring import MIN_RESAMPLES
 
 
@@ -28,9 +28,11 @@ def command(submissions: str, gt_dir: str | None, out: str, metric: str, resampl
     Each sub-folder of SUBMISSIONS is a submission: submission.json (the model card) and its predictions
     files. Invalid submissions are listed on the page with their errors (see `spvtp-bench submit-check`).
     """
+    check_site_out(out, submissions)  # before any scoring: not into a bundle, a data root or SUBMISSIONS
+    build_time = None if no_build_time else default_build_time()
     board = build_leaderboard(submissions, gt_dir=gt_dir, metric=metric, resamples=resamples, seed=seed,
                               cache_dir=cache_dir, figures=not no_figures,
-                              build_time=None if no_build_time else default_build_time(), progress=click.echo)
+                              build_time=build_time, progress=click.echo)
     page, data = write_site(board, out)
     n_ok, n_bad = len(board.data["entries"]), len(board.data["invalid"])
     click.echo(f"{n_ok} ranked, {n_bad} not ranked ({board.n_cached} scored variant(s) reused from the cache)")

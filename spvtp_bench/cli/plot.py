@@ -6,6 +6,7 @@ from typing import Any
 
 import click
 
+from ..io import refuse_protected_output
 from ..reporting import figures
 
 
@@ -13,9 +14,19 @@ def _done(paths: list[Any]) -> None:
     click.echo("wrote " + ", ".join(str(p) for p in paths))
 
 
+def _checked_out(ctx: click.Context, param: click.Parameter, value: str) -> str:
+    """``--out``, refused before any work when it lies in a ground-truth bundle or a data root."""
+    refuse_protected_output(value, "figures")
+    return value
+
+
+def _out_option(f: Any) -> Any:
+    return click.option("--out", type=click.Path(file_okay=False), default="figures", show_default=True,
+                        callback=_checked_out, help="Output folder (each figure as PNG and PDF).")(f)
+
+
 def _common(f: Any) -> Any:
-    f = click.option("--out", type=click.Path(file_okay=False), default="figures", show_default=True,
-                     help="Output folder (each figure as PNG and PDF).")(f)
+    f = _out_option(f)
     return click.option("--gt", "gt_dir", type=click.Path(), default=None,
                         help="Ground-truth bundle (default: registered one).")(f)
 
@@ -85,7 +96,7 @@ def interventions(models: tuple[str, ...], gt_dir: str | None, out: str, resampl
 
 @command.command("phases")
 @click.argument("gt_dir", type=click.Path())
-@click.option("--out", type=click.Path(file_okay=False), default="figures", show_default=True)
+@_out_option
 @click.option("--episode", default=None, help="Validation episode key (default: the first).")
 @click.option("--data-root", type=click.Path(), default=None,
               help="Synthetic data root, to draw the true boundaries (synth_truth.json).")
@@ -97,7 +108,7 @@ def phases(gt_dir: str, out: str, episode: str | None, data_root: str | None) ->
 @command.command("prompts")
 @click.argument("data_root", type=click.Path())
 @click.option("--manifest", required=True, type=click.Path(), help="Split manifest (split_manifest.json).")
-@click.option("--out", type=click.Path(file_okay=False), default="figures", show_default=True)
+@_out_option
 @click.option("--episode", default=None, help="Validation episode key (default: the first).")
 @click.option("--seed", default=0, show_default=True, help="Run seed of the interventions.")
 def prompts(data_root: str, manifest: str, out: str, episode: str | None, seed: int) -> None:

@@ -17,6 +17,8 @@ from ..harness.runner import (
     merge_predictions,
     open_validation,
     parse_shard,
+    refuse_input_files,
+    run_input_files,
     run_predictor,
 )
 from ..protocol import load_manifest
@@ -57,6 +59,11 @@ def _spec(kw: dict, condition: str, shard: str = "0/1") -> RunSpec:  # type: ign
     return check_spec(spec)  # before the predictor is built (which may load a checkpoint)
 
 
+def _inputs(kw: dict) -> list[str]:  # type: ignore[type-arg]
+    """The files the run reads (manifest, predictor file, checkpoints): no --out replaces one, --overwrite or not."""
+    return run_input_files(str(kw["manifest"]), str(kw["predictor_spec"]), parse_args(kw["predictor_args"]))
+
+
 def _load(kw: dict) -> object:  # type: ignore[type-arg]
     if kw["threads"] is not None:
         limit_threads(kw["threads"])
@@ -74,12 +81,14 @@ def predict_command(out: str, condition: str, shard: str, **kw: object) -> None:
     With --shard, give every rank the same --out: each keeps its own state in OUT.partial/, and the rank that
     finishes last joins all shards into OUT. An existing OUT is replaced only when it holds this run's own
     predictions (a rerun: same model, options, variant, condition, seed and protocol) or with --overwrite;
-    never inside a ground-truth bundle or a data root.
+    never inside a ground-truth bundle or a data root, and never over an input (the --manifest, the predictor's
+    file), --overwrite or not.
     """
     from ..io import refuse_protected_output
 
     spec = _spec(kw, condition, shard)
     refuse_protected_output(out, "predictions")
+    refuse_input_files(out, _inputs(kw))
     predictor = _load(kw)
     done = run_predictor(predictor, spec, out, model_name(predictor, str(kw["predictor_spec"])),
                          progress=not kw["quiet"], overwrite=bool(kw["overwrite"]))
@@ -118,7 +127,9 @@ def interventions_command(out: str, conditions: str, **kw: object) -> None:
     model = model_name(predictor, str(kw["predictor_spec"]))
     prepared = open_validation(specs[0])
     paths = [Path(out) / f"{c}.parquet" for c in names]
+    inputs = _inputs(kw)
     for spec, path in zip(specs, paths):  # every file, before the first condition runs
+        refuse_input_files(path, inputs)
         check_run_output(predictor, spec, path, model, prepared, overwrite=bool(kw["overwrite"]))
     for spec, path in zip(specs, paths):
         run_predictor(predictor, spec, path, model, progress=not kw["quiet"], prepared=prepared,

@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import click
 
-from ..io import check_output_path
-from ..protocol import manifest_for_root, write_manifest
+from ..protocol import check_manifest_output, manifest_for_root, write_manifest
 
 
 @click.command("split")
@@ -14,8 +13,13 @@ from ..protocol import manifest_for_root, write_manifest
 @click.option("--val-ratio", default=0.1, show_default=True, help="Fraction of each scene's tasks for validation.")
 @click.option("--out", type=click.Path(dir_okay=False), default="split_manifest.json", show_default=True)
 def command(data_root: str, seed: int, val_ratio: float, out: str) -> None:
-    """Freeze the deterministic scene-task split into a hashed manifest."""
-    check_output_path(out, folder=False)  # an unwritable --out fails before the scan
+    """Freeze the deterministic scene-task split into a hashed manifest.
+
+    An existing OUT is replaced only when it is a split manifest; never inside a ground-truth bundle or a data root.
+    """
+    # an unwritable --out, one in a bundle or a data root, or an existing file that is no split manifest fails
+    # before the scan
+    check_manifest_output(out)
     m = manifest_for_root(data_root, seed, val_ratio)
     write_manifest(m, out)
     n = m.content["n_episodes"]

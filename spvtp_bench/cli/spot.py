@@ -78,6 +78,9 @@ def command() -> None:
 def train_command(seed: int, out: str, resume: bool, no_feature_cache: bool, stop_after_steps: int | None,
                   **kw: Any) -> None:
     """Train SPOT on the training split (one process, or under `accelerate launch` / `torchrun`)."""
+    from ..io import refuse_protected_output
+
+    refuse_protected_output(out, "SPOT run folder")
     training = _spot()
     model, train = _configs(kw["preset"], kw["variant"], kw["settings"])
     job = training.TrainJob(
@@ -130,6 +133,10 @@ def probe_command(probe_variants: tuple[str, ...], out: str | None, **kw: Any) -
     from ..io import atomic_write_json
     from ..protocol import load_manifest
 
+    if out:
+        from ..io import refuse_protected_output
+
+        refuse_protected_output(out, "probe result")
     model, _ = _configs(kw["preset"], kw["variant"], kw["settings"])
     result = run_probe(kw["data_root"], load_manifest(kw["manifest"]), model, _weights(kw), config_from(kw),
                        kw["cache_dir"], tuple(probe_variants))

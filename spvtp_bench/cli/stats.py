@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from ..data.stats import compute_stats
-from ..io import check_output_path
+from ..io import check_output_path, refuse_protected_output
 from ..protocol import load_manifest
 from .options import config_from, sample_options
 
@@ -18,8 +18,9 @@ from .options import config_from, sample_options
 @click.option("--no-images", is_flag=True, help="Skip image_stats.csv (no video decoding).")
 @sample_options
 def command(data_root: str, manifest: str, out: str, outliers: int, no_images: bool, **kw: object) -> None:
-    """Write summary.json and the statistics CSV files."""
+    """Write summary.json and the statistics CSV files (never into a ground-truth bundle or a data root)."""
     m = load_manifest(manifest)
+    refuse_protected_output(out, "statistics")  # never into a ground-truth bundle or a data root (DATA_ROOT too)
     check_output_path(out, folder=True)  # an unwritable --out fails before the work
     s = compute_stats(data_root, m, out, config_from(kw), n_outliers=outliers,
                       image_stats=not no_images)

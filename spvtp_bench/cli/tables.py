@@ -29,12 +29,16 @@ def command(labels: tuple[str, ...], paper: bool, rows: tuple[str, ...], referen
 
     Each table says where every row comes from; with --row and no --table, only the tables your results fill.
     """
-    from ..reporting.paper.render import make_tables, render, write_tables
+    from ..reporting.paper.render import check_tables_output, make_tables, render, write_tables
+    from ..reporting.paper.results import split_spec
 
+    inputs = [*(split_spec(r)[1] for r in rows), gt_dir]
+    if out is not None:  # never into a --row folder or reference_results/, a bundle or a data root: before scoring
+        check_tables_output(out, inputs)
     views = make_tables(labels, paper=paper, rows=rows, reference=reference, gt_dir=gt_dir,
                         allow_mixed_protocols=mix_protocols)
     if out is not None:
-        for path in write_tables(views, fmt_name, out):
+        for path in write_tables(views, fmt_name, out, inputs):
             click.echo(f"wrote {path}")
         return
     click.echo("\n".join(render(v, fmt_name) for v in views), nl=False)

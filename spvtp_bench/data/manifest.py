@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import ManifestError
-from ..io import atomic_write_json, canonical_json, sha256_bytes
+from ..errors import ManifestError, OutputError
+from ..io import atomic_write_json, canonical_json, check_output_path, refuse_protected_output, sha256_bytes
 
 MANIFEST_FORMAT = "spvtp-split-manifest"
 MANIFEST_VERSION = 1
@@ -84,6 +84,49 @@ def load_manifest(path: str | Path) -> SplitManifest:
     return verify_manifest(content, str(p))
 
 
+def _describe_file(p: Path) -> str:
+    """What an existing non-manifest file looks like, for the refusal message."""
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(4)
+    except OSError:
+        return "a file that cannot be read"
+    if head == b"PAR1":
+        return "a parquet file"
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "a file that is not JSON"
+    if isinstance(doc, dict) and "gt_sha256" in doc and "protocol_id" in doc:
+        return "a ground-truth protocol.json"
+    return "a JSON file that is not a split manifest"
+
+
+def check_manifest_output(path: str | Path) -> Path:
+    """Check, before the scan, that ``split`` may write its manifest to ``path``.
+
+    An existing file is replaced only when it is a split manifest (its ``format`` field says so; an edited one,
+    whose hash no longer matches, may be regenerated in place).
+
+    Raises:
+        OutputError: ``path`` lies in a ground-truth bundle or an EgoSPT data root, is an existing file that is
+            not a split manifest, or cannot be written.
+    """
+    refuse_protected_output(path, "split manifest")
+    p = check_output_path(path, folder=False)
+    if p.exists():
+        try:
+            content = json.loads(p.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            content = None
+        if not (isinstance(content, dict) and content.get("format") == MANIFEST_FORMAT):
+            raise OutputError(f"refusing to overwrite an existing file that is not a split manifest "
+                              f"({_describe_file(p)})", where=str(p),
+                              fix="choose another --out path (a new file, or an existing split manifest)")
+    return p
+
+
 def write_manifest(manifest: SplitManifest, path: str | Path) -> None:
-    """Write the manifest atomically."""
+    """Write the manifest atomically; refused over a file that is not a split manifest (``check_manifest_output``)."""
+    check_manifest_output(path)
     atomic_write_json(path, manifest.content)

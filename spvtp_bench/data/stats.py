@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from ..io import atomic_path, atomic_write_json
+from ..io import atomic_path, atomic_write_json, refuse_protected_output
 from .config import SampleConfig
 from .episodes import Episode, scan_data_root
 from .samples import episode_actions, sample_id
@@ -51,7 +51,12 @@ def _write_csv(df: pd.DataFrame, path: Path) -> None:
 
 def compute_stats(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig | None = None,
                   n_outliers: int = 50, image_stats: bool = True) -> dict[str, Any]:
-    """Compute every statistics file for the episodes of ``manifest`` and write them to ``out``."""
+    """Compute every statistics file for the episodes of ``manifest`` and write them to ``out``.
+
+    Raises:
+        OutputError: ``out`` lies in a ground-truth bundle or an EgoSPT data root (``root`` included).
+    """
+    refuse_protected_output(out, "statistics")  # before the scan
     cfg = cfg or SampleConfig()
     out = Path(out)
     split_of = manifest.split_of()

@@ -28,9 +28,10 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import re
 import shutil
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -300,6 +301,34 @@ def check_run_output(predictor: Any, spec: RunSpec, out: str | Path, model: str,
     refuse_protected_output(out, "predictions")
     path = check_output_path(Path(out).expanduser(), folder=False)
     check_overwrite(path, _run_file_meta(predictor, spec, model, prepared)[2], overwrite)
+
+
+def refuse_input_files(out: str | Path, inputs: Sequence[str | Path], what: str = "predictions") -> None:
+    """Raise ``OutputError`` when ``out`` is (the same file as) one of ``inputs``: the run's own manifest, the
+    predictor's source file, a checkpoint named in its options. ``--overwrite`` never lifts this.
+
+    Inputs that are not existing files are skipped.
+    """
+    from ..errors import OutputError
+
+    o = Path(out).expanduser()
+    if not o.exists():
+        return
+    for raw in inputs:
+        p = Path(raw).expanduser()
+        if os.path.isfile(p) and o.samefile(p):
+            raise OutputError(f"refusing to write the {what} over an input of the run ({raw})", where=str(out),
+                              fix="choose another --out (--overwrite never replaces an input)")
+
+
+def run_input_files(manifest: str | Path, predictor_spec: str, predictor_args: Mapping[str, Any]) -> list[str]:
+    """The files a ``predict`` run reads that an ``--out`` must never replace: the manifest, the predictor's
+    ``path/to/file.py`` and every string option that names an existing file (a checkpoint, say)."""
+    found = [str(manifest)]
+    source = predictor_spec.rpartition(":")[0] if ":" in predictor_spec else predictor_spec
+    found += [source] if source else []
+    found += [v for v in predictor_args.values() if isinstance(v, str) and v]
+    return [f for f in found if os.path.isfile(os.path.expanduser(f))]  # False, not an error, for any odd string
 
 
 def _run_file_meta(predictor: Any, spec: RunSpec, model: str,

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError, SubmissionError
-from ..io import atomic_path, ensure_dir
+from ..io import atomic_path, ensure_dir, refuse_protected_output
 from ..types import FloatArray, IntArray
 
 #: bump when a figure's content changes (the leaderboard caches figures by it)
@@ -72,7 +72,12 @@ def save_png(fig: Any, path: str | Path, dpi: int = 100) -> Path:
 
 
 def save_figure(fig: Any, out_dir: str | Path, stem: str, dpi: int = 100) -> list[Path]:
-    """Write ``OUT/<stem>.png`` and ``OUT/<stem>.pdf`` (the same figure), without timestamps."""
+    """Write ``OUT/<stem>.png`` and ``OUT/<stem>.pdf`` (the same figure), without timestamps.
+
+    Raises:
+        OutputError: ``out_dir`` lies in a ground-truth bundle or a data root.
+    """
+    refuse_protected_output(out_dir, "figures")
     d = ensure_dir(out_dir)
     png = save_png(fig, d / f"{stem}.png", dpi)
     pdf = d / f"{stem}.pdf"

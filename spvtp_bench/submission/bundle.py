@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import __version__
 from ..data.config import SampleConfig
-from ..errors import DataError, SubmissionError
+from ..errors import DataError, OutputError, SubmissionError
 from ..io import (
     atomic_path,
     atomic_write_json,
@@ -363,28 +363,87 @@ def gt_content(ds: Any) -> dict[str, Any]:
     return {"protocol": protocol, **c, "samples_table": samples, "episodes_table": eps}
 
 
+#: the files of a bundle folder (a folder holding only these, and temporary files, is a bundle being written)
+BUNDLE_FILES = ("samples.parquet", "episodes.parquet", "protocol.json")
+
+
+def _bundle_protocol_id(folder: Path) -> str | None:
+    """The protocol id recorded in ``folder/protocol.json``, or None when it cannot be read."""
+    try:
+        pid = json.loads((folder / "protocol.json").read_text(encoding="utf-8")).get("protocol_id")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return pid if isinstance(pid, str) else None
+
+
+def check_gt_output(out: str | Path, protocol_id: str | None = None, overwrite: bool = True) -> Path:
+    """Check that a ground-truth bundle may be written into the folder ``out``.
+
+    Never into an EgoSPT data root (or a folder in one), into a folder inside another bundle, or into an existing
+    non-empty folder that is not a bundle (a predictions folder, say). Given ``protocol_id`` (the bundle about to
+    be written), an existing bundle of another protocol, or one whose ``protocol.json`` cannot be read, is
+    replaced only with ``overwrite``; one of the same protocol (a rebuild) always is.
+
+    Raises:
+        OutputError: one of the above, or ``out`` cannot be written.
+    """
+    path = Path(out).expanduser()
+    absolute = Path(os.path.abspath(path))
+    for d in [absolute, *absolute.parents]:
+        if (d / "annotations_merged.json").is_file():
+            raise OutputError(f"refusing to write the ground-truth bundle into an EgoSPT data root ({d})",
+                              where=str(path), fix="choose a --out folder outside the data root")
+        if d != absolute and (d / "protocol.json").is_file() and (d / "samples.parquet").is_file():
+            raise OutputError(f"refusing to write a ground-truth bundle inside another bundle ({d})", where=str(path),
+                              fix="choose a --out folder outside it")
+    check_output_path(path, folder=True)
+    try:
+        entries = sorted(path.iterdir()) if path.is_dir() else []
+    except OSError as exc:
+        raise output_error(exc, path) from None
+    if not entries:
+        return path
+    if not (path / "protocol.json").is_file() and not all(e.name in BUNDLE_FILES or e.name.startswith(".")
+                                                           for e in entries):
+        more = f" and {len(entries) - 1} more" if len(entries) > 1 else ""
+        raise OutputError(f"refusing to write a ground-truth bundle into a non-empty folder that is not a bundle "
+                          f"(it holds {shown(entries[0].name)}{more})",
+                          where=str(path), fix="choose a new or empty --out folder")
+    if protocol_id is not None and not overwrite:
+        found = _bundle_protocol_id(path)
+        if found != protocol_id:
+            what = (f"the bundle of another protocol ({shown(found[:16])}...; this one is {protocol_id[:16]}...)"
+                    if found is not None else "a bundle whose protocol.json cannot be read")
+            raise OutputError(f"refusing to replace {what}", where=str(path),
+                              fix="choose another --out, or pass --overwrite to replace it")
+    return path
+
+
 def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig | None = None,
-             register: bool = True) -> dict[str, Any]:
+             register: bool = True, overwrite: bool = True) -> dict[str, Any]:
     """Write the ground-truth bundle of the manifest's validation split; returns ``protocol.json``.
 
-    ``register`` points the local registry's entry for this protocol at ``out`` (``register_gt``).
+    ``register`` points the local registry's entry for this protocol at ``out`` (``register_gt``). ``out`` is
+    checked with ``check_gt_output`` (``overwrite=False``, what ``spvtp-bench gt`` passes without --overwrite,
+    refuses to replace the bundle of another protocol).
     """
     from ..data.dataset import EgoSPTDataset
 
-    check_output_path(out, folder=True)  # an unwritable folder fails before the work
+    check_gt_output(out)  # a folder it may not write fails before the work
     return write_gt(EgoSPTDataset(root, manifest=manifest, split="val", config=cfg or SampleConfig(), frames=False),
-                    out, register)
+                    out, register, overwrite=overwrite)
 
 
-def write_gt(ds: Any, out: str | Path, register: bool = True) -> dict[str, Any]:
+def write_gt(ds: Any, out: str | Path, register: bool = True, overwrite: bool = True) -> dict[str, Any]:
     """Write the bundle of a validation-split dataset (read from a data root, or simulated without video by
-    ``synth.simulated_index``); returns ``protocol.json``."""
+    ``synth.simulated_index``); returns ``protocol.json``. ``out`` and ``overwrite`` as for ``build_gt``."""
     import pyarrow.parquet as pq
 
-    check_output_path(out, folder=True)
+    check_gt_output(out)
     c = gt_content(ds)
-    out = ensure_dir(out)
     protocol = c["protocol"]
+    check_gt_output(out, str(protocol["protocol_id"]), overwrite)  # now that the protocol id is known
+    out = ensure_dir(out)
     for table, name in ((c["samples_table"], "samples.parquet"), (c["episodes_table"], "episodes.parquet")):
         with atomic_path(out / name, suffix=".parquet") as tmp:
             pq.write_table(table, tmp)

@@ -36,6 +36,13 @@ from .contract import (
 )
 
 
+def one_line(text: str) -> str:
+    """``text`` with every run of whitespace that holds a line break (newline, U+2028 ...) collapsed to a space."""
+    if len((text + ".").splitlines()) == 1:  # the "." counts a trailing line break too
+        return text
+    return " ".join(text.split())
+
+
 @dataclass
 class Issue:
     """One validation finding with a stable code."""
@@ -46,6 +53,9 @@ class Issue:
     file: str
     count: int = 0
     examples: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:  # one line each, whatever text an exception or a library embedded
+        self.message, self.fix = one_line(self.message), one_line(self.fix)
 
     def line(self) -> str:
         ex = f"; first: {', '.join(self.examples)}" if self.examples else ""
@@ -220,7 +230,8 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
         try:
             table = pq.read_table(path)
         except Exception as exc:
-            issues.append(Issue("not_parquet", f"cannot be read as parquet ({type(exc).__name__}: {shown(exc)})",
+            issues.append(Issue("not_parquet", f"cannot be read as parquet ({type(exc).__name__}: "
+                                f"{shown(' '.join(str(exc).split()))})",
                                 "write the file with spvtp_bench.submission.write_predictions", f))
             continue
         meta, meta_issues = _metadata_issues(table, gt, f)
@@ -264,6 +275,25 @@ def validate_predictions(paths: Sequence[str | Path], gt: GroundTruth, allow_par
     return ValidationReport(issues, preds, coverage, notes)
 
 
+def _metadata_fix(error: Any, meta: dict[str, str], gt: GroundTruth) -> str:
+    """The fix for the schema's objection ``error``: for the key it is about (a missing required key, or the
+    value at its path)."""
+    key = str(list(error.path)[0]) if list(error.path) else None
+    if key is None and error.validator == "required":
+        key = next((str(k) for k in error.validator_value if k not in meta), None)
+    see = "(see predictions-metadata.schema.json)"
+    if key == META_PREDICTOR_OPTIONS:
+        return (f"write {META_PREDICTOR_OPTIONS} as a JSON object of the predictor's options, e.g. "
+                f'{{"weight":3.0}} ({{}} for none), or leave it out {see}')
+    if key == META_VARIANT:
+        return f"set {META_VARIANT} to the prompt variant the predictions were made under, or leave it out {see}"
+    if key == META_PROTOCOL:
+        return f"set {META_PROTOCOL} to the bundle's protocol_id ({gt.protocol_id[:16]}...)"
+    if key == META_MODEL or key is None:
+        return f"set {META_MODEL} to your model's name {see}"
+    return f"fix the {shown(key)} metadata value {see}"
+
+
 def _metadata_issues(table: Any, gt: GroundTruth, f: str) -> tuple[dict[str, str], list[Issue]]:
     """A file's schema metadata (predictor options as canonical JSON, so files compare equal) and what is wrong
     with it: ``bad_text``, ``protocol_mismatch``, ``missing_metadata``."""
@@ -284,7 +314,7 @@ def _metadata_issues(table: Any, gt: GroundTruth, f: str) -> tuple[dict[str, str
                    and not (text_issue is not None and list(e.path)[:1] == [text_issue[0]])]
     if meta_errors:
         issues.append(Issue("missing_metadata", f"schema metadata: {shown(meta_errors[0].message, 2 * QUOTE_LIMIT)}",
-                            f"set {META_MODEL} to your model's name (see predictions-metadata.schema.json)", f))
+                            _metadata_fix(meta_errors[0], meta, gt), f))
     if META_PREDICTOR_OPTIONS in meta:
         try:
             opts = json.loads(meta[META_PREDICTOR_OPTIONS])

@@ -18,7 +18,7 @@ import pytest
 from click.testing import CliRunner
 
 from spvtp_bench.cli import main
-from spvtp_bench.errors import ConfigError
+from spvtp_bench.errors import ConfigError, OutputError, SubmissionError
 from spvtp_bench.reporting import leaderboard as lb
 from spvtp_bench.submission import load_gt, write_predictions
 from tests.reporting.fake_submissions import SPECIAL_NAME, card, noisy
@@ -371,3 +371,148 @@ def test_figures_left_out_without_matplotlib_are_announced(tmp_path: Path, tiny_
                     "--cache-dir", str(tmp_path / "c"), "--no-figures")
     assert code == 0 and "figures left out" not in out
 
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the protocol is never chosen by the submissions (F5); outputs never land in inputs (F8)
+
+OTHER_PROTOCOL = "0" * 64  # sorts before any real id: once won the tie of a 1-1 vote
+
+
+def test_submissions_naming_several_protocols_refuse_the_build_without_gt(tmp_path: Path, tiny_gt: Path) -> None:
+    """A hostile submission naming another protocol once decided (by a vote, ties by id) the bundle every
+    legitimate submission was checked against; now the build is refused and asks for --gt."""
+    gt = load_gt(tiny_gt)
+    subs = tmp_path / "subs"
+    one_file(subs / "good", gt)
+    hostile = subs / "hostile"
+    hostile.mkdir(parents=True)
+    (hostile / "submission.json").write_text(json.dumps(card("h", training_seeds=[0])))
+    write_predictions(hostile / "seed0.parquet", gt.sample_ids, noisy(gt, 2, 0.02), OTHER_PROTOCOL, "h", seed=0,
+                      variant="bbox")
+    with pytest.raises(SubmissionError, match="pass --gt GT_DIR"):
+        lb.build_leaderboard(subs, resamples=1000, cache_dir=tmp_path / "cache", figures=False)
+    code, out = run("leaderboard", str(subs), "--out", str(tmp_path / "site"), "--cache-dir", str(tmp_path / "cache"),
+                    "--no-figures", "--resamples", "1000")
+    assert code == 2 and "Traceback" not in out, out
+    (line,) = [ln for ln in out.splitlines() if ln.strip()]
+    assert line.startswith("error:") and "2 protocol ids" in line and "pass --gt GT_DIR" in line, line
+    assert repr(OTHER_PROTOCOL) in line and repr(gt.protocol_id) in line
+    assert not (tmp_path / "site").exists()
+    # with --gt the hostile submission is refused alone and the good one ranked
+    board = lb.build_leaderboard(subs, gt_dir=tiny_gt, resamples=1000, cache_dir=tmp_path / "cache", figures=False)
+    assert [e["folder"] for e in board.data["entries"]] == ["good"]
+    assert [c for i in board.data["invalid"] for c in [x["code"] for x in i["issues"]]] == ["protocol_mismatch"]
+    # one protocol named: used as before
+    shutil.rmtree(hostile)
+    board = lb.build_leaderboard(subs, resamples=1000, cache_dir=tmp_path / "cache", figures=False)
+    assert board.data["protocol_id"] == gt.protocol_id and len(board.data["entries"]) == 1
+
+
+def test_many_protocol_ids_are_quoted_and_cut(tmp_path: Path, tiny_gt: Path) -> None:
+    gt = load_gt(tiny_gt)
+    subs = tmp_path / "subs"
+    for k in range(6):
+        d = subs / f"s{k}"
+        d.mkdir(parents=True)
+        write_predictions(d / "p.parquet", gt.sample_ids, noisy(gt, 1, 0.02), f"{k}" * 64 + "\n<x>", "m", seed=0)
+    code, out = run("leaderboard", str(subs), "--out", str(tmp_path / "site"), "--cache-dir", str(tmp_path / "c"))
+    (line,) = [ln for ln in out.splitlines() if ln.strip()]
+    assert code == 2 and "6 protocol ids" in line and "and 3 more" in line and "pass --gt GT_DIR" in line, line
+    assert line.count("<x>") == 3 and len(line) < 600
+
+
+def test_submit_check_refuses_a_folder_naming_several_protocols(tmp_path: Path, tiny_gt: Path) -> None:
+    gt = load_gt(tiny_gt)
+    d = tmp_path / "subs" / "mixed"
+    one_file(d, gt)
+    write_predictions(d / "other.parquet", gt.sample_ids, noisy(gt, 2, 0.02), OTHER_PROTOCOL, "m", seed=0,
+                      variant="bbox")
+    code, out = run("submit-check", str(d), "--cache-dir", str(tmp_path / "c"))
+    assert code == 2 and out.startswith("error:") and "2 protocol ids" in out and "pass --gt GT_DIR" in out, out
+    code, out = run("submit-check", str(d), "--gt", str(tiny_gt), "--cache-dir", str(tmp_path / "c"))
+    assert code == 1 and "mixed/other.parquet: [protocol_mismatch]" in out, out
+
+
+def test_leaderboard_never_writes_into_its_inputs(tmp_path: Path, tiny_gt: Path, tiny_root: Path) -> None:
+    gt = load_gt(tiny_gt)
+    subs = tmp_path / "subs"
+    one_file(subs / "zm", gt)
+    before = sorted(p.relative_to(subs) for p in subs.rglob("*"))
+    for out, msg in [(subs, "into the submissions folder"), (subs / "zm", "into the submissions folder"),
+                     (subs / "new" / "site", "into the submissions folder"),
+                     (tiny_gt / "site", "a ground-truth bundle"), (tiny_root / "site", "an EgoSPT data root")]:
+        code, text = run("leaderboard", str(subs), "--gt", str(tiny_gt), "--out", str(out),
+                         "--cache-dir", str(tmp_path / "cache"), "--no-figures", "--resamples", "1000")
+        assert code == 2 and text.startswith("error:") and msg in text and len(text.splitlines()) == 1, (out, text)
+        assert not (tmp_path / "cache").exists()  # refused before anything is scored
+    assert sorted(p.relative_to(subs) for p in subs.rglob("*")) == before
+    assert not (tiny_gt / "site").exists() and not (tiny_root / "site").exists()
+    board = lb.build_leaderboard(subs, gt_dir=tiny_gt, resamples=1000, cache_dir=tmp_path / "cache", figures=False)
+    with pytest.raises(OutputError, match="submissions folder"):
+        lb.write_site(board, subs / "zm")
+    assert not (subs / "zm" / "index.html").exists()
+    page, _ = lb.write_site(board, tmp_path / "site")
+    assert page.is_file()
+
+
+def test_plot_never_writes_into_a_bundle_or_a_data_root(tmp_path: Path, tiny_gt: Path, tiny_root: Path) -> None:
+    pytest.importorskip("matplotlib")
+    gt = load_gt(tiny_gt)
+    f = one_file(tmp_path / "m", gt)
+    for args in (["horizon", str(f), "--gt", str(tiny_gt)], ["phases", str(tiny_gt)]):
+        for out, kind in [(tiny_gt / "figs", "a ground-truth bundle"), (tiny_root / "figs", "an EgoSPT data root"),
+                          (tiny_gt, "a ground-truth bundle")]:
+            code, text = run("plot", *args, "--out", str(out))
+            assert code == 2 and text.startswith("error:") and kind in text and len(text.splitlines()) == 1, text
+    assert not (tiny_gt / "figs").exists() and not (tiny_root / "figs").exists()
+    assert not list(tiny_gt.glob("*.png")) and not list(tiny_gt.glob("*.pdf"))
+    from spvtp_bench.reporting import figures
+
+    with pytest.raises(OutputError, match="ground-truth bundle"):
+        figures.save_figure(object(), tiny_gt / "figs", "x")
+
+
+@pytest.mark.parametrize("value", [" 12", "12 ", "\t12", "+12", "\u0663", "1\u0663", "\uff11\uff12", "12\n", " "])
+def test_source_date_epoch_takes_ascii_digits_only(monkeypatch: pytest.MonkeyPatch, value: str) -> None:
+    """``int()`` once accepted a space around the number and other scripts' digits (Arabic-Indic 3)."""
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", value)
+    with pytest.raises(ConfigError, match="SOURCE_DATE_EPOCH"):
+        lb.default_build_time()
+
+
+def test_source_date_epoch_with_a_space_is_one_line_on_the_cli(tmp_path: Path, lb_submissions: Path,
+                                                                tiny_gt: Path) -> None:
+    code, out = run("leaderboard", str(lb_submissions), "--gt", str(tiny_gt), "--out", str(tmp_path / "site"),
+                    env={"SOURCE_DATE_EPOCH": " 12"})
+    (line,) = [ln for ln in out.splitlines() if ln.strip()]
+    assert code == 2 and line.startswith("error:") and "ASCII digits" in line and "' 12'" in line, line
+
+
+# ----------------------------------------------------------------------------------------------------------
+# tables/report: the model name of a summary is one short line (L5)
+
+
+@pytest.mark.parametrize("model, msg", [("M" * 100_000, "model is 100,000 characters long (at most 200)"),
+                                        ("a\x1b[2Jb", "model holds a control character (U+001B)"),
+                                        ("line\nbreak", "model holds a control character (U+000A)")])
+def test_a_summary_model_name_too_long_or_with_control_characters_is_refused(tmp_path: Path, model: str,
+                                                                             msg: str) -> None:
+    from tests.reporting.paper_fakes import fake_score_folder
+
+    folder = fake_score_folder(tmp_path / "eval", "vision_bbox_and_bbox", seeds=(0,), per_sample=False)[0]
+    f = folder / "all" / "summary.json"
+    doc = json.loads(f.read_text())
+    doc["model"] = model
+    f.write_text(json.dumps(doc))
+    for args in (["tables", "--table", "baseline-results", "--row", f"mine={folder}"],
+                 ["tables", "--table", "baseline-results", "--row", f"mine={f}"],
+                 ["report", "--results", f"mine={folder}", "--resamples", "1000", "--out", str(tmp_path / "r")]):
+        code, out = run(*args)
+        assert code == 2 and out.startswith("error:") and msg in out and "summary.json" in out, (args, out[:500])
+        assert len(out.strip().splitlines()) == 1 and len(out) < 500
+    assert not (tmp_path / "r").exists()
+    doc["model"] = "M" * 200
+    f.write_text(json.dumps(doc))
+    code, out = run("tables", "--table", "baseline-results", "--row", f"mine={folder}")
+    assert code == 0, out[:500]

@@ -18,6 +18,7 @@ from spvtp_bench.reporting.paper.tables import load_paper_table, md_escape
 from tests.reporting.paper_fakes import fake_score_folder
 
 INJECTION = "zz\n\\input{/etc/passwd}\n%"
+ONE_LINE_INJECTION = "zz \\input{/etc/passwd} %"
 
 
 def run(*args: str) -> tuple[int, str]:
@@ -108,9 +109,11 @@ def test_a_folder_name_with_a_newline_is_refused_as_a_name(tmp_path: Path) -> No
 
 
 def hostile(folder: Path) -> Results:
-    """Results whose name and model carry LaTeX and Markdown (loaded as a library user could build them)."""
-    edit(folder, _set(["model"], INJECTION + " | **x** <script>alert(1)</script>"))
+    """Results whose name and model carry LaTeX and Markdown (built as a library user could build them: a summary
+    file with such a model name is refused by ``load_results``)."""
     res = load_results(f"mine={folder}")
+    for doc in res.summaries.values():
+        doc["model"] = INJECTION + " | **x** <script>alert(1)</script>"
     return Results(name="m_1 & **b** | <script>$x$ \\input{y} ~#%", path=INJECTION, kind="score",
                    summaries=res.summaries, scenes=res.scenes)
 
@@ -134,7 +137,10 @@ def test_latex_output_escapes_every_text_and_keeps_comments_on_one_line(folder: 
 
 
 def test_report_tex_files_carry_no_live_input(folder: Path, tmp_path: Path) -> None:
-    edit(folder, _set(["model"], INJECTION))
+    edit(folder, _set(["model"], INJECTION))  # a line break in a model name is refused at load
+    code, out = run("report", "--results", f"mine={folder}", "--resamples", "1000", "--out", str(tmp_path / "r"))
+    assert code == 2 and "model holds a control character (U+000A)" in out and not (tmp_path / "r").exists(), out
+    edit(folder, _set(["model"], ONE_LINE_INJECTION))
     code, out = run("report", "--results", f"mine={folder}", "--resamples", "1000", "--out", str(tmp_path / "r"))
     assert code == 0, out
     texs = list((tmp_path / "r" / "tables").glob("*.tex"))
@@ -142,7 +148,7 @@ def test_report_tex_files_carry_no_live_input(folder: Path, tmp_path: Path) -> N
     for tex in texs:
         assert "\\input{" not in "\n".join(live_latex_lines(tex.read_text())), tex.name
     md = (tmp_path / "r" / "report.md").read_text()
-    assert r"model zz\[U+000A\]\\input{/etc/passwd}\[U+000A\]%" in md  # visible, escaped, on one line
+    assert r"model zz \\input{/etc/passwd} %" in md  # visible and escaped
 
 
 def test_markdown_output_escapes_cells_rows_and_caption(folder: Path) -> None:

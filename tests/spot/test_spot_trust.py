@@ -285,3 +285,48 @@ def test_bad_settings_on_the_command_line_are_one_line(tiny_root: Path, tiny_man
                                       str(tmp_path / "r")])
         assert r.exit_code == 2 and "error:" in r.output and "Traceback" not in r.output, (setting, r.output)
         assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("kwargs", ['{"pretrained": true}', '{"bogus": 1}', '{"mlp_ratio": 4000}',
+                                    '{"checkpoint_path": "/tmp/x.pth"}', '{"depth": "2"}'])
+def test_backbone_kwargs_are_checked_before_timm_sees_them(kwargs: str, tiny_root: Path, tiny_manifest_path: Path,
+                                                           tmp_path: Path) -> None:
+    """Only architecture sizes, bounded: never ``pretrained`` (a download) nor a path to a checkpoint."""
+    r = CliRunner().invoke(main, ["spot", "train", "--data-root", str(tiny_root), "--manifest", str(tiny_manifest_path),
+                                  "--preset", "tiny", "--set", f"backbone_kwargs={kwargs}", "--out", str(tmp_path / "r")])
+    assert r.exit_code == 2 and "error:" in r.output and "backbone_kwargs" in r.output and "Traceback" not in r.output
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_tampered_run_json_cannot_ask_timm_for_a_download(run_copy: Path) -> None:
+    _edit_run(run_copy, lambda d: {**d, "model": {**d["model"], "backbone_kwargs": {"pretrained": True}}})
+    with pytest.raises(ConfigError, match="backbone_kwargs may not set 'pretrained'"):
+        load_policy(run_copy)
+
+
+@pytest.mark.parametrize("state", [{"optimizer": b"abc", "scheduler": {}, "rng_cpu": torch.zeros(3, dtype=torch.uint8)},
+                                   [1, 2, 3], {"optimizer": {}, "scheduler": {}, "rng_cpu": 1j}])
+def test_migrate_refuses_what_no_training_state_holds(state: Any, run_copy: Path) -> None:
+    ck = latest_checkpoint(run_copy)
+    assert ck is not None
+    for name in (STATE_TENSORS, STATE_JSON):
+        (ck / name).unlink()
+    torch.save(state, ck / LEGACY_STATE_FILE)
+    _rehash(ck)
+    r = CliRunner().invoke(main, ["spot", "migrate", str(run_copy)])
+    assert r.exit_code == 2 and "is not a SPOT training state" in r.output and "Traceback" not in r.output, r.output
+    assert (ck / LEGACY_STATE_FILE).exists() and not (ck / STATE_TENSORS).exists()
+
+
+def test_a_damaged_backbone_file_is_named(run_copy: Path) -> None:
+    (run_copy / "backbone.safetensors").write_bytes(b"not a safetensors file")
+    with pytest.raises(ConfigError, match=r"backbone\.safetensors: cannot read backbone\.safetensors"):
+        load_policy(run_copy)
+
+
+def test_spot_train_never_writes_into_a_bundle_or_data_root(tiny_root: Path, tiny_manifest_path: Path) -> None:
+    before = sorted(p.name for p in tiny_root.iterdir())
+    r = CliRunner().invoke(main, ["spot", "train", "--data-root", str(tiny_root), "--manifest", str(tiny_manifest_path),
+                                  "--preset", "tiny", "--out", str(tiny_root / "run")])
+    assert r.exit_code == 2 and "data root" in r.output
+    assert sorted(p.name for p in tiny_root.iterdir()) == before

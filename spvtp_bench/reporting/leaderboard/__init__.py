@@ -9,7 +9,8 @@ significance tiers come from the hierarchical paired bootstrap (``stats.bootstra
 Scoring results are cached per submission variant (``OUT`` of ``scoring.write_outputs`` plus a verdict), keyed
 by the predictions files' names and bytes, the protocol id, the ground-truth bundle's hash and the tool version,
 so an unchanged submission is never scored twice. Every entry carries the sha256 of each of its files and is
-checked on every read: a damaged or edited entry is a miss (rescored, said once), never trusted.
+checked on every read: a damaged or stale entry is a miss (rescored, said once), never trusted. The hashes detect
+damage, not tampering by someone who can write the build machine's cache folder (out of a submitter's reach).
 
 A submission is data: its card's text fields are one-line printable text, every message quotes at most
 ``values.QUOTE_LIMIT`` characters of a value, paths are shown relative to the submissions folder, and symbolic
@@ -58,6 +59,7 @@ from .build import (
     default_build_time,
     find_gt,
     list_submissions,
+    named_protocols,
     read_phase_views,
 )
 from .cache import (
@@ -72,16 +74,16 @@ from .cache import (
     strict_json,
     verify_entry,
 )
-from .site import embed_json, fill_template, public_data, render_page, write_site
+from .site import check_site_out, embed_json, fill_template, public_data, render_page, write_site
 
 __all__ = [
     "CACHE_VERSION", "CODES", "DEFAULT_METRIC", "ENTRY_FILE", "FIGURES_DIR", "LEADERBOARD_SCHEMA", "LEADERBOARD_VERSION",
     "MAX_CARD_BYTES", "MAX_EPOCH", "MAX_MESSAGE", "METRICS", "MULTILINE_FIELDS", "N_MAIN_METRICS", "PHASE_GROUPS",
     "RANKING_RULE", "RELIANCE_CONDITIONS", "SUBMISSION_FILE", "Leaderboard", "PairResult", "SeedValues",
     "SubmissionCheck", "VariantScore", "_entry_content", "build_leaderboard", "cache_key", "check_folder",
-    "check_metric", "check_submission", "condition_effects", "default_build_time", "default_cache_dir",
+    "check_metric", "check_site_out", "check_submission", "condition_effects", "default_build_time", "default_cache_dir",
     "drop_identical_duplicates", "embed_json", "fill_template", "find_gt", "group_by_variant", "higher_is_better",
-    "inspect_submission", "list_submissions", "metric_label", "paired_differences", "predictions_files",
+    "inspect_submission", "list_submissions", "metric_label", "named_protocols", "paired_differences", "predictions_files",
     "public_data", "rank_view", "read_card", "read_entry", "read_phase_views", "render_page", "rows_digest",
     "scan_folder", "score_cached", "strict_json", "tier_ranks", "tiers", "verify_entry", "write_site",
 ]

@@ -188,14 +188,11 @@ def check_folder(directory: str | Path, gt_dir: str | Path | None = None,
         raise SubmissionError("submission folder not found", where=str(d),
                               fix="point at a folder holding submission.json and the predictions files")
     inspected = inspect_submission(d)
-    try:
-        gt = find_gt([d], gt_dir)
-    except SubmissionError:
-        if gt_dir is not None or not inspected.issues:
-            raise
+    if gt_dir is None and inspected.issues and not named_protocols([d]):
         inspected.notes.append("not validated against a ground truth: no readable predictions file names a "
                                "protocol (fix the problems above, or pass --gt GT_DIR)")
         return _finish(inspected)
+    gt = find_gt([d], gt_dir)  # several protocol ids named in the folder: refused, as by the leaderboard
     cache = ensure_dir(Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir())
     return check_submission(d, gt, cache, inspected=inspected)
 
@@ -206,6 +203,8 @@ class Leaderboard:
 
     data: dict[str, Any]
     checks: list[SubmissionCheck]
+    #: the submissions folder it was built from (``write_site`` refuses to write into it)
+    submissions_dir: Path | None = None
 
     @property
     def n_cached(self) -> int:
@@ -225,30 +224,43 @@ def list_submissions(submissions_dir: str | Path) -> list[Path]:
     return subs
 
 
+#: how many protocol ids the "several protocols" refusal quotes
+SHOWN_PROTOCOLS = 3
+
+
+def named_protocols(submissions: Sequence[Path]) -> list[str]:
+    """Every ``spvtp.protocol_id`` the submissions' predictions files name (all files are read), sorted."""
+    from ...submission import read_protocol_id
+
+    return sorted({p for sub in submissions for p in map(read_protocol_id, predictions_files(sub)) if p is not None})
+
+
 def find_gt(submissions: Sequence[Path], gt_dir: str | Path | None) -> GroundTruth:
-    """``gt_dir``, or the registered bundle of the protocol most submissions name (one file per submission is read).
+    """``gt_dir``, or the registered bundle of the one protocol the submissions' files name.
 
-    A submission on another protocol is then refused with ``protocol_mismatch``; it never picks the bundle.
+    Submissions never choose the protocol against each other: when their files name more than one protocol id,
+    nothing is guessed (no vote, no order) and the build is refused with "pass --gt GT_DIR". A submission on
+    another protocol than ``gt_dir``'s is refused with ``protocol_mismatch``.
+
+    Raises:
+        SubmissionError: no file names a protocol, or the files name several.
     """
-    from collections import Counter
-
-    from ...submission import load_gt, lookup_gt, read_protocol_id, registered_gt
+    from ...submission import load_gt, lookup_gt
 
     if gt_dir is not None:
         return load_gt(gt_dir)
-    votes: Counter[str] = Counter()
-    for sub in submissions:
-        pid = next((p for p in map(read_protocol_id, predictions_files(sub)) if p is not None), None)
-        if pid is not None:
-            votes[pid] += 1
-    if not votes:
+    where = str(Path(submissions[0]).parent)
+    pids = named_protocols(submissions)
+    if not pids:
         raise SubmissionError("no predictions file names a protocol, so the ground truth cannot be found",
-                              where=str(Path(submissions[0]).parent), fix="pass --gt GT_DIR")
-    ranked = sorted(votes.items(), key=lambda kv: (-kv[1], kv[0]))
-    for pid, _ in ranked:
-        if registered_gt(pid) is not None:
-            return load_gt(lookup_gt(pid))
-    return load_gt(lookup_gt(ranked[0][0]))  # raises with the fix
+                              where=where, fix="pass --gt GT_DIR")
+    if len(pids) > 1:
+        shown = ", ".join(quote(p, 70) for p in pids[:SHOWN_PROTOCOLS])
+        more = f" and {len(pids) - SHOWN_PROTOCOLS:,} more" if len(pids) > SHOWN_PROTOCOLS else ""
+        raise SubmissionError(f"the predictions files name {len(pids):,} protocol ids ({shown}{more}), so the "
+                              "ground truth is not chosen from them", where=where,
+                              fix="pass --gt GT_DIR (the bundle of the protocol the leaderboard ranks)")
+    return load_gt(lookup_gt(pids[0]))
 
 
 def _metrics_view(summary: dict[str, Any], condition: str) -> dict[str, Any] | None:
@@ -337,7 +349,7 @@ def build_leaderboard(submissions_dir: str | Path, gt_dir: str | Path | None = N
         "reliance_conditions": list(RELIANCE_CONDITIONS), "scopes": scopes, "conditions": conditions,
         "phases": _phase_names(entries), "entries": entries, "rankings": rankings, "invalid": invalid,
     }
-    return Leaderboard(data, checks)
+    return Leaderboard(data, checks, Path(submissions_dir).expanduser())
 
 
 #: the latest time a footer can show (9999-12-31 23:59:59 UTC)
@@ -348,14 +360,17 @@ def default_build_time() -> str:
     """The footer's build time: ``$SOURCE_DATE_EPOCH`` when set (reproducible builds), else now, in UTC.
 
     Raises:
-        ConfigError: ``SOURCE_DATE_EPOCH`` is not an integer number of seconds in [0, ``MAX_EPOCH``].
+        ConfigError: ``SOURCE_DATE_EPOCH`` is not an integer number of seconds in [0, ``MAX_EPOCH``] written in
+            ASCII digits only (``^[0-9]+$``: no sign, no space, no other script's digits); empty counts as unset.
     """
     import datetime
 
-    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "")
     if not epoch:
         return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     try:
+        if not re.fullmatch(r"[0-9]+", epoch):  # ASCII digits only: no sign, space or other scripts' digits
+            raise ConfigError(f"SOURCE_DATE_EPOCH must be an integer written in ASCII digits, got {quote(epoch)}")
         seconds = parse_int("SOURCE_DATE_EPOCH", epoch, lo=0, hi=MAX_EPOCH)
     except ConfigError as exc:
         raise ConfigError(f"{exc.what} (seconds since 1970-01-01 UTC)", where="environment",

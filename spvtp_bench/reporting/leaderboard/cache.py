@@ -3,7 +3,12 @@
 An entry is ``OUT`` of ``scoring.write_outputs`` plus a verdict (``entry.json``), keyed by the predictions files'
 names and bytes, the protocol id, the ground-truth bundle's hash and the tool version (``cache_key``), so an
 unchanged submission is never scored twice. Every entry carries the sha256 of each of its files and is checked on
-every read (``verify_entry``): a damaged or edited entry is a miss (rescored, said once), never trusted.
+every read (``verify_entry``): a damaged or stale entry is a miss (rescored, said once), never trusted.
+
+The hashes sit beside the files they cover, so they detect damage and stale entries, not tampering: an edit
+that also rewrites the sha256 in ``entry.json`` is served. The cache lives on the build machine, out of a
+submitter's reach (a submission is only a folder of files the build reads); whoever can write the build
+machine's cache folder can change the page, so keep it writable only by the user who builds it.
 """
 
 from __future__ import annotations

@@ -10,7 +10,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from ...io import atomic_write_json, atomic_write_text, ensure_dir
+from ...errors import OutputError
+from ...io import atomic_write_json, atomic_write_text, ensure_dir, refuse_protected_output
 from ...submission import DEFAULT_CONDITION
 from ..text import fmt_cell
 from .build import Leaderboard
@@ -153,8 +154,30 @@ def render_page(data: dict[str, Any]) -> str:
     })
 
 
+def check_site_out(out: str | Path, submissions_dir: str | Path | None = None) -> None:
+    """Refuse a site folder inside a ground-truth bundle or a data root, or that is the submissions folder or lies
+    inside it (``index.html`` written into a submission folder would become part of that submission).
+
+    Raises:
+        OutputError: ``out`` is one of these places.
+    """
+    refuse_protected_output(out, "leaderboard")
+    if submissions_dir is None:
+        return
+    o, subs = Path(out).expanduser().resolve(), Path(submissions_dir).expanduser().resolve()
+    if o == subs or subs in o.parents:
+        raise OutputError("refusing to write the leaderboard into the submissions folder"
+                          + ("" if o == subs else f" ({subs})"), where=str(Path(out).expanduser()),
+                          fix="choose an --out folder outside the submissions folder")
+
+
 def write_site(board: Leaderboard, out: str | Path) -> tuple[Path, Path]:
-    """Write ``OUT/index.html`` and ``OUT/leaderboard.json`` atomically; returns both paths."""
+    """Write ``OUT/index.html`` and ``OUT/leaderboard.json`` atomically; returns both paths.
+
+    Raises:
+        OutputError: ``out`` lies in a bundle, a data root or the submissions folder (``check_site_out``).
+    """
+    check_site_out(out, board.submissions_dir)
     d = ensure_dir(out)
     page, js = d / "index.html", d / "leaderboard.json"
     atomic_write_json(js, public_data(board.data))

@@ -402,11 +402,34 @@ def make_tables(labels: Sequence[str] = (), paper: bool = True, rows: Sequence[s
     return views
 
 
-def write_tables(views: Sequence[TableView], fmt_name: str, out: str | Path) -> list[Path]:
-    """Each view as ``OUT/<label>.<ext>`` (a CSV per part), written atomically; returns the paths."""
-    from ...io import atomic_write_text, ensure_dir, refuse_protected_output
+def check_tables_output(out: str | Path, inputs: Sequence[str | Path | None] = ()) -> Path:
+    """Check, before any work, that ``tables`` may write its files into the folder ``out``.
+
+    ``inputs``: the ``--row`` paths and the ``--gt`` bundle; ``reference_results/`` (the paper's tables and the
+    synthetic reference rows) always counts as one.
+
+    Raises:
+        OutputError: ``out`` is (or lies in) an input folder or is an input file, lies in a ground-truth bundle or
+            a data root, or cannot be written.
+    """
+    from ...io import check_output_path, refuse_protected_output
+    from ...paths import REFERENCE_ROOT
+    from ...scoring import refuse_output_over_inputs
 
     refuse_protected_output(out, "tables")
+    refuse_output_over_inputs(out, [*inputs, REFERENCE_ROOT], "tables")
+    return check_output_path(out, folder=True)
+
+
+def write_tables(views: Sequence[TableView], fmt_name: str, out: str | Path,
+                 inputs: Sequence[str | Path | None] = ()) -> list[Path]:
+    """Each view as ``OUT/<label>.<ext>`` (a CSV per part), written atomically; returns the paths.
+
+    ``out`` is checked with ``check_tables_output(out, inputs)`` first.
+    """
+    from ...io import atomic_write_text, ensure_dir
+
+    check_tables_output(out, inputs)
     folder = ensure_dir(Path(out).expanduser())
     written = []
     for v in views:

@@ -8,12 +8,13 @@ has ``all/horizon.csv``); all written atomically. The report says when figures a
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ... import __version__
-from ...errors import ConfigError
+from ...errors import ConfigError, OutputError
 from ...io import atomic_write_json, atomic_write_text, check_output_path, ensure_dir, refuse_protected_output
 
 if TYPE_CHECKING:
@@ -85,13 +86,28 @@ def write_report(results: Sequence[str], out: str | Path, reference: str | None 
     """Write the report of ``results`` (``[NAME=]PATH`` each) into ``out``; returns what was written."""
     from . import claims as cl
     from .render import build_table, render_latex, render_markdown
-    from .results import load_results, reference_results
+    from .results import load_results, reference_results, split_spec
     from .tables import TABLE_LABELS, load_paper_table, md_escape
 
     if not results:
         raise ConfigError("no results to report on", fix="pass --results [NAME=]PATH (repeatable)")
+    from ...paths import REFERENCE_ROOT
+    from ...scoring import refuse_output_over_inputs
+
+    # never into (or over) what it reads: a --results path, the bundle, reference_results/
     refuse_protected_output(out, "report")
+    refuse_output_over_inputs(out, [*(split_spec(r)[1] for r in results), gt_dir, REFERENCE_ROOT], "report")
     folder = check_output_path(out, folder=True)
+    previous = folder / "claims.json"
+    if previous.exists():
+        try:
+            ours = cl.is_claims_output(json.loads(previous.read_text(encoding="utf-8")))
+        except (OSError, ValueError):
+            ours = False
+        if not ours:
+            raise OutputError("refusing to overwrite claims.json: it is not the claims file of an earlier report",
+                              where=str(previous),
+                              fix="choose another --out folder (a new one, or an earlier report's)")
     loaded = [load_results(spec, gt_dir=gt_dir) for spec in results]
     names = [r.name for r in loaded]
     if len(set(names)) != len(names):

@@ -198,8 +198,13 @@ def _summary_validator() -> Any:
     return jsonschema.Draft202012Validator(load_schema("summary.schema.json"))
 
 
+#: the longest model name a summary may hold (``values.check_text``)
+MODEL_LIMIT = 200
+
+
 def check_summary(doc: dict[str, Any], where: str) -> dict[str, Any]:
-    """``doc`` as a valid score summary: the summary schema, then finite and possible values (``check_metric_blocks``).
+    """``doc`` as a valid score summary: the summary schema, a model name of at most ``MODEL_LIMIT`` characters
+    without control characters, then finite and possible values (``check_metric_blocks``).
 
     Raises:
         SubmissionError: one line naming the first problem and where it is.
@@ -213,6 +218,12 @@ def check_summary(doc: dict[str, Any], where: str) -> dict[str, Any]:
         at = "/".join(map(str, e.path)) or "top level"
         msg = e.message if len(e.message) <= 200 else e.message[:200] + "..."
         raise SubmissionError(f"not a valid score summary: {msg} (at {at})", where=where, fix=_FIX_SUMMARY)
+    try:  # the model name is printed in every table row and heading: one short line
+        check_text("model", doc["model"], MODEL_LIMIT)
+    except ConfigError as exc:
+        raise SubmissionError(f"not a valid score summary: {exc.what} (at model)", where=where,
+                              fix="re-run `spvtp-bench score` with a model name of at most "
+                                  f"{MODEL_LIMIT} printable characters") from None
     check_metric_blocks(doc, where)
     return doc
 
