@@ -16,7 +16,7 @@ import json
 import os
 import tempfile
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -216,3 +216,26 @@ def refuse_protected_output(path: str | os.PathLike[str], what: str = "output") 
         kind = "an EgoSPT data root" if (root / "annotations_merged.json").is_file() else "a ground-truth bundle"
         raise OutputError(f"refusing to write the {what} into {kind} ({root})", where=str(Path(path).expanduser()),
                           fix="choose an output path outside it")
+
+
+def refuse_output_over_inputs(out: str | Path, inputs: Sequence[str | Path | None], what: str,
+                              option: str = "--out") -> None:
+    """Raise ``OutputError`` when ``out`` is one of ``inputs`` (the same file, through any link) or lies in (or
+    is) an input folder: no command writes over what it reads.
+
+    Inputs that do not exist (or are None) are skipped; the command reports them itself.
+    """
+    o = Path(out).expanduser().resolve()
+    for raw in inputs:
+        if raw is None:
+            continue
+        p = Path(raw).expanduser()
+        if not p.exists():
+            continue
+        if p.is_dir():
+            if o == p.resolve() or o.is_relative_to(p.resolve()):
+                raise OutputError(f"refusing to write the {what} into the input folder {p}", where=str(out),
+                                  fix=f"choose an {option} outside the folders the command reads")
+        elif o.exists() and o.samefile(p):
+            raise OutputError(f"refusing to write the {what} over its input {p}", where=str(out),
+                              fix=f"choose an {option} that is not one of the files the command reads")

@@ -21,7 +21,14 @@ import numpy as np
 
 from . import __version__
 from .errors import ConfigError, OutputError, SubmissionError
-from .io import atomic_path, atomic_write_json, check_output_path, ensure_dir, refuse_protected_output
+from .io import (
+    atomic_path,
+    atomic_write_json,
+    check_output_path,
+    ensure_dir,
+    refuse_output_over_inputs,
+    refuse_protected_output,
+)
 from .metrics.core import (
     METRIC_KEYS,
     VALUE_KEYS,
@@ -259,29 +266,6 @@ def check_score_output(out: str | Path) -> Path:
     """
     refuse_protected_output(out, "score outputs")
     return check_output_path(out, folder=True)
-
-
-def refuse_output_over_inputs(out: str | Path, inputs: Sequence[str | Path | None], what: str,
-                              option: str = "--out") -> None:
-    """Raise ``OutputError`` when ``out`` is one of ``inputs`` (the same file, through any link) or lies in (or
-    is) an input folder: no command writes over what it reads.
-
-    Inputs that do not exist (or are None) are skipped; the command reports them itself.
-    """
-    o = Path(out).expanduser().resolve()
-    for raw in inputs:
-        if raw is None:
-            continue
-        p = Path(raw).expanduser()
-        if not p.exists():
-            continue
-        if p.is_dir():
-            if o == p.resolve() or o.is_relative_to(p.resolve()):
-                raise OutputError(f"refusing to write the {what} into the input folder {p}", where=str(out),
-                                  fix=f"choose an {option} outside the folders the command reads")
-        elif o.exists() and o.samefile(p):
-            raise OutputError(f"refusing to write the {what} over its input {p}", where=str(out),
-                              fix=f"choose an {option} that is not one of the files the command reads")
 
 
 #: keys every ``compare`` report holds: an existing --out is replaced only when it has them all

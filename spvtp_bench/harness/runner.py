@@ -305,7 +305,8 @@ def check_run_output(predictor: Any, spec: RunSpec, out: str | Path, model: str,
 
 def refuse_input_files(out: str | Path, inputs: Sequence[str | Path], what: str = "predictions") -> None:
     """Raise ``OutputError`` when ``out`` is (the same file as) one of ``inputs``: the run's own manifest, the
-    predictor's source file, a checkpoint named in its options. ``--overwrite`` never lifts this.
+    predictor's source file, a checkpoint named in its options. ``--overwrite`` never lifts this (unlike
+    ``io.refuse_output_over_inputs``, which every other command uses, the fix names the flag).
 
     Inputs that are not existing files are skipped.
     """

@@ -1602,8 +1602,7 @@ def check_claims_output(out: str | Path, inputs: Sequence[str | Path | None] = (
     import json
 
     from ...errors import OutputError
-    from ...io import check_output_path, refuse_protected_output
-    from ...scoring import refuse_output_over_inputs
+    from ...io import check_output_path, refuse_output_over_inputs, refuse_protected_output
 
     refuse_protected_output(out, "claims report")
     refuse_output_over_inputs(out, inputs, "claims report")

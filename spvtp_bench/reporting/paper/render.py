@@ -412,9 +412,8 @@ def check_tables_output(out: str | Path, inputs: Sequence[str | Path | None] = (
         OutputError: ``out`` is (or lies in) an input folder or is an input file, lies in a ground-truth bundle or
             a data root, or cannot be written.
     """
-    from ...io import check_output_path, refuse_protected_output
+    from ...io import check_output_path, refuse_output_over_inputs, refuse_protected_output
     from ...paths import REFERENCE_ROOT
-    from ...scoring import refuse_output_over_inputs
 
     refuse_protected_output(out, "tables")
     refuse_output_over_inputs(out, [*inputs, REFERENCE_ROOT], "tables")

@@ -91,8 +91,8 @@ def write_report(results: Sequence[str], out: str | Path, reference: str | None 
 
     if not results:
         raise ConfigError("no results to report on", fix="pass --results [NAME=]PATH (repeatable)")
+    from ...io import refuse_output_over_inputs
     from ...paths import REFERENCE_ROOT
-    from ...scoring import refuse_output_over_inputs
 
     # never into (or over) what it reads: a --results path, the bundle, reference_results/
     refuse_protected_output(out, "report")
