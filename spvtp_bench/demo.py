@@ -14,7 +14,8 @@ from .harness.registry import PREDICTORS
 DEMO_BASELINES = ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval")
 
 
-def _reusable(root: Path, scale: str, seed: int, width: int | None = None, height: int | None = None) -> bool:
+def _reusable(root: Path, scale: str, seed: int, width: int | None = None, height: int | None = None,
+              frames: str = "rendered") -> bool:
     from .synth.generator import GENERATOR_VERSION
 
     try:
@@ -23,18 +24,48 @@ def _reusable(root: Path, scale: str, seed: int, width: int | None = None, heigh
         return False
     return (meta.get("scale") == scale and meta.get("seed") == seed
             and meta.get("generator_version") == GENERATOR_VERSION
-            and (width is None or meta.get("width") == width) and (height is None or meta.get("height") == height))
+            and (width is None or meta.get("width") == width) and (height is None or meta.get("height") == height)
+            and meta.get("frames", "rendered") == frames)
+
+
+def spot_reference_rows(gt_dir: Path, eval_dir: Path, protocol_id: str, echo: Any = click.echo,
+                        folder: Path | None = None) -> dict[str, dict[str, Any]]:
+    """Score SPOT's committed reference predictions (``folder``, by default
+    ``reference_results/synthetic-small/spot/predictions/<variant>/seed<seed>.parquet``) on the ground truth in
+    ``gt_dir`` (protocol ``protocol_id``), writing ``eval_dir/spot-<variant>/``: one row per prompt variant, mean ±
+    std over its seeds. No torch: these are prediction files. Nothing (and a note) when they were made for another
+    protocol."""
+    from .paths import REFERENCE_ROOT
+    from .scoring import score
+    from .submission import read_protocol_id
+
+    folder = REFERENCE_ROOT / "synthetic-small" / "spot" / "predictions" if folder is None else folder
+    variants = sorted(d for d in folder.iterdir() if d.is_dir()) if folder.is_dir() else []
+    rows: dict[str, dict[str, Any]] = {}
+    for vdir in variants:
+        files = sorted(vdir.glob("seed*.parquet"))
+        if not files:
+            continue
+        made_for = read_protocol_id(files[0])
+        if made_for != protocol_id:
+            echo(f"      SPOT's reference predictions ({folder}) are for protocol {str(made_for)[:16]}, this run's is "
+                 f"{protocol_id[:16]}: not shown (regenerate them with `spvtp-bench spot reference`)")
+            return {}
+        echo(f"[5/6] score SPOT's reference predictions: {vdir.name}, {len(files)} seed(s)")
+        rows[f"SPOT {vdir.name}"] = score(files, gt_dir=gt_dir, out=eval_dir / f"spot-{vdir.name}")["all"]
+    return rows
 
 
 def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0, variant: str = "vision_bbox_and_bbox",
              baselines: tuple[str, ...] = DEMO_BASELINES, echo: Any = click.echo,
              reference_dir: str | Path | None = None, width: int | None = None, height: int | None = None,
-             timing: dict[str, float] | None = None) -> dict[str, dict[str, Any]]:
+             timing: dict[str, float] | None = None, frames: str = "rendered") -> dict[str, dict[str, Any]]:
     """Synthesise (or reuse) a dataset, check it, freeze its split, build the ground truth, run the simple
     baselines under the correct prompt, score them and return their overall summaries.
 
     ``width``/``height`` override the scale's video resolution (``synth --width``); ``timing``, if given, receives
-    the wall-clock seconds of each stage."""
+    the wall-clock seconds of each stage; ``frames="blank"`` synthesises gray videos (``synth --frames blank``:
+    the same ground truth, and the simple baselines never look at a frame)."""
     import time
 
     timing = {} if timing is None else timing
@@ -52,7 +83,7 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
 
     out = Path(out)
     root = out / f"egospt-{scale}"
-    if _reusable(root, scale, seed, width, height):
+    if _reusable(root, scale, seed, width, height, frames):
         echo(f"[1/6] reusing synthetic EgoSPT ({scale}, seed {seed}) at {root}")
         try:  # how long the reused data took to make, for the record
             timing["synth_s"] = float(json.loads((out / "synth_timing.json").read_text())["synth_s"])
@@ -63,10 +94,10 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
 
         from .synth import plan_episodes
 
-        echo(f"[1/6] synthesising EgoSPT ({scale}, seed {seed}) into {root}")
+        echo(f"[1/6] synthesising EgoSPT ({scale}, seed {seed}{', blank frames' if frames == 'blank' else ''}) into {root}")
         with tqdm(total=len(plan_episodes(scale, seed)), desc="synth", unit="ep") as bar:
             generate(root, scale=scale, seed=seed, force=True, progress=lambda i, n: bar.update(1),
-                     workers=os.cpu_count() or 1, width=width, height=height)
+                     workers=os.cpu_count() or 1, width=width, height=height, frames=frames)
         timing["synth_s"] = time.perf_counter() - t0
         from .io import atomic_write_json
 
@@ -108,8 +139,10 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
         path = run_predictor(p, spec, out / "predictions" / f"{name}.parquet", model_name(p, name), prepared=prepared)
         summaries[name] = score([path], gt_dir=out / "gt", out=out / "eval" / name)["all"]
     timing["baselines_s"] = time.perf_counter() - t2
+    spot = {} if variant != "vision_bbox_and_bbox" else spot_reference_rows(out / "gt", out / "eval",
+                                                                           str(protocol["protocol_id"]), echo)
     echo("[6/6] leaderboard (validation, correct prompt, " + variant + ")")
-    echo(leaderboard_table(summaries))
+    echo(leaderboard_table({**summaries, **spot}))
     echo(f"outputs in {out}/ (eval/<baseline>/all/summary.json, stats/, gt/)")
     if reference_dir is not None:
         from .io import atomic_write_json

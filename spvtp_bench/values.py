@@ -124,3 +124,24 @@ def parse_path(name: str, value: Any) -> Path:
     if not isinstance(value, (str, os.PathLike)) or not os.fspath(value):
         raise ConfigError(f"{name} must be a path, got {quote(value)}", fix=f"write {name}=path/to/file")
     return Path(os.fspath(value)).expanduser()
+
+
+def parse_device(value: Any) -> str:
+    """A predictor's ``device`` option: ``auto`` (this rank's GPU under ``LOCAL_RANK``, the first one, or the CPU),
+    ``cpu``, ``cuda`` or ``cuda:N`` of a GPU this process has; anything else is one clear line. Imports torch."""
+    import re
+
+    import torch
+
+    text = str(value).strip().lower() if isinstance(value, str) else None
+    if text is None or not re.fullmatch(r"auto|cpu|cuda(:\d{1,3})?", text):
+        raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {quote(value, 60)}",
+                          fix="pass --predictor-arg device=cpu (or auto)")
+    if text == "auto":
+        return f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}" if torch.cuda.is_available() else "cpu"
+    if text.startswith("cuda"):
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if int(text.partition(":")[2] or 0) >= n:
+            raise ConfigError(f"device {text} is not available ({n} CUDA device(s) visible)",
+                              fix="pass --predictor-arg device=cpu, or device=auto")
+    return text

@@ -36,19 +36,12 @@ def handmade_root(root: Path, n_rows: int = 66, start: int = 2, keys: list[str] 
     return root
 
 
-def float_paths_note() -> str:
-    """Why a synthetic protocol id can differ from the committed golden files on this machine.
+def protocol_change_note() -> str:
+    """What a synthetic protocol id that differs from the committed golden files means.
 
-    The generator's float64 ``sin``/``cos``/``exp``/``arctan2``/... run numpy's AVX-512 (X86_V4) code paths on CPUs that
-    have them and other paths elsewhere; the last bits of the simulated poses differ, and the protocol id hashes
-    those bytes exactly. The committed golden files were most likely made on an X86_V4 machine.
+    The generator's float math is CPU-independent since generator version 4 (``synth/fmath.py``), so a different id
+    means the generator, the split manifests or the protocol parameters changed.
     """
-    try:
-        from numpy.lib.introspect import opt_func_info
-
-        target = opt_func_info("^sin$", "float64")["sin"]["dd"]["current"]
-    except Exception:  # older numpy: no introspection
-        target = "unknown"
-    return (f"numpy's float64 sin runs on the {target} code path here; the golden files were most likely made where "
-            "it runs on X86_V4 (AVX-512), whose last bits differ: regenerate on such a machine, or make the generator's "
-            "float math CPU-independent (see the closing notes)")
+    return ("the synthetic data or protocol changed: if on purpose, bump GENERATOR_VERSION and regenerate "
+            "protocols/synthetic-* and reference_results/synthetic-* (`spvtp-bench reference`, `spvtp-bench spot "
+            "reference`); if not, a change made the generator's bytes depend on the machine (see synth/fmath.py)")

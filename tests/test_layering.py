@@ -26,6 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("spvtp_bench.protocol",),
     ("spvtp_bench.synth", "spvtp_bench.submission"),
     ("spvtp_bench.harness", "spvtp_bench.scoring"),
+    ("spvtp_bench.interop",),  # other toolkits' dataset formats (LeRobot): data and harness frames, written out
     ("spvtp_bench.reporting.text",),  # labels, number formats, terminal tables: every renderer's wording
     ("spvtp_bench.analysis",),
     ("spvtp_bench.reporting.ranking", "spvtp_bench.reporting.submissions"),
@@ -210,3 +211,14 @@ def test_lazy_and_type_checking_imports_count(tmp_path: Path) -> None:
     got = imports("spvtp_bench.data.probe", source, known)
     assert got == [("typing", 1), ("spvtp_bench.reporting.figures", 3), ("spvtp_bench.demo", 5),
                    ("spvtp_bench.data.manifest", 6)]
+
+
+def test_every_package_is_in_the_wheel() -> None:
+    """A package folder missing from pyproject's ``packages`` installs in editable mode and breaks a wheel install."""
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    root = Path(__file__).resolve().parents[1]
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(root).parts) for p in (root / "spvtp_bench").rglob("__init__.py")}
+    found |= {"spvtp_baselines" + "".join(f".{x}" for x in p.parent.relative_to(root / "baselines").parts)
+              for p in (root / "baselines").rglob("__init__.py")}
+    assert found - listed == set(), f"add to [tool.setuptools] packages: {sorted(found - listed)}"

@@ -11,7 +11,7 @@ import pytest
 
 from spvtp_bench import reference
 from spvtp_bench.metrics.core import METRIC_KEYS
-from tests.helpers import float_paths_note
+from tests.helpers import protocol_change_note
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -49,7 +49,7 @@ def test_tiny_reference_regenerates_from_the_code(tiny_root: Path, tmp_path: Pat
         if rel.name == "timing.json":
             continue  # wall-clock, for the record only
         got_id = json.loads((dest / rel).read_text()).get("protocol_id")
-        assert got_id == json.loads((REFERENCE / "synthetic-tiny" / rel).read_text()).get("protocol_id"), float_paths_note()
+        assert got_id == json.loads((REFERENCE / "synthetic-tiny" / rel).read_text()).get("protocol_id"), protocol_change_note()
         assert_same(json.loads((dest / rel).read_text()), json.loads((REFERENCE / "synthetic-tiny" / rel).read_text()),
                     str(rel))
 

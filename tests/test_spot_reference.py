@@ -23,6 +23,7 @@ from spvtp_bench.reference import spot as sr
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 SPOT = REFERENCE / "synthetic-small" / "spot"
+PROTOCOLS = REFERENCE.parent / "protocols" / "synthetic-small"
 
 
 def _load(rel: str) -> Any:
@@ -219,14 +220,43 @@ def test_committed_folder_is_complete() -> None:
         for part in ("phases/summary.json", "pick_place/summary.json"):
             assert (SPOT / v / part).is_file()
         assert "$W/runs/" in json.dumps(s)  # the scratch folder is scrubbed, the option kept
+    import pyarrow.parquet as pq
+
+    for v, seeds in sr.RUNS:
+        assert sorted(p.name for p in (SPOT / sr.PREDICTIONS_DIR / v).iterdir()) == sorted(f"seed{s}.parquet"
+                                                                                          for s in seeds)
     for f in SPOT.rglob("*"):
         if f.is_file():
-            text = f.read_text(encoding="utf-8").replace("export W=/tmp/spot-ref", "")  # commands.md's example
+            if f.suffix == ".parquet":
+                meta = {k.decode(): v.decode() for k, v in (pq.read_schema(f).metadata or {}).items()}
+                text = json.dumps(meta)
+                assert "$W/runs/" in meta["spvtp.predictor_options"]
+            else:
+                text = f.read_text(encoding="utf-8").replace("export W=/tmp/spot-ref", "")  # commands.md's example
             for machine in ("/tmp/", "/root/", "/home/", str(REFERENCE.parent)):
                 assert machine not in text, (f, machine)
     protocol = json.loads((REFERENCE / "synthetic-small" / "prompt-retrieval.json").read_text())["protocol_id"]
     assert {r["protocol_id"] for r in _load("runs.json")["runs"]} == {protocol}
     assert all(r["global_step"] > 0 and r["validation"] for r in _load("runs.json")["runs"])
+
+
+def test_committed_predictions_are_the_scored_ones(tmp_path: Path) -> None:
+    """What `demo` shows for SPOT is what `spot reference` scored: the committed prediction files of each variant,
+    scored on the synthetic-small ground truth (built from the generator, no video), give the committed summary."""
+    from spvtp_bench.demo import spot_reference_rows
+
+    gt = tmp_path / "gt"
+    r = CliRunner().invoke(main, ["gt", "--synthetic", "small", "--manifest", str(PROTOCOLS / "split_manifest.json"),
+                                  "--out", str(gt), "--no-register"])
+    assert r.exit_code == 0, r.output
+    pid = json.loads((gt / "protocol.json").read_text())["protocol_id"]
+    rows = spot_reference_rows(gt, tmp_path / "eval", pid, echo=lambda _line: None)
+    assert sorted(rows) == sorted(f"SPOT {v}" for v, _ in sr.RUNS)
+    for v, _ in sr.RUNS:
+        committed = _load(f"{v}/all/summary.json")
+        assert rows[f"SPOT {v}"]["seeds"] == committed["seeds"] and rows[f"SPOT {v}"]["protocol_id"] == pid
+        for k, value in committed["metrics"].items():
+            assert rows[f"SPOT {v}"]["metrics"][k] == pytest.approx(value, rel=1e-9, abs=1e-12), (v, k)
 
 
 def test_committed_results_show_the_finding() -> None:

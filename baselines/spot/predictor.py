@@ -13,7 +13,6 @@ does not depend on batch size, order or device count.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -21,32 +20,11 @@ import numpy as np
 
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import PredictorContext, SampleBatch
-from spvtp_bench.values import parse_bool, parse_float, parse_int, parse_path, quote
+from spvtp_bench.values import parse_bool, parse_device, parse_float, parse_int, parse_path
 
 _LOADED: dict[tuple[str, str], tuple[Any, dict[str, Any], dict[str, Any]]] = {}
 #: checkpoint loads per process (the tests check that a run loads the model once)
 LOADS = {"count": 0}
-
-
-def _device(name: Any) -> str:
-    """``auto``, ``cpu``, ``cuda`` or ``cuda:N`` of a GPU this process has; anything else is one clear line."""
-    import re
-
-    import torch
-
-    text = str(name).strip().lower() if isinstance(name, str) else None
-    if text is None or not re.fullmatch(r"auto|cpu|cuda(:\d{1,3})?", text):
-        raise ConfigError(f"device must be auto, cpu, cuda or cuda:N, got {quote(name, 60)}",
-                          fix="pass --predictor-arg device=cpu (or auto)")
-    if text == "auto":
-        return f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}" if torch.cuda.is_available() else "cpu"
-    if text.startswith("cuda"):
-        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
-        index = int(text.partition(":")[2] or 0)
-        if index >= n:
-            raise ConfigError(f"device {text} is not available ({n} CUDA device(s) visible)",
-                              fix="pass --predictor-arg device=cpu, or device=auto")
-    return text
 
 
 def _feature_cache(value: Any) -> str | None:
@@ -106,7 +84,7 @@ class SpotPredictor:
                  feature_cache: str | None = "auto", memo_gib: float = 1.0, noise_seed: int | str = 0) -> None:
         from .checkpoint import read_run
 
-        self.device = _device(device)
+        self.device = parse_device(device)
         self.template = str(parse_path("checkpoint", checkpoint))
         self.allow_mismatch = parse_bool("allow_mismatch", allow_mismatch)
         self.feature_cache = _feature_cache(feature_cache)

@@ -74,6 +74,9 @@ def _register() -> None:
 
     for mod in (tables, claims, report):
         main.add_command(mod.command)
+    from . import export
+
+    main.add_command(export.command)
     from .options import expand_user_paths
 
     expand_user_paths(main)  # every path option of every command expands ~

@@ -8,6 +8,7 @@ import click
 
 from ..io import check_output_path
 from ..synth import SCALES, generate, plan_episodes
+from ..synth.generator import FRAMES
 
 
 @click.command("synth")
@@ -19,8 +20,11 @@ from ..synth import SCALES, generate, plan_episodes
 @click.option("--height", type=int, default=None, help="Override the scale's video height (even).")
 @click.option("--force", is_flag=True, help="Replace OUT if it exists.")
 @click.option("--workers", type=int, default=None, help="Render processes (default: the CPU count); same bytes.")
+@click.option("--frames", type=click.Choice(FRAMES), default="rendered", show_default=True,
+              help="blank: uniform gray videos, every other file the same (the same ground truth and protocol id), "
+                   "for pose-only work; many times faster.")
 def command(out: str, scale: str, seed: int, width: int | None, height: int | None, force: bool,
-            workers: int | None) -> None:
+            workers: int | None, frames: str) -> None:
     """Generate a synthetic EgoSPT dataset in the real processed layout."""
     from tqdm import tqdm
 
@@ -28,5 +32,5 @@ def command(out: str, scale: str, seed: int, width: int | None, height: int | No
     n = len(plan_episodes(scale, seed))
     with tqdm(total=n, desc=f"synth {scale}", unit="ep") as bar:
         generate(out, scale=scale, seed=seed, force=force, width=width, height=height,
-                 progress=lambda i, _n: bar.update(1), workers=workers or os.cpu_count() or 1)
+                 progress=lambda i, _n: bar.update(1), workers=workers or os.cpu_count() or 1, frames=frames)
     click.echo(f"wrote {n} episodes to {out}")

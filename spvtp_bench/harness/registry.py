@@ -21,6 +21,7 @@ PREDICTORS: dict[str, str] = {
     "nearest-neighbour": "spvtp_baselines.nearest_neighbour:NearestNeighbour",
     "prompt-retrieval": "spvtp_baselines.prompt_retrieval:PromptRetrieval",
     "spot": "spvtp_baselines.spot.predictor:SpotPredictor",  # needs the [spot] extra
+    "lerobot": "spvtp_baselines.lerobot_policy:LeRobotPolicy",  # needs the [lerobot] extra (Python >= 3.12)
 }
 
 

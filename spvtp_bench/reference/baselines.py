@@ -46,10 +46,11 @@ def freeze_manifest(scale: str, protocols_root: str | Path = PROTOCOLS_ROOT) -> 
 
 def regenerate(scale: str, work: str | Path, reference_root: str | Path = REFERENCE_ROOT, seed: int = 0,
                width: int | None = None, height: int | None = None, echo: Any = print,
-               protocols_root: str | Path | None = PROTOCOLS_ROOT) -> Path:
+               protocols_root: str | Path | None = PROTOCOLS_ROOT, frames: str = "rendered") -> Path:
     """Freeze the scale's split manifest, run the demo's pipeline and write its reference folder; returns it.
 
     ``protocols_root=None`` leaves the frozen manifests alone (the demo then checks the split against them).
+    ``frames="blank"`` synthesises gray videos: the baselines read no frame, so every file written is the same.
     """
     from ..demo import run_demo
     from ..harness.prompts import CONDITIONS
@@ -65,7 +66,7 @@ def regenerate(scale: str, work: str | Path, reference_root: str | Path = REFERE
     t0 = time.perf_counter()
     timing: dict[str, float] = {}
     run_demo(out=work, scale=scale, seed=seed, echo=echo, reference_dir=dest, width=width, height=height,
-             timing=timing)
+             timing=timing, frames=frames)
     stats = json.loads((work / "stats" / "summary.json").read_text())
     stats["data_root"] = f"<synthetic {scale}, seed {seed}>"  # the scratch path would make the file machine-specific
     atomic_write_json(dest / "stats.json", stats)
@@ -86,7 +87,7 @@ def regenerate(scale: str, work: str | Path, reference_root: str | Path = REFERE
     atomic_write_json(dest / "interventions" / f"{INTERVENTION_MODEL}.json", summary)
     timing["interventions_s"] = time.perf_counter() - t1
     timing["total_s"] = time.perf_counter() - t0
-    atomic_write_json(dest / "timing.json", {"scale": scale, "width": width, "height": height,
+    atomic_write_json(dest / "timing.json", {"scale": scale, "width": width, "height": height, "frames": frames,
                                              **{k: round(v, 1) for k, v in sorted(timing.items())},
                                              "note": "wall-clock seconds on the machine that regenerated this "
                                                      "folder; for the record, not compared by any test"})

@@ -15,6 +15,8 @@ The committed folder::
         all/summary.json ...           parquet): all/ and per-scene summaries, phases/, pick_place/
       compare/<a>-vs-<b>.json          `spvtp-bench compare --out` (hierarchical paired bootstrap, phase groups)
       interventions/<variant>-s<seed>.json   the all/summary.json of the checkpoint under every condition
+      predictions/<variant>/seed<seed>.parquet   the predictions that were scored (checkpoint paths as $W/...),
+                                       so `demo` and `score` reproduce SPOT's rows without torch
       claims.md                        `spvtp-bench claims` on these results: which of the paper's claims hold here
       timing.json                      wall-clock seconds of each stage, for the record
 
@@ -70,6 +72,8 @@ VARIANT_LABELS = {
     "target_only": "SPOT, target only (`target_only`)",
     "none": "SPOT, no prompt (`none`)",
 }
+#: the committed per-seed prediction files, ``spot/predictions/<variant>/seed<seed>.parquet`` (scored by ``demo``)
+PREDICTIONS_DIR = "predictions"
 W = "{W}"  # the scratch folder in a command's arguments; shown as $W in commands.md
 
 
@@ -421,6 +425,28 @@ def _roots(work: Path) -> list[tuple[str, str]]:
     return sorted(roots.items(), key=lambda kv: -len(kv[0]))  # longest first: a path inside another
 
 
+def _prediction_file(work: Path, variant: str, seed: int) -> Path:
+    f = work / "preds" / variant / f"seed{seed}.parquet"
+    if not f.is_file():
+        raise ConfigError(f"no predictions of {variant} seed {seed}", where=str(f),
+                          fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing")
+    return f
+
+
+def _copy_predictions(src: Path, dest: Path, roots: Sequence[tuple[str, str]]) -> None:
+    """Copy a predictions file, its columns as they are, its metadata with machine paths replaced (the
+    checkpoint path in ``spvtp.predictor_options``)."""
+    import pyarrow.parquet as pq
+
+    from ..io import atomic_path
+
+    table = pq.read_table(src)
+    meta = {k: _scrub(v.decode("utf-8"), roots).encode("utf-8") for k, v in (table.schema.metadata or {}).items()}
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(dest, suffix=".parquet") as tmp:
+        pq.write_table(table.replace_schema_metadata(meta), tmp)
+
+
 def _read(path: Path, what: str) -> Any:
     try:
         return json.loads(path.read_text(encoding="utf-8"))
@@ -492,6 +518,8 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     f = work / "interventions" / f"{name}-eval" / "all" / "summary.json"
     files[f"interventions/{name}.json"] = _checked(_read(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
     files["runs.json"] = {"preset": o.preset, "settings": list(o.settings), "runs": runs}
+    predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, v, s) for v, seeds in o.runs
+                   for s in seeds}
     try:
         claims = (work / "claims.md").read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -510,6 +538,8 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     try:
         for rel, doc in files.items():
             atomic_write_json(tmp / rel, _scrub(doc, roots))
+        for rel, src in predictions.items():
+            _copy_predictions(src, tmp / rel, roots)
         atomic_write_text(tmp / "commands.md", commands_text(o))
         atomic_write_text(tmp / "claims.md", _scrub(claims, roots))
         if dest.exists():

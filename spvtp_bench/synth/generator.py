@@ -29,6 +29,7 @@ from ..data.video import VideoInfo
 from ..data.writer import write_episode
 from ..errors import ConfigError
 from ..io import dumps_pretty, stable_int
+from . import fmath as fm
 from .render import FisheyeCamera, Primitive, Renderer, vecmat
 from .scene import (
     FORK_HEIGHT_M,
@@ -48,7 +49,8 @@ from .trajectory import TrajectoryPlan, plan_trajectory
 
 FPS = 30
 TRUTH_FILE = "synth_truth.json"
-GENERATOR_VERSION = 3
+#: 4: trigonometry from `fmath` (the same bits on every CPU); 3 and older used numpy's, whose last bits vary by CPU
+GENERATOR_VERSION = 4
 #: the paper's per-scene episode counts (full EgoSPT)
 FULL_EPISODES = {"scene1": 931, "scene2": 919, "scene3": 991}
 
@@ -206,7 +208,7 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
     static = _static_primitives(layout, skip=obj)
     i_att = min(int(round(attach_s * FPS)), n_video - 1)
     offset_c = vecmat(np.array([fork0.x, FORK_HEIGHT_M, fork0.z]) - pos[i_att], R[i_att])
-    dir_c = vecmat(np.array([np.cos(fork0.yaw), 0.0, np.sin(fork0.yaw)]), R[i_att])
+    dir_c = vecmat(np.array([fm.cos(fork0.yaw), 0.0, fm.sin(fork0.yaw)]), R[i_att])
     frames = np.empty((n_video, scale.height, scale.width, 3), dtype=np.uint8)
     for i in range(n_video):
         if i < i_att:
@@ -214,7 +216,7 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
         elif times[i] < detach_s:
             ctr = pos[i] + vecmat(offset_c, R[i].T)
             d = vecmat(dir_c, R[i].T)
-            fork = fork_primitives(Placed(obj, ctr[0], ctr[2], float(np.arctan2(d[2], d[0]))), height_m=float(ctr[1]),
+            fork = fork_primitives(Placed(obj, ctr[0], ctr[2], float(fm.arctan2(d[2], d[0]))), height_m=float(ctr[1]),
                                    index=FORKS.index(obj))
         else:
             tx, tz = traj.target_xz
@@ -246,13 +248,37 @@ def episode_annotation(sim: dict[str, Any], scale: Scale, cam: FisheyeCamera) ->
 
 
 _RENDERERS: dict[tuple[int, int], Renderer] = {}
+_CAMERAS: dict[tuple[int, int], FisheyeCamera] = {}
 
 
-def _write_one(job: tuple[EpisodePlan, int, Scale, str]) -> tuple[dict[str, Any], dict[str, Any]]:
+#: what the videos show: ``rendered`` (the scene, as seen by the gripper camera) or ``blank`` (a uniform gray,
+#: every other file byte-identical: for pose-only work, such as the simple baselines on the paper-size protocol)
+FRAMES = ("rendered", "blank")
+BLANK_GRAY = 128
+
+
+def _blank_episode(plan: EpisodePlan, seed: int, scale: Scale) -> dict[str, Any]:
+    """``render_episode`` without rendering: the same arrays, annotation and truth, uniform gray frames."""
+    sim = simulate_episode(plan, seed, scale)
+    frames = np.full((len(sim["times"]), scale.height, scale.width, 3), BLANK_GRAY, dtype=np.uint8)
+    size = (scale.width, scale.height)
+    if size not in _CAMERAS:  # built once per process: its rays cost a few trigonometric passes per pixel
+        _CAMERAS[size] = FisheyeCamera(*size)
+    cam = _CAMERAS[size]
+    return {"frames": frames, "valid_indices": sim["valid_indices"], "pose_interp": sim["pose_interp"],
+            "gripper_widths": sim["gripper_widths"], "annotation": episode_annotation(sim, scale, cam),
+            "truth": sim["truth"]}
+
+
+def _write_one(job: tuple[EpisodePlan, int, Scale, str, str]) -> tuple[dict[str, Any], dict[str, Any]]:
     """Render and write one episode (runs in a worker process); returns its annotation and truth."""
-    plan, seed, sc, tmp = job
-    renderer = _RENDERERS.setdefault((sc.width, sc.height), Renderer(sc.width, sc.height))
-    ep = render_episode(plan, seed, sc, renderer)
+    plan, seed, sc, tmp, frames = job
+    if frames == "blank":
+        ep = _blank_episode(plan, seed, sc)
+    else:
+        if (sc.width, sc.height) not in _RENDERERS:
+            _RENDERERS[(sc.width, sc.height)] = Renderer(sc.width, sc.height)
+        ep = render_episode(plan, seed, sc, _RENDERERS[(sc.width, sc.height)])
     key = EpisodeKey(plan.scene, plan.task, plan.episode)
     write_episode(tmp, key, ep["frames"], ep["valid_indices"], ep["pose_interp"], ep["gripper_widths"], FPS)
     return ep["annotation"], ep["truth"]
@@ -267,16 +293,20 @@ def generate(
     height: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     workers: int = 1,
+    frames: str = "rendered",
 ) -> Path:
     """Generate a synthetic EgoSPT root at ``out``; written in a temporary folder and renamed into place.
 
     Episodes are independent, so ``workers`` processes render them in parallel; the bytes written do not
-    depend on the number of workers.
+    depend on the number of workers. ``frames="blank"`` writes uniform gray videos instead of rendering (see
+    ``FRAMES``); every other file is the same, so is the ground truth and its protocol id.
     """
     out = Path(out)
     if out.exists():
         if not force:
             raise ConfigError(f"{out} already exists", where=str(out), fix="pass --force to replace it, or choose another folder")
+    if frames not in FRAMES:
+        raise ConfigError(f"unknown frames mode {frames!r}", fix=f"use one of {', '.join(FRAMES)}")
     if workers < 1:
         raise ConfigError(f"workers must be >= 1, got {workers}", fix="pass --workers 1 or more")
     plans = plan_episodes(scale, seed)
@@ -288,7 +318,7 @@ def generate(
     try:
         annotations: dict[str, Any] = {}
         truth: dict[str, Any] = {}
-        jobs = [(plan, seed, sc, str(tmp)) for plan in plans]
+        jobs = [(plan, seed, sc, str(tmp), frames) for plan in plans]
         if workers == 1:
             results: Any = map(_write_one, jobs)
         else:
@@ -309,7 +339,8 @@ def generate(
                 pool.shutdown(cancel_futures=True)
         (tmp / "annotations_merged.json").write_text(dumps_pretty(annotations))
         meta = {"generator": "spvtp-bench synth", "generator_version": GENERATOR_VERSION, "tool_version": __version__,
-                "scale": scale, "seed": seed, "width": sc.width, "height": sc.height, "fps": FPS, "episodes": truth}
+                "scale": scale, "seed": seed, "width": sc.width, "height": sc.height, "fps": FPS, "frames": frames,
+                "episodes": truth}
         (tmp / TRUTH_FILE).write_text(dumps_pretty(meta))
         if out.exists():
             shutil.rmtree(out)

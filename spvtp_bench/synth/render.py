@@ -15,6 +15,7 @@ from functools import cached_property
 import numpy as np
 
 from ..types import Float64Array, UInt8Array
+from . import fmath as fm
 
 
 def vecmat(x: Float64Array, M: Float64Array) -> Float64Array:
@@ -59,10 +60,10 @@ class Primitive:
         """(n, 3) world points on the boundary of the shape."""
         if self.kind == "disc":
             a = np.linspace(0, 2 * np.pi, n, endpoint=False)
-            x = self.cx + self.radius_m * np.cos(a)
-            z = self.cz + self.radius_m * np.sin(a)
+            x = self.cx + self.radius_m * fm.cos(a)
+            z = self.cz + self.radius_m * fm.sin(a)
         else:
-            c, s = np.cos(self.yaw_rad), np.sin(self.yaw_rad)
+            c, s = fm.cos(self.yaw_rad), fm.sin(self.yaw_rad)
             # n points walked around the perimeter (corners included when n is a multiple of 4)
             q = np.arange(n) * 4.0 / n
             side, frac = np.floor(q).astype(int), q - np.floor(q)
@@ -88,16 +89,16 @@ class FisheyeCamera:
         u = (np.arange(width) + 0.5 - width / 2.0) / self.f
         v = (np.arange(height) + 0.5 - height / 2.0) / self.f
         uu, vv = np.meshgrid(u, v)
-        theta = np.hypot(uu, vv)
-        phi = np.arctan2(vv, uu)
-        st = np.sin(theta)
-        self.rays_c = np.stack([st * np.cos(phi), st * np.sin(phi), np.cos(theta)], axis=-1)
+        theta = fm.hypot(uu, vv)
+        phi = fm.arctan2(vv, uu)
+        st = fm.sin(theta)
+        self.rays_c = np.stack([st * fm.cos(phi), st * fm.sin(phi), fm.cos(theta)], axis=-1)
 
     def project_camera(self, pts_c: Float64Array) -> Float64Array:
         """(n, 3) camera-frame points -> (n, 2) pixel coordinates (u right, v down)."""
         x, y, z = pts_c[:, 0], pts_c[:, 1], pts_c[:, 2]
-        rho = np.hypot(x, y)
-        theta = np.arctan2(rho, z)
+        rho = fm.hypot(x, y)
+        theta = fm.arctan2(rho, z)
         scale = np.where(rho > 1e-12, self.f * theta / np.maximum(rho, 1e-12), 0.0)
         return np.stack([self.width / 2.0 + x * scale, self.height / 2.0 + y * scale], axis=-1)
 
@@ -108,7 +109,8 @@ class FisheyeCamera:
 
 def _table_colors(x: Float64Array, z: Float64Array) -> Float64Array:
     on_table = (np.abs(x) < TABLE_HALF_X_M) & (z > TABLE_NEAR_Z_M) & (z < TABLE_FAR_Z_M)
-    grain = 0.5 + 0.5 * np.sin(x * 55.0 + np.sin(z * 7.0) * 2.0)
+    xt, zt = np.where(on_table, x, 0.0), np.where(on_table, z, 0.0)  # off the table the floor shows, and far rays
+    grain = 0.5 + 0.5 * fm.sin(xt * 55.0 + fm.sin(zt * 7.0) * 2.0)  # would leave fmath's argument range
     grid = ((np.abs((x * 10.0) % 1.0 - 0.5) > 0.47) | (np.abs((z * 10.0) % 1.0 - 0.5) > 0.47)).astype(float)
     wood = np.stack([150 + 30 * grain, 110 + 22 * grain, 70 + 15 * grain], axis=-1) * (1.0 - 0.12 * grid[..., None])
     floor = np.array([80.0, 85.0, 95.0])
@@ -151,7 +153,7 @@ class Renderer:
             if p.kind == "disc":
                 inside = px * px + pz * pz <= p.radius_m * p.radius_m
             else:
-                co, si = np.cos(p.yaw_rad), np.sin(p.yaw_rad)
+                co, si = fm.cos(p.yaw_rad), fm.sin(p.yaw_rad)
                 lu = co * px + si * pz
                 lv = -si * px + co * pz
                 inside = (np.abs(lu) <= p.half_len_m) & (np.abs(lv) <= p.half_wid_m)

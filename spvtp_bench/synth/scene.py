@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..io import stable_int
+from . import fmath as fm
 from .render import Primitive
 
 FORKS = [f"fork{i}" for i in range(1, 6)]
@@ -64,7 +65,7 @@ class Layout:
 def fork_primitives(p: Placed, height_m: float = FORK_HEIGHT_M, index: int = 0) -> list[Primitive]:
     """A fork: handle plus a slightly darker head; near-identical across forks (tiny tint by index)."""
     tint = (index - 2) * 3
-    c, s = np.cos(p.yaw), np.sin(p.yaw)
+    c, s = float(fm.cos(p.yaw)), float(fm.sin(p.yaw))
     head_off = FORK_HALF_LEN_M * 0.7
     return [
         Primitive("rect", p.x, p.z, height_m, (192 + tint, 192 + tint, 200 + tint),
@@ -121,7 +122,7 @@ def _random_layout(rng: np.random.Generator, n_clutter: int) -> Layout:
     def place(radius: float, zlo: float, zhi: float) -> tuple[float, float]:
         for _ in range(400):
             x, z = rng.uniform(-0.36, 0.36), rng.uniform(zlo, zhi)
-            if all((x - a) ** 2 + (z - b) ** 2 > (radius + r + 0.015) ** 2 for a, b, r in taken):
+            if all((x - a) * (x - a) + (z - b) * (z - b) > (radius + r + 0.015) * (radius + r + 0.015) for a, b, r in taken):
                 taken.append((x, z, radius))
                 return x, z
         taken.append((x, z, radius))

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..types import Float64Array
+from . import fmath as fm
 from .render import matmul3, vecmat
 from .scene import FORK_HEIGHT_M, RECEPTACLE_DIMS, Layout
 
@@ -60,19 +61,19 @@ MIN_DURATION_SHARE = 0.9
 def rotation_ypr(yaw: Float64Array, pitch: Float64Array, roll: Float64Array) -> Float64Array:
     """(..., 3, 3) camera-to-world rotations: yaw about world Y, pitch down about camera x, roll about z."""
     yaw, pitch, roll = (np.asarray(a, dtype=np.float64) for a in (yaw, pitch, roll))
-    cy, sy = np.cos(yaw), np.sin(yaw)
+    cy, sy = fm.cos(yaw), fm.sin(yaw)
     one, zero = np.ones_like(cy), np.zeros_like(cy)
     Ry = np.stack([np.stack([cy, zero, sy], -1), np.stack([zero, one, zero], -1), np.stack([-sy, zero, cy], -1)], -2)
-    cp, sp = np.cos(-pitch), np.sin(-pitch)
+    cp, sp = fm.cos(-pitch), fm.sin(-pitch)
     Rx = np.stack([np.stack([one, zero, zero], -1), np.stack([zero, cp, -sp], -1), np.stack([zero, sp, cp], -1)], -2)
-    cr, sr = np.cos(roll), np.sin(roll)
+    cr, sr = fm.cos(roll), fm.sin(roll)
     Rz = np.stack([np.stack([cr, -sr, zero], -1), np.stack([sr, cr, zero], -1), np.stack([zero, zero, one], -1)], -2)
     return matmul3(matmul3(matmul3(Ry, np.broadcast_to(_R0, Ry.shape)), Rx), Rz)
 
 
 def _min_jerk(tau: Float64Array) -> Float64Array:
     tau = np.clip(tau, 0.0, 1.0)
-    return tau**3 * (10 - 15 * tau + 6 * tau**2)
+    return tau * tau * tau * (10 - 15 * tau + 6 * (tau * tau))
 
 
 def _progress(tau: Float64Array, a: Float64Array, p: Float64Array) -> Float64Array:
@@ -98,7 +99,7 @@ def _glide(tau: Float64Array, ramp: float = 0.2) -> Float64Array:
     V = 1.0 / (1.0 - ramp)
 
     def ease(x: Float64Array) -> Float64Array:
-        return V * (x / 2.0 - ramp / (2.0 * np.pi) * np.sin(np.pi * x / ramp))
+        return V * (x / 2.0 - ramp / (2.0 * np.pi) * fm.sin(np.pi * x / ramp))
 
     mid = V * (ramp / 2.0 + (tau - ramp))
     return np.where(tau < ramp, ease(tau), np.where(tau > 1.0 - ramp, 1.0 - ease(1.0 - tau), mid))
@@ -145,7 +146,7 @@ class GripperSensor:
 
 
 def _heading(a: Float64Array, b: Float64Array) -> float:
-    return float(np.arctan2(b[0] - a[0], b[2] - a[2]))
+    return float(fm.arctan2(b[0] - a[0], b[2] - a[2]))
 
 
 @dataclass
@@ -205,11 +206,11 @@ class TrajectoryPlan:
         pos = a + s * (b - a)
         d = b - a
         lat = np.stack([d[:, 2], np.zeros(len(d)), -d[:, 0]], -1)
-        lat /= np.maximum(np.linalg.norm(lat, axis=-1, keepdims=True), 1e-9)
-        bump = np.sin(np.pi * s)
+        lat /= np.maximum(fm.norm3(lat), 1e-9)
+        bump = fm.sin(np.pi * s)
         pos = pos + bump * self.arcs[seg, 0:1] * lat + bump * self.arcs[seg, 1:2] * np.array([0.0, 1.0, 0.0])
         amp, freq, ph = self.tremor[..., 0], self.tremor[..., 1], self.tremor[..., 2]
-        pos = pos + np.sum(amp[None] * np.sin(2 * np.pi * freq[None] * t[:, None, None] + ph[None]), axis=-1)
+        pos = pos + np.sum(amp[None] * fm.sin(2 * np.pi * freq[None] * t[:, None, None] + ph[None]), axis=-1)
         ypr = self.wp_ypr[seg] + s * (self.wp_ypr[seg + 1] - self.wp_ypr[seg])
         R = rotation_ypr(ypr[:, 0], ypr[:, 1], ypr[:, 2])
         g = _piecewise_min_jerk(t, self.grip_knots_s, self.grip_knots_m)
@@ -273,7 +274,7 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
     ypr_g = np.array([yaw_g + rng.normal(0, 0.05), np.radians(rng.normal(58, 5)), rng.normal(0, 0.05)])
     R_g = rotation_ypr(ypr_g[0], ypr_g[1], ypr_g[2])
     grasp = fork_pt - vecmat(TIP_C, R_g.T)
-    fwd_g = np.array([np.sin(yaw_g), 0.0, np.cos(yaw_g)])
+    fwd_g = np.array([fm.sin(yaw_g), 0.0, fm.cos(yaw_g)])
     pregrasp = grasp + np.array([0.0, rng.normal(0.07, 0.015), 0.0]) - 0.05 * fwd_g
     lift = grasp + np.array([0.0, rng.normal(0.12, 0.02), 0.0])
     ypr_l = np.array([ypr_g[0], np.radians(rng.normal(48, 4)), rng.normal(0, 0.04)])
@@ -281,7 +282,7 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
     ypr_p = np.array([yaw_p + rng.normal(0, 0.05), np.radians(rng.normal(58, 5)), rng.normal(0, 0.05)])
     R_p = rotation_ypr(ypr_p[0], ypr_p[1], ypr_p[2])
     place = tgt_pt - vecmat(TIP_C, R_p.T)
-    fwd_p = np.array([np.sin(yaw_p), 0.0, np.cos(yaw_p)])
+    fwd_p = np.array([fm.sin(yaw_p), 0.0, fm.cos(yaw_p)])
     above = place + np.array([0.0, rng.normal(0.09, 0.02), 0.0]) - 0.04 * fwd_p
     retreat = place + np.array([0.0, 0.06, 0.0]) - 0.06 * fwd_p
     ypr_a = np.array([ypr_p[0], np.radians(rng.normal(50, 4)), rng.normal(0, 0.04)])

@@ -92,7 +92,9 @@ def test_nearest_neighbour_retrieves_the_training_chunk(context: PredictorContex
         np.testing.assert_allclose(o, s.future, atol=1e-6)
 
 
-SIMPLE_BASELINES = sorted(n for n, target in PREDICTORS.items() if not target.startswith("spvtp_baselines.spot"))
+#: the predictors that need no argument (SPOT needs a checkpoint, lerobot a policy: tests/spot/, tests/interop/)
+SIMPLE_BASELINES = sorted(n for n, target in PREDICTORS.items()
+                          if not target.startswith(("spvtp_baselines.spot", "spvtp_baselines.lerobot_policy")))
 
 
 @pytest.mark.parametrize("name", SIMPLE_BASELINES)  # SPOT needs a checkpoint: tests/spot/ checks its conformance

@@ -52,6 +52,24 @@ def test_reference_plan_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path,
     assert "pb-bbv-lowers-pos-fde" in claims and str(work) not in claims
     iv = json.loads((dest / "interventions" / "vision_bbox_and_bbox-s42.json").read_text())
     assert len(iv["per_condition"]) == 14
+    # the scored predictions are committed beside, scratch paths scrubbed; `demo` scores them to the same numbers
+    import pyarrow.parquet as pq
+
+    from spvtp_bench.demo import spot_reference_rows
+
+    for v in ("vision_bbox_and_bbox", "none"):
+        f = dest / sr.PREDICTIONS_DIR / v / "seed42.parquet"
+        meta = pq.read_schema(f).metadata
+        assert json.loads(meta[b"spvtp.predictor_options"]) == {"checkpoint": f"$W/runs/{v}-s{{seed}}"}
+        assert str(work).encode() not in b"".join(meta.values())
+        assert pq.read_table(f).column("actions") == pq.read_table(work / "preds" / v / "seed42.parquet").column(
+            "actions")
+    pid = json.loads((work / "gt" / "protocol.json").read_text())["protocol_id"]
+    rows = spot_reference_rows(work / "gt", tmp_path / "demo-eval", pid, echo=lambda _l: None,
+                               folder=dest / sr.PREDICTIONS_DIR)
+    for v in ("vision_bbox_and_bbox", "none"):
+        s = json.loads((dest / v / "all" / "summary.json").read_text())
+        assert rows[f"SPOT {v}"]["metrics"] == pytest.approx(s["metrics"], rel=1e-9)
     o = sr.Options(scale="tiny", runs=(("vision_bbox_and_bbox", (42,)), ("none", (42,))), settings=tuple(MICRO),
                    resamples=1000, allow_few_episodes=True)
     assert (dest / "commands.md").read_text() == sr.commands_text(o)

@@ -151,7 +151,7 @@ def test_truth_has_defects_hesitations_and_contacts(tiny_root: Path) -> None:
     from spvtp_bench.synth.trajectory import DEFECT_P, HESITATION_P
 
     truth = read_truth(tiny_root)
-    assert truth["generator_version"] == GENERATOR_VERSION == 3
+    assert truth["generator_version"] == GENERATOR_VERSION == 4 and truth["frames"] == "rendered"
     for t in truth["episodes"].values():
         assert t["defect"] in (None, *DEFECT_P) and set(t["hesitations"]) <= set(HESITATION_P)
         f = t["phase_frames"]

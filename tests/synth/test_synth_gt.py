@@ -53,3 +53,45 @@ def test_option_errors(args: list[str], message: str, tiny_manifest_path: Path, 
     r = CliRunner().invoke(main, ["gt", *args, "--manifest", str(tiny_manifest_path), "--out", str(tmp_path / "g"),
                                   "--no-register"])
     assert r.exit_code == 2 and message in r.output and "Traceback" not in r.output, r.output
+
+
+def test_blank_frames_change_only_the_videos(tiny_root: Path, tiny_gt: Path, tiny_manifest_path: Path,
+                                             tmp_path: Path) -> None:
+    """`synth --frames blank`: gray videos, every other file byte-identical, so the same ground truth and protocol;
+    the demo does not take such a root for rendered data."""
+    import numpy as np
+
+    from spvtp_bench.data.video import decode_frames, probe_video
+    from spvtp_bench.demo import _reusable
+
+    blank = tmp_path / "blank"
+    r = CliRunner().invoke(main, ["synth", str(blank), "--scale", "tiny", "--frames", "blank"])
+    assert r.exit_code == 0, r.output
+    rendered = sorted(p.relative_to(tiny_root) for p in tiny_root.rglob("*") if p.is_file())
+    assert sorted(p.relative_to(blank) for p in blank.rglob("*") if p.is_file()) == rendered
+    videos = [rel for rel in rendered if rel.suffix == ".mp4"]
+    assert videos
+    for rel in rendered:
+        if rel.suffix == ".mp4":
+            continue
+        got, want = (blank / rel).read_bytes(), (tiny_root / rel).read_bytes()
+        if rel.name == "synth_truth.json":
+            meta, ref = json.loads(got), json.loads(want)
+            assert meta.pop("frames") == "blank" and ref.pop("frames") == "rendered" and meta == ref
+        else:
+            assert got == want, rel
+    for rel in videos[:2]:
+        a, b = probe_video(blank / rel), probe_video(tiny_root / rel)
+        assert (a.width, a.height, a.n_frames, a.fps) == (b.width, b.height, b.n_frames, b.fps)
+        frames = decode_frames(blank / rel, np.arange(a.n_frames), None)
+        assert np.abs(frames.astype(int) - 128).max() <= 2  # uniform gray, up to the codec
+    out = tmp_path / "gt"
+    r = CliRunner().invoke(main, ["gt", str(blank), "--manifest", str(tiny_manifest_path), "--out", str(out),
+                                  "--no-register"])
+    assert r.exit_code == 0, r.output
+    for name in BUNDLE_FILES:
+        assert (out / name).read_bytes() == (tiny_gt / name).read_bytes(), name
+    assert _reusable(blank, "tiny", 0, frames="blank") and not _reusable(blank, "tiny", 0)
+    assert _reusable(tiny_root, "tiny", 0) and not _reusable(tiny_root, "tiny", 0, frames="blank")
+    r = CliRunner().invoke(main, ["synth", str(tmp_path / "x"), "--frames", "grey"])
+    assert r.exit_code == 2 and "grey" in r.output and "Traceback" not in r.output

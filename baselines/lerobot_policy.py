@@ -1,0 +1,328 @@
+"""``LeRobotPolicy``: a LeRobot policy trained on ``spvtp-bench export lerobot`` as a harness predictor (``lerobot``).
+
+    spvtp-bench predict --predictor lerobot \\
+        --predictor-arg policy=outputs/train/act/checkpoints/last/pretrained_model \\
+        --data-root R --manifest M --image-size 64 --variant vision_bbox_and_bbox --out preds.parquet
+
+``policy`` is a ``lerobot-train`` output's ``pretrained_model/`` folder (or the checkpoint folder holding it):
+``config.json``, ``model.safetensors`` and the ``policy_preprocessor``/``policy_postprocessor`` pipelines saved
+beside them. Everything is read from that folder as JSON and safetensors (never a pickle, never the Hub: a path
+that is not a local policy folder is refused before LeRobot sees it; a backbone's ``pretrained_backbone_weights``
+download is switched off, the trained backbone is in ``model.safetensors``; weights must match the model exactly).
+
+What the policy sees, per sample at step t (the export's features, ``spvtp_bench.interop.lerobot``):
+
+- ``observation.images.camera``: the current frame, ``observation.images.first_frame``: the first frame as the
+  harness renders it for the run's ``--variant``; each float32 (1, 3, S, S) in [0, 1], as LeRobot's dataset
+  decodes them (``resize_images=true`` resizes, bilinear, when the policy was trained at another side).
+- ``observation.state``: the pose of step t in the end-effector frame of the episode's first strided step,
+  ``T_0^{-1} T_t``, with the gripper width of step t, float32 (1, 10). The ``SampleBatch`` has no pose of step 0
+  (its history is relative to step t and reaches step 0 only for t = K), so ``setup`` reads the validation
+  episodes' recorded poses from the run's data root and keeps, for each sample, the state of its own step t:
+  a pose of the past (step 0 and step t), never a future one. The same state is the anchor of the output.
+- ``observation.prompt.object``/``.target``: the batch's coordinate prompts as (1, 4) boxes (a ``point`` as
+  ``[cx, cy, cx, cy]``, an absent role zeros), ``observation.prompt.mask``: (1, 2) float32 0/1 (LeRobot's
+  normalizer cannot subtract booleans). ``task``: the episode's task name, as in the export.
+
+Only the features the policy's config lists are passed; a config that asks for any other input, another shape
+(the image side included: pass ``--image-size``), or an ``action`` other than (10,) is refused in one line, as is
+an unknown policy type, a PEFT adapter, a DCP-only checkpoint, or more than one observation step.
+
+The output: ``predict_action_chunk`` through the postprocessor gives T predicted states (the export's ``action``
+is the next step's state), in the same frame. Action h of the protocol is ``state_t^{-1} chunk_h`` (rot6d of the
+Gram-Schmidt-decoded rotation) with the predicted gripper width, clipped to the contract's [0, 0.2] m. A chunk
+longer than the horizon H keeps its first H states; a shorter one is refused (one line naming both lengths):
+padding it would score a made-up tail.
+
+Determinism: each sample runs alone (batch of one), under ``torch.manual_seed(stable_int(run seed, sample id))``
+in a forked RNG, so a sampling policy (diffusion, a VAE prior) draws the same noise for a sample whatever its
+batch, shard or order, another run seed draws other noise, and outputs are byte-identical across batch sizes.
+``reset(seed)`` stores the seed and calls the policy's ``reset()`` (its action queues; they are never filled,
+``select_action`` is not used).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spvtp_bench.errors import ConfigError
+from spvtp_bench.harness.api import PredictorContext, SampleBatch, exception_line
+from spvtp_bench.io import stable_int
+from spvtp_bench.values import parse_bool, parse_device, parse_path, quote
+
+PRETRAINED_DIR = "pretrained_model"
+CONFIG = "config.json"
+WEIGHTS = "model.safetensors"
+PREPROCESSOR = "policy_preprocessor.json"
+POSTPROCESSOR = "policy_postprocessor.json"
+FOLDER_FIX = ("pass the pretrained_model/ folder of a lerobot-train checkpoint "
+              "(outputs/train/RUN/checkpoints/last/pretrained_model)")
+
+
+def policy_folder(value: Any) -> Path:
+    """The ``pretrained_model/`` folder ``value`` names (itself, or the one inside a checkpoint folder).
+
+    Raises:
+        ConfigError: not a folder, or no ``config.json``, weights or processor pipelines in it; a PEFT adapter.
+    """
+    p = parse_path("policy", value)
+    if (p / PRETRAINED_DIR / CONFIG).is_file() and not (p / CONFIG).is_file():
+        p = p / PRETRAINED_DIR
+    if not p.is_dir():
+        raise ConfigError("the LeRobot policy folder does not exist" if not p.exists() else
+                          "the LeRobot policy is not a folder", where=str(p), fix=FOLDER_FIX)
+    if not (p / CONFIG).is_file():
+        raise ConfigError(f"not a LeRobot policy folder (no {CONFIG})", where=str(p), fix=FOLDER_FIX)
+    if (p / "adapter_config.json").is_file():
+        raise ConfigError("the folder holds a PEFT adapter, which this predictor does not load", where=str(p),
+                          fix="merge the adapter into its base policy and save_pretrained the merged policy")
+    if not (p / WEIGHTS).is_file() and not (p / f"{WEIGHTS}.index.json").is_file():
+        raise ConfigError(f"the policy folder has no {WEIGHTS} (a DCP-only checkpoint?)", where=str(p),
+                          fix="convert it with lerobot's lerobot_convert_dcp, or " + FOLDER_FIX)
+    missing = [f for f in (PREPROCESSOR, POSTPROCESSOR) if not (p / f).is_file()]
+    if missing:
+        raise ConfigError(f"the policy folder has no {' or '.join(missing)} (its processor pipelines)", where=str(p),
+                          fix="save the pre- and post-processors beside the policy, as lerobot-train does")
+    return p
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ConfigError(f"cannot read {path.name} ({exception_line(exc, 120)})", where=str(path),
+                          fix=FOLDER_FIX) from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"{path.name} is not a JSON object", where=str(path), fix=FOLDER_FIX)
+    return doc
+
+
+def check_features(config: Any, where: str) -> dict[str, tuple[int, ...]]:
+    """The policy's inputs (key -> shape), checked against the export's observation features.
+
+    Raises:
+        ConfigError: an input the export does not have, of another type or shape (images: (3, S, S), any S),
+            no input at all, an output other than ``action`` (10,), or ``n_obs_steps`` other than 1.
+    """
+    from spvtp_bench.interop.lerobot import policy_input_specs
+
+    specs = policy_input_specs(1)  # any side here: setup checks it against the run's --image-size
+    fix = "train the policy on `spvtp-bench export lerobot` with the export's feature names"
+    inputs = dict(config.input_features or {})
+    if not inputs:
+        raise ConfigError("the policy lists no input features", where=where, fix=fix)
+    out: dict[str, tuple[int, ...]] = {}
+    for key, ft in inputs.items():
+        kind = getattr(ft.type, "value", str(ft.type))
+        shape = tuple(int(n) for n in ft.shape)
+        if key not in specs:
+            raise ConfigError(f"the policy's input feature {quote(key)} is not in the export "
+                              f"(it has {', '.join(specs)})", where=where, fix=fix)
+        want_kind, want_shape = specs[key]
+        if want_kind == "VISUAL":
+            ok = kind == "VISUAL" and len(shape) == 3 and shape[0] == 3 and shape[1] == shape[2] and shape[1] >= 1
+            want = "VISUAL (3, S, S)"
+        else:
+            ok = kind == want_kind and shape == want_shape
+            want = f"{want_kind} {want_shape}"
+        if not ok:
+            raise ConfigError(f"the policy's input feature {quote(key)} is {kind} {shape}, the export's is {want}",
+                              where=where, fix=fix)
+        out[key] = shape
+    action = dict(config.output_features or {})
+    shapes = {k: tuple(int(n) for n in ft.shape) for k, ft in action.items()}
+    if shapes != {"action": (10,)}:
+        raise ConfigError(f"the policy's outputs are {shapes or 'none'}, the export's is action (10,)", where=where,
+                          fix=fix)
+    n_obs = int(getattr(config, "n_obs_steps", 1) or 1)
+    if n_obs != 1:
+        raise ConfigError(f"the policy takes n_obs_steps = {n_obs} observations, the harness gives one frame "
+                          "per sample", where=where, fix="train it with n_obs_steps=1")
+    return out
+
+
+class LeRobotPolicy:
+    """Predicts with a LeRobot policy trained on the LeRobot export of EgoSPT (see the module docstring).
+
+    Args:
+        policy: the ``pretrained_model/`` folder of a ``lerobot-train`` checkpoint (or the checkpoint folder).
+        device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
+        resize_images: resize the frames to the policy's image side when the run's ``--image-size`` differs
+            (off by default: the mismatch is refused, naming the side to pass).
+    """
+
+    wants_source_first_frame = False
+
+    def __init__(self, policy: str, device: str = "auto", resize_images: bool = False) -> None:
+        from spvtp_bench.interop.lerobot import require_lerobot_policies
+
+        folder = policy_folder(policy)
+        self.folder = str(folder)
+        self.resize_images = parse_bool("resize_images", resize_images)
+        doc = _read_json(folder / CONFIG)
+        policies = require_lerobot_policies()
+        from lerobot.configs.policies import PreTrainedConfig
+
+        known = sorted(PreTrainedConfig.get_known_choices())
+        kind = doc.get("type")
+        if not isinstance(kind, str) or kind not in known:
+            raise ConfigError(f"unknown LeRobot policy type {quote(kind)} in {CONFIG} (this lerobot knows "
+                              f"{', '.join(known)})", where=self.folder,
+                              fix="install the lerobot version or plugin that registers it, or pass another policy")
+        self.type = kind
+        self.device = parse_device(device)
+        self.config = self._load(lambda: PreTrainedConfig.from_pretrained(folder, local_files_only=True),
+                                 "its config")
+        self.inputs = check_features(self.config, self.folder)
+        self.config.device = self.device
+        if getattr(self.config, "pretrained_backbone_weights", None) is not None:
+            self.config.pretrained_backbone_weights = None  # the trained backbone is in model.safetensors
+        cls = self._load(lambda: policies.get_policy_class(kind), "its policy class")
+        self.policy = self._load(lambda: cls.from_pretrained(folder, config=self.config, local_files_only=True,
+                                                             strict=True), WEIGHTS)
+        overrides = self._device_overrides(folder)
+        self.preprocessor, self.postprocessor = self._load(
+            lambda: policies.make_pre_post_processors(self.config, pretrained_path=folder,
+                                                      preprocessor_overrides=overrides), "its processors")
+        images = [s[1] for k, s in self.inputs.items() if len(s) == 3]
+        self.image_side = images[0] if images else None
+        if len(set(images)) > 1:
+            raise ConfigError(f"the policy's images have different sides {sorted(set(images))}", where=self.folder,
+                              fix="train on one export (one --image-size)")
+        self.name = f"lerobot-{kind}"
+        self.run_notes: dict[str, Any] = {"lerobot_policy": self.folder, "lerobot_policy_type": kind}
+        self.seed = 0
+        self.horizon: int | None = None
+        self.states: dict[str, np.ndarray] = {}
+
+    def _load(self, fn: Any, what: str) -> Any:
+        """``fn()``, with LeRobot's exception as one line naming the folder."""
+        from spvtp_bench.errors import SpvtpError
+
+        try:
+            return fn()
+        except SpvtpError:
+            raise
+        except Exception as exc:  # LeRobot's ValueError, FileNotFoundError, a safetensors or draccus error
+            raise ConfigError(f"cannot load the LeRobot {self.type} policy's {what}: {type(exc).__name__}: "
+                              f"{exception_line(exc, 160)}", where=self.folder, fix=FOLDER_FIX) from exc
+
+    def _device_overrides(self, folder: Path) -> dict[str, Any]:
+        """Run the preprocessor's device step on this predictor's device (when the pipeline has one)."""
+        steps = _read_json(folder / PREPROCESSOR).get("steps")
+        names = {s.get("registry_name") for s in steps if isinstance(s, dict)} if isinstance(steps, list) else set()
+        return {"device_processor": {"device": self.device}} if "device_processor" in names else {}
+
+    def setup(self, context: PredictorContext) -> None:
+        """Check the image side; keep each validation sample's state (its step-t pose in the step-0 frame)."""
+        from spvtp_bench.data.dataset import EgoSPTDataset
+        from spvtp_bench.interop.lerobot import episode_states
+
+        side = int(context.config.image_size)
+        if self.image_side is not None and self.image_side != side and not self.resize_images:
+            raise ConfigError(f"the policy takes {self.image_side} x {self.image_side} images, this run gives "
+                              f"{side} x {side}", where=self.folder,
+                              fix=f"pass --image-size {self.image_side} (or --predictor-arg resize_images=true)")
+        self.horizon = int(context.config.horizon)
+        ds = EgoSPTDataset(context.data_root, manifest=context.manifest, split="val", config=context.config,
+                           frames=False)
+        states = {}
+        for ep in ds.episodes:
+            last = ep.n_strided - self.horizon - 1  # the last step a sample stands at
+            if last >= 0:
+                states[str(ep.key)] = episode_states(ep.strided_poses[: last + 1], ep.strided_gripper_m[: last + 1])
+        self.states = states
+
+    def reset(self, seed: int) -> None:
+        self.seed = int(seed)
+        self.policy.reset()
+
+    def _state(self, sample_id: str) -> np.ndarray:
+        from spvtp_bench.data.samples import parse_sample_id
+
+        key, t = parse_sample_id(sample_id)
+        rows = self.states.get(key)
+        if rows is None or not 0 <= t < len(rows):
+            raise ConfigError(f"sample {quote(sample_id)} is not a validation sample of the data this predictor was "
+                              "set up on", fix="run it through spvtp-bench predict (or call setup first)")
+        return rows[t]
+
+    def observation(self, batch: SampleBatch, i: int) -> dict[str, Any]:
+        """Sample ``i`` of ``batch`` as the policy's (1, ...) float32 inputs (only the features it lists)."""
+        import torch
+
+        from spvtp_bench.data.samples import parse_sample_id
+        from spvtp_bench.interop.lerobot import (
+            CAMERA,
+            FIRST_FRAME,
+            PROMPT_MASK,
+            PROMPT_OBJECT,
+            PROMPT_TARGET,
+            STATE,
+            boxes_from_prompts,
+        )
+
+        def image(frame: np.ndarray) -> Any:
+            x = torch.from_numpy(np.ascontiguousarray(frame)).permute(2, 0, 1)[None].float() / 255.0
+            if self.image_side is not None and x.shape[-1] != self.image_side:
+                x = torch.nn.functional.interpolate(x, size=(self.image_side, self.image_side), mode="bilinear",
+                                                    align_corners=False, antialias=True).clamp(0.0, 1.0)
+            return x
+
+        sid = batch.sample_ids[i]
+        values = {
+            CAMERA: lambda: image(batch.current_frame[i]),
+            FIRST_FRAME: lambda: image(batch.first_frame[i]),
+            STATE: lambda: torch.from_numpy(self._state(sid).astype(np.float32))[None],
+            PROMPT_OBJECT: lambda: torch.from_numpy(boxes_from_prompts(batch.prompt_object[i : i + 1])),
+            PROMPT_TARGET: lambda: torch.from_numpy(boxes_from_prompts(batch.prompt_target[i : i + 1])),
+            PROMPT_MASK: lambda: torch.from_numpy(np.asarray(batch.prompt_mask[i : i + 1], dtype=np.float32)),
+        }
+        obs = {key: values[key]() for key in self.inputs}
+        if self.config.observation_delta_indices is not None:  # trained on stacked steps (B, n_obs = 1, ...)
+            obs = {key: x[:, None] for key, x in obs.items()}
+        key, _ = parse_sample_id(sid)
+        obs["task"] = [key.split("/")[1] if key.count("/") == 2 else ""]
+        return obs
+
+    def chunk(self, obs: dict[str, Any], seed: int) -> np.ndarray:
+        """The policy's (T, 10) chunk for one observation, through its pre- and post-processors, float64."""
+        import torch
+
+        devices = [torch.device(self.device).index or 0] if self.device.startswith("cuda") else []
+        with torch.random.fork_rng(devices=devices), torch.inference_mode():
+            torch.manual_seed(seed)
+            out = self.policy.predict_action_chunk(self.preprocessor(obs))
+            if isinstance(out, dict):  # a PolicyOutput: the action beside a prediction
+                out = out["action"]
+            out = self.postprocessor(out)
+        arr = out.detach().to("cpu", torch.float64).numpy()
+        if arr.ndim != 3 or arr.shape[0] != 1 or arr.shape[2] != 10:
+            raise ConfigError(f"the policy's chunk has shape {tuple(arr.shape)}, expected (1, T, 10)",
+                              where=self.folder, fix="serve a policy trained on the LeRobot export")
+        return np.asarray(arr[0])
+
+    def predict(self, batch: SampleBatch) -> np.ndarray:
+        from spvtp_bench.interop.lerobot import relative_actions
+        from spvtp_bench.submission import GRIPPER_MAX_M
+
+        if self.horizon is None:
+            raise ConfigError("LeRobotPolicy.predict called before setup", fix="run it through spvtp-bench predict")
+        H = self.horizon
+        out = np.zeros((len(batch), H, 10), np.float32)
+        for i, sid in enumerate(batch.sample_ids):
+            c = self.chunk(self.observation(batch, i), stable_int("spvtp-lerobot", self.seed, sid))
+            if len(c) < H:
+                raise ConfigError(f"the policy predicts chunks of {len(c)} actions, the protocol needs {H}",
+                                  where=self.folder, fix=f"train it with a chunk of at least {H} actions "
+                                                         "(ACT: chunk_size; diffusion: n_action_steps)")
+            out[i] = relative_actions(self._state(sid)[None], c[None, :H])[0]
+        top = np.float32(GRIPPER_MAX_M)
+        if float(top) > GRIPPER_MAX_M:  # the largest float32 still within the limit once widened
+            top = np.nextafter(top, np.float32(0))
+        out[..., 9] = np.clip(out[..., 9], np.float32(0), top)
+        return out
