@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from spvtp_bench.geometry import matrix_from_rot6d, rot6d_from_matrix, se3_inverse
+from spvtp_bench.geometry import pose_from_action, rot6d_from_matrix, se3_inverse
 from spvtp_bench.harness.api import SampleBatch
 
 from .common import hold_chunk
@@ -30,10 +30,7 @@ class ConstantVelocity:
         if batch.history.shape[1] == 0:
             return hold_chunk(g, self.horizon)
         last = batch.history[:, -1].astype(np.float64)
-        A = np.tile(np.eye(4), (len(batch), 1, 1))
-        A[:, :3, :3] = matrix_from_rot6d(last[:, 3:9])
-        A[:, :3, 3] = last[:, :3]
-        D = se3_inverse(A)
+        D = se3_inverse(pose_from_action(last))
         out = np.empty((len(batch), self.horizon, 10))
         P = np.tile(np.eye(4), (len(batch), 1, 1))
         for h in range(self.horizon):

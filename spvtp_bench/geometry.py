@@ -209,6 +209,17 @@ def actions_from_relative(T_rel: FloatArray, gripper_width_m: FloatArray) -> Flo
     return np.concatenate([T_rel[..., :3, 3], rot6d_from_matrix(T_rel[..., :3, :3]), g[..., None]], axis=-1)
 
 
+def pose_from_action(x: FloatArray) -> FloatArray:
+    """The inverse of ``actions_from_relative``: (..., 4, 4) poses of (..., 10) vectors ``[p, rot6d, g]``, the
+    rotation decoded by Gram-Schmidt (``matrix_from_rot6d``, as the metrics decode a prediction); ``g`` is dropped."""
+    x = np.asarray(x, dtype=np.float64)
+    T = np.zeros(x.shape[:-1] + (4, 4))
+    T[..., :3, :3] = matrix_from_rot6d(x[..., 3:9])
+    T[..., :3, 3] = x[..., :3]
+    T[..., 3, 3] = 1.0
+    return T
+
+
 def rotation_about_axis(axis: FloatArray, angle_rad: FloatArray) -> FloatArray:
     """Rodrigues' formula.
 

@@ -65,7 +65,7 @@ from ..data.episodes import Episode
 from ..data.layout import Annotation
 from ..data.manifest import SplitManifest, load_manifest
 from ..errors import ConfigError, DataError, OutputError
-from ..geometry import actions_from_relative, matrix_from_rot6d, relative_pose
+from ..geometry import actions_from_relative, pose_from_action, relative_pose
 from ..harness.first_frame import FirstFrames
 from ..harness.prompts import Prompts, check_variant, coordinate_prompts
 from ..io import (
@@ -275,17 +275,6 @@ def boxes_from_prompts(prompt: np.ndarray) -> Float32Array:
     return np.zeros((len(a), 4), np.float32)
 
 
-def pose_from_state(x: FloatArray) -> FloatArray:
-    """(..., 4, 4) poses of (..., 10) states or actions ``[p, rot6d, g]``, the rotation decoded by Gram-Schmidt
-    (``matrix_from_rot6d``, as the metrics decode a prediction)."""
-    x = np.asarray(x, dtype=np.float64)
-    T = np.zeros(x.shape[:-1] + (4, 4))
-    T[..., :3, :3] = matrix_from_rot6d(x[..., 3:9])
-    T[..., :3, 3] = x[..., :3]
-    T[..., 3, 3] = 1.0
-    return T
-
-
 def relative_actions(state: FloatArray, chunk: FloatArray) -> FloatArray:
     """The protocol's actions of a chunk of predicted states: ``state^{-1} chunk_h``, the gripper width as predicted.
 
@@ -297,7 +286,7 @@ def relative_actions(state: FloatArray, chunk: FloatArray) -> FloatArray:
         (B, T, 10) float64 ``[dp (m), rot6d of dR, g (m)]``, relative to the current end-effector frame.
     """
     chunk = np.asarray(chunk, dtype=np.float64)
-    rel = relative_pose(pose_from_state(state)[:, None], pose_from_state(chunk))
+    rel = relative_pose(pose_from_action(state)[:, None], pose_from_action(chunk))
     return actions_from_relative(rel, chunk[..., 9])
 
 
