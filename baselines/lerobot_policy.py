@@ -22,7 +22,8 @@ What the policy sees, per sample at step t (the export's features, ``spvtp_bench
   a pose of the past (step 0 and step t), never a future one. The same state is the anchor of the output.
 - ``observation.prompt.object``/``.target``: the batch's coordinate prompts as (1, 4) boxes (a ``point`` as
   ``[cx, cy, cx, cy]``, an absent role zeros), ``observation.prompt.mask``: (1, 2) float32 0/1 (LeRobot's
-  normalizer cannot subtract booleans). ``task``: the episode's task name, as in the export.
+  normalizer cannot subtract booleans); ``observation.environment_state``: the three as one (1, 10) vector
+  ``[object, target, mask]`` (the prompt input of ACT and Diffusion Policy). ``task``: the episode's task name, as in the export.
 
 Only the features the policy's config lists are passed; a config that asks for any other input, another shape
 (the image side included: pass ``--image-size``), or an ``action`` other than (10,) is refused in one line, as is
@@ -149,7 +150,10 @@ class LeRobotPolicy:
     """Predicts with a LeRobot policy trained on the LeRobot export of EgoSPT (see the module docstring).
 
     Args:
-        policy: the ``pretrained_model/`` folder of a ``lerobot-train`` checkpoint (or the checkpoint folder).
+        policy: the ``pretrained_model/`` folder of a ``lerobot-train`` checkpoint (or the checkpoint folder);
+            ``{seed}`` in it stands for the run seed (``policy=runs/act-s{seed}/checkpoints/last/pretrained_model``),
+            so the per-seed predictions of a model trained once per seed share one option string and score as
+            one model.
         device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
         resize_images: resize the frames to the policy's image side when the run's ``--image-size`` differs
             (off by default: the mismatch is refused, naming the side to pass).
@@ -158,11 +162,33 @@ class LeRobotPolicy:
     wants_source_first_frame = False
 
     def __init__(self, policy: str, device: str = "auto", resize_images: bool = False) -> None:
+        self.template = str(policy)
+        self.resize_images = parse_bool("resize_images", resize_images)
+        self.device = parse_device(device)
+        if "{seed}" in self.template:  # one policy per training seed: the run seed picks it (in reset)
+            import glob
+
+            found = sorted(glob.glob(self.template.replace("{seed}", "*")))
+            if not found:
+                raise ConfigError("no LeRobot policy folder matches the template", where=self.template,
+                                  fix="train the seeds first, or check the path ({seed} stands for the run seed)")
+            first = found[0]
+        else:
+            first = self.template
+        self._open(first)
+        self.name = f"lerobot-{self.type}"
+        self.run_notes: dict[str, Any] = {"lerobot_policy": self.template, "lerobot_policy_type": self.type}
+        self.seed = 0
+        self.horizon: int | None = None
+        self.states: dict[str, np.ndarray] = {}
+
+    def _open(self, policy: str) -> None:
+        """Load the policy folder ``policy``: its config (checked against the export's features), weights and
+        processors."""
         from spvtp_bench.interop.lerobot import require_lerobot_policies
 
         folder = policy_folder(policy)
         self.folder = str(folder)
-        self.resize_images = parse_bool("resize_images", resize_images)
         doc = _read_json(folder / CONFIG)
         policies = require_lerobot_policies()
         from lerobot.configs.policies import PreTrainedConfig
@@ -173,8 +199,10 @@ class LeRobotPolicy:
             raise ConfigError(f"unknown LeRobot policy type {quote(kind)} in {CONFIG} (this lerobot knows "
                               f"{', '.join(known)})", where=self.folder,
                               fix="install the lerobot version or plugin that registers it, or pass another policy")
+        if getattr(self, "type", kind) != kind:
+            raise ConfigError(f"the template's policies are of different types ({self.type}, {kind})",
+                              where=self.template, fix="one policy type per template")
         self.type = kind
-        self.device = parse_device(device)
         self.config = self._load(lambda: PreTrainedConfig.from_pretrained(folder, local_files_only=True),
                                  "its config")
         self.inputs = check_features(self.config, self.folder)
@@ -193,11 +221,6 @@ class LeRobotPolicy:
         if len(set(images)) > 1:
             raise ConfigError(f"the policy's images have different sides {sorted(set(images))}", where=self.folder,
                               fix="train on one export (one --image-size)")
-        self.name = f"lerobot-{kind}"
-        self.run_notes: dict[str, Any] = {"lerobot_policy": self.folder, "lerobot_policy_type": kind}
-        self.seed = 0
-        self.horizon: int | None = None
-        self.states: dict[str, np.ndarray] = {}
 
     def _load(self, fn: Any, what: str) -> Any:
         """``fn()``, with LeRobot's exception as one line naming the folder."""
@@ -239,6 +262,14 @@ class LeRobotPolicy:
 
     def reset(self, seed: int) -> None:
         self.seed = int(seed)
+        if "{seed}" in self.template:
+            path = self.template.replace("{seed}", str(self.seed))
+            if str(policy_folder(path)) != self.folder:
+                side = self.image_side
+                self._open(path)
+                if self.image_side != side:
+                    raise ConfigError(f"the policy of seed {self.seed} takes {self.image_side} px images, another "
+                                      f"seed's {side} px", where=self.folder, fix="train every seed on one export")
         self.policy.reset()
 
     def _state(self, sample_id: str) -> np.ndarray:
@@ -259,11 +290,13 @@ class LeRobotPolicy:
         from spvtp_bench.interop.lerobot import (
             CAMERA,
             FIRST_FRAME,
+            PROMPT_ENV,
             PROMPT_MASK,
             PROMPT_OBJECT,
             PROMPT_TARGET,
             STATE,
             boxes_from_prompts,
+            prompt_env,
         )
 
         def image(frame: np.ndarray) -> Any:
@@ -281,6 +314,9 @@ class LeRobotPolicy:
             PROMPT_OBJECT: lambda: torch.from_numpy(boxes_from_prompts(batch.prompt_object[i : i + 1])),
             PROMPT_TARGET: lambda: torch.from_numpy(boxes_from_prompts(batch.prompt_target[i : i + 1])),
             PROMPT_MASK: lambda: torch.from_numpy(np.asarray(batch.prompt_mask[i : i + 1], dtype=np.float32)),
+            PROMPT_ENV: lambda: torch.from_numpy(prompt_env(boxes_from_prompts(batch.prompt_object[i : i + 1]),
+                                                            boxes_from_prompts(batch.prompt_target[i : i + 1]),
+                                                            batch.prompt_mask[i : i + 1])),
         }
         obs = {key: values[key]() for key in self.inputs}
         if self.config.observation_delta_indices is not None:  # trained on stacked steps (B, n_obs = 1, ...)

@@ -5,7 +5,8 @@ Usage (after ``spvtp-bench demo --out /tmp/demo-small``; needs the ``[plots]`` e
     python docs/make_assets.py /tmp/demo-small
 
 Runs prompt-retrieval under six prompt interventions and once more with ``weight=2.5``, turns the demo's
-baselines into leaderboard submissions, builds the leaderboard, takes a headless-Chromium screenshot of it,
+baselines and the committed reference models' predictions (SPOT with each encoder, LeRobot's ACT, from
+``reference_results/synthetic-small/*/predictions/``) into leaderboard submissions, builds the leaderboard, takes a headless-Chromium screenshot of it,
 draws every ``spvtp-bench plot`` kind, and writes palette PNGs (small files) into docs/.
 """
 
@@ -26,6 +27,21 @@ DOCS = Path(__file__).resolve().parent
 BASELINES = {"prompt-retrieval": ["history", "prompts"], "mean-chunk": [], "nearest-neighbour": ["history"],
              "zero-motion": ["history"], "constant-velocity": ["history"]}
 CONDITIONS = "correct,shuffle-object,shuffle-target,swap,jitter-0.10,missing-object,missing-target"
+SMALL = DOCS.parent / "reference_results" / "synthetic-small"
+#: committed reference predictions shown as submissions: folder -> (predictions sub-folder, model, inputs, notes)
+REFERENCE_MODELS = {
+    "spot-vbb": ("spot/predictions/vision_bbox_and_bbox", "SPOT, BBox + visual (random-init ViT-S)",
+                 ["first_frame", "current_frame", "history", "prompts"], "spvtp-bench spot reference, preset cpu"),
+    "spot-none": ("spot/predictions/none", "SPOT, no prompt (random-init ViT-S)",
+                  ["first_frame", "current_frame", "history"], "spvtp-bench spot reference, preset cpu"),
+    "spot-pretrained-vbb": ("spot-cpu-pretrained/predictions/vision_bbox_and_bbox",
+                            "SPOT, BBox + visual (pretrained EfficientNet-Lite0)",
+                            ["first_frame", "current_frame", "history", "prompts"],
+                            "spvtp-bench spot reference, preset cpu-pretrained"),
+    "lerobot-act": ("lerobot/predictions/act", "LeRobot ACT (lerobot-train, 300 steps)",
+                    ["first_frame", "current_frame", "history", "prompts"],  # history: the pose of step t
+                    "spvtp-bench lerobot reference"),
+}
 
 
 def run(*args: str) -> None:
@@ -60,11 +76,22 @@ def main(demo: Path, work: Path) -> None:
         (d / "submission.json").write_text(json.dumps({
             "model": model, "authors": "spvtp-bench baselines", "inputs": inputs, "parameters": 0,
             "training_seeds": [0], "notes": "a non-learned baseline of spvtp_baselines"}))
+    for folder, (src, model, inputs, notes) in REFERENCE_MODELS.items():
+        files = sorted((SMALL / src).glob("seed*.parquet"))
+        if not files:
+            continue
+        d = subs / folder
+        d.mkdir(parents=True, exist_ok=True)
+        for f in files:
+            shutil.copy(f, d / f.name)
+        (d / "submission.json").write_text(json.dumps({
+            "model": model, "authors": "spvtp-bench reference runs", "inputs": inputs, "parameters": None,
+            "training_seeds": [int(f.stem.removeprefix("seed")) for f in files], "notes": notes}))
     site = work / "site"
     run("leaderboard", subs, "--gt", gt, "--out", site, "--cache-dir", work / "cache", "--no-build-time")
     shot = work / "leaderboard.png"
     subprocess.run(["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                    "--no-first-run", "--hide-scrollbars", "--window-size=1560,470", f"--screenshot={shot}",
+                    "--no-first-run", "--hide-scrollbars", "--window-size=1560,640", f"--screenshot={shot}",
                     (site / "index.html").resolve().as_uri()], check=True, capture_output=True, timeout=120)
     small_png(shot, "leaderboard.png", colors=64)
     figs = work / "figures"

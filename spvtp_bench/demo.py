@@ -28,13 +28,39 @@ def _reusable(root: Path, scale: str, seed: int, width: int | None = None, heigh
             and meta.get("frames", "rendered") == frames)
 
 
+#: the committed reference models whose predictions ``demo`` scores: (row label, folder under synthetic-small/)
+REFERENCE_MODELS = (("SPOT", "spot"), ("SPOT pretrained", "spot-cpu-pretrained"),
+                    ("SPOT fine-tuned", "spot-cpu-finetune"), ("LeRobot", "lerobot"))
+
+
+def reference_model_rows(gt_dir: Path, eval_dir: Path, protocol_id: str, echo: Any = click.echo,
+                         root: Path | None = None) -> dict[str, dict[str, Any]]:
+    """:func:`spot_reference_rows` for every committed reference model of :data:`REFERENCE_MODELS` (SPOT with each
+    encoder, LeRobot's ACT) that has predictions under ``root`` (default ``reference_results/synthetic-small``)."""
+    import json
+
+    from .paths import REFERENCE_ROOT
+
+    root = REFERENCE_ROOT / "synthetic-small" if root is None else root
+    rows: dict[str, dict[str, Any]] = {}
+    for label, name in REFERENCE_MODELS:
+        try:  # an unfinished plan's folder (spot reference --collect-only --partial) is not shown, as in the README
+            if json.loads((root / name / "runs.json").read_text(encoding="utf-8")).get("complete") is False:
+                continue
+        except (OSError, ValueError, AttributeError):
+            pass
+        rows.update(spot_reference_rows(gt_dir, eval_dir, protocol_id, echo, folder=root / name / "predictions",
+                                        label=label, tag=name))
+    return rows
+
+
 def spot_reference_rows(gt_dir: Path, eval_dir: Path, protocol_id: str, echo: Any = click.echo,
-                        folder: Path | None = None) -> dict[str, dict[str, Any]]:
-    """Score SPOT's committed reference predictions (``folder``, by default
+                        folder: Path | None = None, label: str = "SPOT", tag: str = "spot") -> dict[str, dict[str, Any]]:
+    """Score a reference model's committed predictions (``folder``, by default SPOT's,
     ``reference_results/synthetic-small/spot/predictions/<variant>/seed<seed>.parquet``) on the ground truth in
-    ``gt_dir`` (protocol ``protocol_id``), writing ``eval_dir/spot-<variant>/``: one row per prompt variant, mean ±
-    std over its seeds. No torch: these are prediction files. Nothing (and a note) when they were made for another
-    protocol."""
+    ``gt_dir`` (protocol ``protocol_id``), writing ``eval_dir/<tag>-<variant>/``: one row per sub-folder (a prompt
+    variant, or a policy), ``"<label> <sub-folder>"``, mean ± std over its seeds. No torch: these are prediction
+    files. Nothing (and a note) when they were made for another protocol."""
     from .paths import REFERENCE_ROOT
     from .scoring import score
     from .submission import read_protocol_id
@@ -42,17 +68,21 @@ def spot_reference_rows(gt_dir: Path, eval_dir: Path, protocol_id: str, echo: An
     folder = REFERENCE_ROOT / "synthetic-small" / "spot" / "predictions" if folder is None else folder
     variants = sorted(d for d in folder.iterdir() if d.is_dir()) if folder.is_dir() else []
     rows: dict[str, dict[str, Any]] = {}
-    for vdir in variants:
+    todo = []
+    for vdir in variants:  # every file checked before any is scored: a stale model is skipped whole
         files = sorted(vdir.glob("seed*.parquet"))
         if not files:
             continue
-        made_for = read_protocol_id(files[0])
+        made_for = next((m for m in map(read_protocol_id, files) if m != protocol_id), protocol_id)
         if made_for != protocol_id:
-            echo(f"      SPOT's reference predictions ({folder}) are for protocol {str(made_for)[:16]}, this run's is "
-                 f"{protocol_id[:16]}: not shown (regenerate them with `spvtp-bench spot reference`)")
+            echo(f"      {label}'s reference predictions ({folder}) are for protocol {str(made_for)[:16]}, this run's "
+                 f"is {protocol_id[:16]}: not shown (regenerate them with `spvtp-bench "
+                 f"{'lerobot' if tag == 'lerobot' else 'spot'} reference`)")
             return {}
-        echo(f"[5/6] score SPOT's reference predictions: {vdir.name}, {len(files)} seed(s)")
-        rows[f"SPOT {vdir.name}"] = score(files, gt_dir=gt_dir, out=eval_dir / f"spot-{vdir.name}")["all"]
+        todo.append((vdir, files))
+    for vdir, files in todo:
+        echo(f"[5/6] score {label}'s reference predictions: {vdir.name}, {len(files)} seed(s)")
+        rows[f"{label} {vdir.name}"] = score(files, gt_dir=gt_dir, out=eval_dir / f"{tag}-{vdir.name}")["all"]
     return rows
 
 
@@ -139,8 +169,8 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
         path = run_predictor(p, spec, out / "predictions" / f"{name}.parquet", model_name(p, name), prepared=prepared)
         summaries[name] = score([path], gt_dir=out / "gt", out=out / "eval" / name)["all"]
     timing["baselines_s"] = time.perf_counter() - t2
-    spot = {} if variant != "vision_bbox_and_bbox" else spot_reference_rows(out / "gt", out / "eval",
-                                                                           str(protocol["protocol_id"]), echo)
+    spot = {} if variant != "vision_bbox_and_bbox" else reference_model_rows(out / "gt", out / "eval",
+                                                                            str(protocol["protocol_id"]), echo)
     echo("[6/6] leaderboard (validation, correct prompt, " + variant + ")")
     echo(leaderboard_table({**summaries, **spot}))
     echo(f"outputs in {out}/ (eval/<baseline>/all/summary.json, stats/, gt/)")

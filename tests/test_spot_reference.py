@@ -34,13 +34,19 @@ def _load(rel: str) -> Any:
 # the plan
 
 
+def _trained(steps: list[sr.Step]) -> list[tuple[str, int]]:
+    return [(a[a.index("--variant") + 1], int(a[a.index("--seed") + 1])) for a in (s.args for s in steps
+                                                                                 if s.stage == "train")]
+
+
 def test_plan_holds_the_section_4_runs() -> None:
+    assert sr.Options().runs == sr.RUNS == sr.default_runs("cpu")
     steps = sr.plan()
-    trained = sorted((a[a.index("--variant") + 1], int(a[a.index("--seed") + 1]))
-                     for a in (s.args for s in steps if s.stage == "train"))
-    assert trained == sorted([("vision_bbox_and_bbox", 42), ("vision_bbox_and_bbox", 0), ("vision_bbox_and_bbox", 1),
-                              ("none", 42), ("none", 0), ("none", 1), ("bbox", 42), ("vision_bbox", 42),
-                              ("target_only", 42)])
+    # seed-major: every variant's first seed, then the second seeds, then the third
+    assert _trained(steps) == [("vision_bbox_and_bbox", 42), ("none", 42), ("bbox", 42), ("vision_bbox", 42),
+                               ("target_only", 42), ("vision_bbox_and_bbox", 0), ("none", 0),
+                               ("vision_bbox_and_bbox", 1), ("none", 1)]
+    assert [s.name for s in steps if s.stage == "train"][:2] == ["train-vision_bbox_and_bbox-s42", "train-none-s42"]
     for s in steps:
         if s.stage == "train":
             assert s.args[s.args.index("--preset") + 1] == "cpu" and "--resume" in s.args and s.parallel
@@ -73,6 +79,115 @@ def test_plan_holds_the_section_4_runs() -> None:
                         ("{W}/preds/vision_bbox_and_bbox", "{W}/preds/prompt-retrieval")]
     iv = next(s for s in steps if s.stage == "interventions")
     assert iv.args[iv.args.index("--seed") + 1] == "42" and "checkpoint={W}/runs/vision_bbox_and_bbox-s{seed}" in iv.args
+    # the cpu preset has no tag: its scratch paths are those of the committed commands
+    assert sr.Options().tag == "" and sr.reference_folder("cpu") == "spot"
+    assert iv.out(Path("/w")) == Path("/w/interventions/vision_bbox_and_bbox-s42")
+    assert steps[-1].args[-1] == "{W}/claims.md" and steps[-1].name == "claims"
+    assert next(s for s in steps if s.stage == "train").out(Path("/w")) == Path("/w/runs/vision_bbox_and_bbox-s42")
+    assert all(s.module == "spvtp_bench" and s.shown().startswith("spvtp-bench ") for s in steps)
+    assert sr.compares(sr.Options()) == [("vision_bbox_and_bbox", "none"), ("vision_bbox_and_bbox", "prompt-retrieval")]
+
+
+def test_each_preset_has_its_runs_and_its_folder() -> None:
+    assert sr.PRESET_RUNS == {"cpu": sr.RUNS, "cpu-pretrained": sr.PRETRAINED_RUNS, "cpu-finetune": sr.FINETUNE_RUNS}
+    assert sr.default_runs("cpu-pretrained") == sr.PRETRAINED_RUNS and sr.default_runs("cpu-finetune") == sr.FINETUNE_RUNS
+    assert sr.default_runs("tiny") == sr.RUNS  # a preset without its own runs plans the section-4 ones
+    assert [sr.reference_folder(p) for p in sr.PRESET_RUNS] == ["spot", "spot-cpu-pretrained", "spot-cpu-finetune"]
+    assert [sr.Options(preset=p).tag for p in sr.PRESET_RUNS] == ["", "cpu-pretrained/", "cpu-finetune/"]
+    assert dict(sr.PRETRAINED_RUNS)["vision_bbox"] == dict(sr.PRETRAINED_RUNS)["bbox"] == (42, 0, 1)
+    assert set(sr.ENCODER_LABELS) == set(sr.PRESET_RUNS)
+
+
+def _options(preset: str) -> sr.Options:
+    return sr.Options(preset=preset, runs=sr.default_runs(preset))
+
+
+@pytest.mark.parametrize("preset, trained, compares", [
+    ("cpu-pretrained",
+     [("vision_bbox_and_bbox", 42), ("none", 42), ("bbox", 42), ("vision_bbox", 42), ("point", 42),
+      ("object_only", 42), ("target_only", 42),
+      ("vision_bbox_and_bbox", 0), ("none", 0), ("bbox", 0), ("vision_bbox", 0),
+      ("vision_bbox_and_bbox", 1), ("none", 1), ("bbox", 1), ("vision_bbox", 1)],
+     list(sr.COMPARES)),
+    ("cpu-finetune", [("vision_bbox_and_bbox", 42), ("none", 42)],
+     [("vision_bbox_and_bbox", "none"), ("vision_bbox_and_bbox", "prompt-retrieval")]),
+])
+def test_preset_plans_write_under_their_tag(preset: str, trained: list[tuple[str, int]],
+                                            compares: list[tuple[str, str]]) -> None:
+    o = _options(preset)
+    steps = sr.plan(o)
+    assert _trained(steps) == trained  # seed-major
+    assert sr.compares(o) == compares
+    t = f"{preset}/"
+    cpu = {s.name: s for s in sr.plan()}
+    # the data and the ground truth are the random-init plan's, shared; everything trained or scored is tagged
+    for name in ("synth", "gt"):
+        assert next(s for s in steps if s.name == name) == cpu[name]
+    for s in steps:
+        assert "/" not in s.name and (s.stage in ("synth", "gt") or s.name.count(preset) == 1), s.name
+        if s.stage in ("features", "train"):
+            assert s.args[s.args.index("--preset") + 1] == preset
+    assert len({s.name for s in steps}) == len(steps)
+    v, seed = trained[-1]
+    train = next(s for s in steps if s.name == f"train-{preset}-{v}-s{seed}")
+    assert train.args[train.args.index("--out") + 1] == f"{{W}}/runs/{t}{v}-s{seed}" and "--resume" in train.args
+    pred = next(s for s in steps if s.name == f"predict-{preset}-{v}-s{seed}")
+    assert pred.done_when == f"{{W}}/preds/{t}{v}/seed{seed}.parquet"
+    assert f"checkpoint={{W}}/runs/{t}{v}-s{{seed}}" in pred.args
+    base = [s for s in steps if s.name.startswith(f"predict-{preset}-prompt-retrieval-s")]
+    assert [s.done_when for s in base] == [f"{{W}}/preds/{t}prompt-retrieval/seed{x}.parquet"
+                                          for x in dict(o.runs)["vision_bbox_and_bbox"]]
+    score = next(s for s in steps if s.name == f"score-{preset}-none")
+    assert score.args[-1] == f"{{W}}/eval/{t}none" and all(a.startswith(f"{{W}}/preds/{t}none/")
+                                                           for a in score.args if a.endswith(".parquet"))
+    assert [s.args[1:3] + (s.args[-1],) for s in steps if s.stage == "compare"] == [
+        (f"{{W}}/preds/{t}{a}", f"{{W}}/preds/{t}{b}", f"{{W}}/compare/{t}{a}-vs-{b}.json") for a, b in compares]
+    iv = next(s for s in steps if s.stage == "interventions")
+    assert iv.out(Path("/w")) == Path(f"/w/interventions/{t}vision_bbox_and_bbox-s42")
+    assert iv.name == f"interventions-{preset}-vision_bbox_and_bbox-s42"
+    assert iv.done_when is not None and iv.done_when.startswith(f"{{W}}/interventions/{t}vision_bbox_and_bbox-s42/")
+    claims = steps[-1]
+    assert claims.stage == "claims" and claims.name == f"{preset}-claims" and claims.args[-1] == f"{{W}}/{t}claims.md"
+    assert [claims.args[i + 1] for i, a in enumerate(claims.args) if a == "--results"] == [
+        *(f"{{W}}/eval/{t}{v}" for v, _ in o.runs), f"{{W}}/interventions/{t}vision_bbox_and_bbox-s42-eval"]
+    # the same order of stages as the random-init plan
+    stages = [s.stage for s in steps]
+    assert stages.index("predict") > len(stages) - 1 - stages[::-1].index("train")
+
+
+@pytest.mark.parametrize("preset", ["cpu-pretrained", "cpu-finetune"])
+def test_preset_commands_name_the_preset_and_parse_back(preset: str, tmp_path: Path) -> None:
+    o = _options(preset)
+    text = sr.commands_text(o)
+    assert text.splitlines()[0] == (f"# SPOT reference runs on synthetic-small: {sr.ENCODER_LABELS[preset]} "
+                                    f"(`{preset}`)")
+    # the preset's default runs need no --run
+    assert f"`spvtp-bench spot reference --scale small --work $W --jobs 2 --preset {preset}`" in text
+    assert "--run" not in sr.reference_command(o)
+    assert sr.reference_command(sr.Options(preset=preset, runs=(("vision_bbox_and_bbox", (42, 0)), ("none", (42, 0))))) \
+        == (f"spvtp-bench spot reference --scale small --work $W --jobs 2 --run vision_bbox_and_bbox:42,0 "
+            f"--run none:42,0 --preset {preset}")
+    work = tmp_path / "w k"
+    for step in sr.plan(o):
+        assert shlex.split(step.shown().replace("$W", str(work))) == ["spvtp-bench", *step.argv(work)]
+    r = CliRunner().invoke(main, ["spot", "reference", "--preset", preset, "--dry-run"])
+    assert r.exit_code == 0 and r.output == text + "\n", r.output
+
+
+def test_compares_need_the_same_seeds_on_both_sides() -> None:
+    runs = (("vision_bbox_and_bbox", (42, 0)), ("none", (0, 42)), ("vision_bbox", (0, 42)), ("bbox", (42,)))
+    assert sr.compares(sr.Options(runs=runs)) == [("vision_bbox_and_bbox", "none"),
+                                                  ("vision_bbox_and_bbox", "prompt-retrieval"),
+                                                  ("vision_bbox", "none")]  # same set, other order; bbox: one seed
+    assert [s.name for s in sr.plan(sr.Options(runs=runs)) if s.stage == "compare"] == [
+        "compare-vision_bbox_and_bbox-vs-none", "compare-vision_bbox_and_bbox-vs-prompt-retrieval",
+        "compare-vision_bbox-vs-none"]
+
+
+def test_a_step_of_another_program_is_shown_by_its_command() -> None:
+    assert sr.Step("train", ("--x", "{W}/a b"), module="lerobot.scripts.lerobot_train").shown() == \
+        'lerobot-train --x "$W/a b"'
+    assert sr.Step("x", ("--y", "1"), module="some.module").shown() == "python -m some.module --y 1"
 
 
 def test_shown_commands_parse_back_to_the_arguments(tmp_path: Path) -> None:
@@ -109,7 +224,8 @@ def test_bad_plans_are_refused(runs: Any, message: str) -> None:
     (["--run", "none:a", "--dry-run"], "seeds must be integers"),
     (["--run", "none:42", "--dry-run"], "must include 'vision_bbox_and_bbox'"),
     (["--jobs", "0"], "--jobs must be >= 1"),
-    (["--threads", "0", "--dry-run"], "threads and resamples must be >= 1"),
+    (["--threads", "0", "--dry-run"], "threads must be >= 1"),
+    (["--resamples", "999", "--dry-run"], "--resamples 999 is outside 1,000..1,000,000"),
     (["--run", "none:42,42", "--dry-run"], "empty or repeat"),
     (["--readme-only", "--collect-only"], "goes with neither"),
     (["--readme", "/nonexistent/README.md", "--readme-only"], "does not exist"),
@@ -315,7 +431,9 @@ def test_paper_tables_take_the_spot_reference_rows() -> None:
 
 def test_spot_blocks_render_the_committed_results() -> None:
     blocks = sr.spot_blocks(REFERENCE)
-    assert set(blocks) == {"spot-small", "spot-finding-small"}
+    # one pair per committed complete encoder folder: random init, and the pretrained encoder's first runs
+    assert set(blocks) == {"spot-small", "spot-finding-small", "spot-cpu-pretrained-small",
+                           "spot-finding-cpu-pretrained-small"}
     table = blocks["spot-small"]
     prompted = _load("vision_bbox_and_bbox/all/summary.json")
     assert f"{prompted['metrics']['fde_cm']:.2f} ± {prompted['metrics_std']['fde_cm']:.2f}" in table

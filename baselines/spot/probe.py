@@ -105,9 +105,11 @@ def _probe(train_x: np.ndarray, train_y: np.ndarray, val_x: np.ndarray, val_y: n
 
 def line_width_px(source_hw: tuple[int, int], sc: SampleConfig, backbone_size: int) -> tuple[float, float]:
     """(vertical lines, horizontal lines) width in pixels at the backbone's input: the outline drawn at source
-    resolution (``render_boxes``: max(1, round(min(H, W) / 270)) px) scaled by the two resizes."""
+    resolution (``prompts.outline_width``) scaled by the two resizes."""
+    from spvtp_bench.harness.prompts import outline_width
+
     h, w = source_hw
-    lw = max(1, round(min(h, w) / 270))
+    lw = outline_width(h, w)
     if sc.resize == "squash":
         fx, fy = sc.image_size / w, sc.image_size / h
     else:  # center_crop keeps the aspect ratio

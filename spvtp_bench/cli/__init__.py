@@ -74,9 +74,10 @@ def _register() -> None:
 
     for mod in (tables, claims, report):
         main.add_command(mod.command)
-    from . import export
+    from . import export, lerobot
 
     main.add_command(export.command)
+    main.add_command(lerobot.command)
     from .options import expand_user_paths
 
     expand_user_paths(main)  # every path option of every command expands ~

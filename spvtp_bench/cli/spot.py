@@ -184,6 +184,20 @@ def _parse_run(text: str) -> tuple[str, tuple[int, ...]]:
         raise ConfigError(f"--run {text!r}: seeds must be integers", fix="write e.g. --run none:42,0,1") from None
 
 
+def planned_config_shas(o: Any) -> dict[str, str]:
+    """The configuration hash each variant of a reference plan will record (the preset with ``--set`` applied),
+    for ``spot reference`` to recognise the committed runs it can reuse."""
+    from spvtp_baselines.spot.configuration import parse_overrides, preset
+
+    from ..reference.spot import config_sha
+
+    out = {}
+    for v, _ in o.runs:
+        cfg, tc = preset(o.preset, v, parse_overrides(list(o.settings)))
+        out[v] = config_sha(cfg.to_dict(), tc.to_dict())
+    return out
+
+
 @command.command("reference")
 @click.option("--scale", type=click.Choice(["tiny", "small", "full"]), default="small", show_default=True)
 @click.option("--work", type=click.Path(file_okay=False), default=None,
@@ -191,8 +205,11 @@ def _parse_run(text: str) -> tuple[str, tuple[int, ...]]:
 @click.option("--jobs", default=1, show_default=True, help="Trainings run at the same time.")
 @click.option("--threads", default=1, show_default=True, help="Torch threads per training.")
 @click.option("--feature-threads", default=2, show_default=True, help="Torch threads of the feature-cache builds.")
-@click.option("--run", "runs", multiple=True, help="VARIANT:SEED[,SEED...] (repeatable; default: the section-4 runs).")
-@click.option("--preset", default="cpu", show_default=True)
+@click.option("--run", "runs", multiple=True,
+              help="VARIANT:SEED[,SEED...] (repeatable; default: the preset's section-4 runs).")
+@click.option("--preset", default="cpu", show_default=True,
+              help="The encoder: cpu (random-init ViT-S), cpu-pretrained (EfficientNet-Lite0, frozen) or "
+                   "cpu-finetune (fine-tuned); each writes its own folder, spot/ or spot-<preset>/.")
 @click.option("--set", "settings", multiple=True, help="Config override key=value for every run (repeatable).")
 @click.option("--resamples", default=10_000, show_default=True, help="Bootstrap resamples of the compares.")
 @click.option("--allow-few-episodes", is_flag=True, help="Pass --allow-few-episodes to the compares (tiny scale).")
@@ -204,20 +221,32 @@ def _parse_run(text: str) -> tuple[str, tuple[int, ...]]:
               help="Also rewrite this README's generated blocks (the SPOT blocks quote synthetic-small).")
 @click.option("--readme-only", is_flag=True, help="Only rewrite the README blocks; run nothing.")
 @click.option("--collect-only", is_flag=True, help="Write the reference folder from --work's outputs; run nothing.")
+@click.option("--partial", is_flag=True,
+              help="With --collect-only: write the finished runs of an unfinished plan (their predictions and "
+                   "records, marked incomplete), for a later run, here or on another machine, to reuse.")
+@click.option("--retrain", is_flag=True,
+              help="Train every planned run, even those the committed folder already holds (by default those "
+                   "with the plan's variant, seed, protocol, configuration and rendering are reused).")
 @click.option("--dry-run", is_flag=True, help="Print the commands and exit.")
 def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, ...], readme: str | None,
-                      readme_only: bool, collect_only: bool, dry_run: bool, reference_root: str | None,
-                      **kw: Any) -> None:
+                      readme_only: bool, collect_only: bool, partial: bool, retrain: bool, dry_run: bool,
+                      reference_root: str | None, **kw: Any) -> None:
     """Run SPOT's reference runs (train, predict, score, compare, interventions) and write
     reference_results/synthetic-SCALE/spot/ with the exact commands."""
     from .. import reference
     from ..reference import spot as spot_reference
 
-    o = spot_reference.Options(scale=scale, runs=tuple(_parse_run(r) for r in runs) or spot_reference.RUNS,
+    o = spot_reference.Options(scale=scale, runs=tuple(_parse_run(r) for r in runs)
+                               or spot_reference.default_runs(kw["preset"]),
                                settings=tuple(kw.pop("settings")), **kw)
     spot_reference.check_options(o)
     if jobs < 1:
         raise ConfigError("--jobs must be >= 1", fix="pass --jobs 2")
+    if partial and not collect_only:
+        raise ConfigError("--partial goes with --collect-only", fix="pass --collect-only --partial")
+    if retrain and (collect_only or dry_run or readme_only):
+        raise ConfigError("--retrain runs trainings: it goes with none of --collect-only, --dry-run, --readme-only",
+                          fix="drop one of them")
     if readme_only and (collect_only or dry_run):
         raise ConfigError("--readme-only runs nothing: it goes with neither --collect-only nor --dry-run",
                           fix="pass one of them")
@@ -229,9 +258,10 @@ def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, 
         if work is None:
             raise ConfigError("--work is required to run or collect", fix="pass --work /tmp/spot-ref")
         if collect_only:
-            dest = spot_reference.collect(o, work, root)
+            dest = (spot_reference.collect_partial if partial else spot_reference.collect)(o, work, root)
         else:
-            dest = spot_reference.regenerate(o, work, jobs, root, echo=click.echo)
+            shas = None if retrain else planned_config_shas(o)
+            dest = spot_reference.regenerate(o, work, jobs, root, echo=click.echo, reuse=shas)
         click.echo(f"wrote {dest}")
     if readme or readme_only:
         names = reference.update_readme(readme or reference.README, reference_root=root)

@@ -5,8 +5,12 @@ boxes rendered on the first frame. Interventions change only the prompts, before
 the rendered boxes and the coordinates always agree; observation, history and ground truth stay fixed.
 
 Rendering style (fixed by the protocol): rectangle outlines drawn on the source-resolution first frame,
-object in red (255, 48, 48), target in green (48, 220, 48), line width ``max(1, round(min(H, W) / 270))``
-pixels (4 px at 1080p), then the frame is resized to the model size like every other frame.
+object in red (255, 48, 48), target in green (48, 220, 48), line width ``ceil(2 max(H, W) / 224)`` pixels, so
+that the lines are at least 2 px wide along both axes once the frame is resized to the paper's 224 px encoder
+input (3 px at the synthetic 256 x 144, 18 px at 1920 x 1080), then the frame is resized to the model size like
+every other frame. The paper gives no width; this is the protocol's choice (changed after 0.2.0; until then
+``max(1, round(min(H, W) / 270))``, 1 px at 256 x 144, which the resize blurred away: see ``spvtp-bench spot
+probe`` and the README).
 
 Interventions (randomness from ``stable_int(protocol_id, sample_id, condition, seed, role)``, never call order):
 
@@ -152,11 +156,24 @@ class PromptConditioner:
         return Prompts(out[0], out[1])
 
 
+#: the encoder input side the outline is sized for (the paper's DINOv2 input)
+OUTLINE_INPUT_PX = 224
+#: the version of the rendering rule (colours, outline width): 2 since the width survives the resize; results of a
+#: visual variant made under another version are not comparable (SPOT's reference runs record it)
+RENDERING = 2
+
+
+def outline_width(height: int, width: int) -> int:
+    """The outline's width in pixels on an (height, width) source frame (the protocol's rendering rule): at
+    least 2 px along both axes after a resize to 224 x 224."""
+    return max(1, -(-2 * max(height, width) // OUTLINE_INPUT_PX))
+
+
 def render_boxes(frame: np.ndarray, object_box: Box | None, target_box: Box | None) -> np.ndarray:
     """Draw the boxes (normalised xyxy) as outlines on a copy of an (H, W, 3) uint8 frame."""
     img = frame.copy()
     H, W = img.shape[:2]
-    lw = max(1, round(min(H, W) / 270))
+    lw = outline_width(H, W)
     for box, color in ((object_box, OBJECT_COLOR), (target_box, TARGET_COLOR)):
         if box is None:
             continue

@@ -15,6 +15,9 @@ steps, LeRobot frame j is strided step j, j = 0 .. M-2 (``frame_index`` = the pr
                                                      centre as a zero-size box [cx, cy, cx, cy])
     observation.prompt.mask         float32 (2,)     1 where the object / target coordinates are present, else 0
                                                      (float, not bool: LeRobot normalises every state-like feature)
+    observation.environment_state   float32 (10,)    the three above in one vector, [object, target, mask]:
+                                                     LeRobot's ENV input, the one ACT and Diffusion Policy read
+                                                     beside observation.state (they ignore other state keys)
     egospt.episode                  string           the episode key ``<scene>/<task>/<episode>``
     egospt.split                    string           ``train`` or ``val``, from the manifest
     egospt.raw_frame                int64            the raw video frame of step j, ``valid_indices[stride j]``
@@ -98,6 +101,9 @@ ACTION = "action"
 PROMPT_OBJECT = "observation.prompt.object"
 PROMPT_TARGET = "observation.prompt.target"
 PROMPT_MASK = "observation.prompt.mask"
+#: the prompt as LeRobot's environment state (``OBS_ENV_STATE``): ACT, Diffusion Policy and others take this key
+#: and ``observation.state`` as their vector inputs and ignore any other ``observation.*`` vector
+PROMPT_ENV = "observation.environment_state"
 EPISODE_KEY = "egospt.episode"
 SPLIT = "egospt.split"
 RAW_FRAME = "egospt.raw_frame"
@@ -197,6 +203,11 @@ def prompt_arrays(variant: str, annotation: Annotation) -> tuple[Float32Array, F
     return as_box(po), as_box(pt), mask[0].astype(np.float32)
 
 
+def prompt_env(prompt_object: np.ndarray, prompt_target: np.ndarray, mask: np.ndarray) -> Float32Array:
+    """``observation.environment_state``: ``[object box, target box, mask]`` along the last axis, float32."""
+    return np.concatenate([np.asarray(a, np.float32) for a in (prompt_object, prompt_target, mask)], axis=-1)
+
+
 def lerobot_features(image_size: int) -> dict[str, dict[str, Any]]:
     """The LeRobot feature spec of an export at image side ``image_size``."""
     image = {"shape": (image_size, image_size, 3), "names": ["height", "width", "channels"]}
@@ -208,6 +219,9 @@ def lerobot_features(image_size: int) -> dict[str, dict[str, Any]]:
         PROMPT_OBJECT: {"dtype": "float32", "shape": (4,), "names": list(BOX_NAMES)},
         PROMPT_TARGET: {"dtype": "float32", "shape": (4,), "names": list(BOX_NAMES)},
         PROMPT_MASK: {"dtype": "float32", "shape": (2,), "names": ["object", "target"]},
+        PROMPT_ENV: {"dtype": "float32", "shape": (10,),
+                     "names": [f"{role}_{n}" for role in ("object", "target") for n in BOX_NAMES] + ["mask_object",
+                                                                                                    "mask_target"]},
         EPISODE_KEY: {"dtype": "string", "shape": (1,), "names": None},
         SPLIT: {"dtype": "string", "shape": (1,), "names": None},
         RAW_FRAME: {"dtype": "int64", "shape": (1,), "names": None},
@@ -236,15 +250,15 @@ def export_fps(episodes: Sequence[Episode], stride: int) -> int:
 # ---- the other direction: serving a policy trained on an export (pure numpy, no LeRobot) ----------------------
 
 #: the export's observation features, the inputs a policy trained on it may take
-OBSERVATION_FEATURES = (CAMERA, FIRST_FRAME, STATE, PROMPT_OBJECT, PROMPT_TARGET, PROMPT_MASK)
+OBSERVATION_FEATURES = (CAMERA, FIRST_FRAME, STATE, PROMPT_OBJECT, PROMPT_TARGET, PROMPT_MASK, PROMPT_ENV)
 
 
 def policy_input_specs(image_size: int) -> dict[str, tuple[str, tuple[int, ...]]]:
     """LeRobot's view of the export's observation features: key -> (feature type, shape).
 
     What ``lerobot-train`` writes into a policy's ``input_features`` for an export at image side ``image_size``
-    (LeRobot's ``dataset_to_policy_features``): images channel-first ``("VISUAL", (3, S, S))``, every other
-    ``observation.*`` key ``("STATE", shape)``.
+    (LeRobot's ``dataset_to_policy_features``): images channel-first ``("VISUAL", (3, S, S))``,
+    ``observation.environment_state`` ``("ENV", (10,))``, every other ``observation.*`` key ``("STATE", shape)``.
     """
     out: dict[str, tuple[str, tuple[int, ...]]] = {}
     for key, ft in lerobot_features(image_size).items():
@@ -253,6 +267,8 @@ def policy_input_specs(image_size: int) -> dict[str, tuple[str, tuple[int, ...]]
         if ft["dtype"] in ("image", "video"):
             h, w, c = ft["shape"]
             out[key] = ("VISUAL", (c, h, w))
+        elif key == PROMPT_ENV:
+            out[key] = ("ENV", tuple(ft["shape"]))
         else:
             out[key] = ("STATE", tuple(ft["shape"]))
     return out
@@ -537,7 +553,7 @@ def write_episode(lr: Any, plan: LeRobotExportPlan, first_frames: FirstFrames, e
     for j in range(len(state)):
         lr.add_frame({
             CAMERA: frames[j], FIRST_FRAME: first, STATE: state[j], ACTION: action[j],
-            PROMPT_OBJECT: po, PROMPT_TARGET: pt, PROMPT_MASK: mask,
+            PROMPT_OBJECT: po, PROMPT_TARGET: pt, PROMPT_MASK: mask, PROMPT_ENV: prompt_env(po, pt, mask),
             EPISODE_KEY: key, SPLIT: split, RAW_FRAME: np.array([raw[j]], dtype=np.int64), "task": ep.key.task,
         })
     lr.save_episode()

@@ -49,32 +49,76 @@ from ..io import atomic_write_json, atomic_write_text
 from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
 from .baselines import intervention_changes, scale_dir
 
-#: the runs of section 4: (variant, seeds)
-RUNS: tuple[tuple[str, tuple[int, ...]], ...] = (
+Runs = tuple[tuple[str, tuple[int, ...]], ...]
+#: the runs of section 4 with the randomly initialised ViT-S (preset ``cpu``): (variant, seeds)
+RUNS: Runs = (
     ("vision_bbox_and_bbox", (42, 0, 1)),
     ("none", (42, 0, 1)),
     ("bbox", (42,)),
     ("vision_bbox", (42,)),
     ("target_only", (42,)),
 )
+#: the pretrained EfficientNet-Lite0, frozen (issue 16 section 4): every prompt variant of the paper's baseline
+#: table, three seeds for the four the visual-prompt claims compare
+PRETRAINED_RUNS: Runs = (
+    ("vision_bbox_and_bbox", (42, 0, 1)),
+    ("none", (42, 0, 1)),
+    ("bbox", (42, 0, 1)),
+    ("vision_bbox", (42, 0, 1)),
+    ("point", (42,)),
+    ("object_only", (42,)),
+    ("target_only", (42,)),
+)
+#: that encoder fine-tuned (its last stage trains, ``cpu-finetune``): with and without the prompt
+FINETUNE_RUNS: Runs = (
+    ("vision_bbox_and_bbox", (42,)),
+    ("none", (42,)),
+)
+#: each encoder preset's default runs; a preset's results go to ``synthetic-<scale>/<reference_folder>/``
+PRESET_RUNS: dict[str, Runs] = {"cpu": RUNS, "cpu-pretrained": PRETRAINED_RUNS, "cpu-finetune": FINETUNE_RUNS}
+#: the encoder each preset stands for, in the words of the paper's ablation-vision-encoder-type table
+ENCODER_LABELS = {"cpu": "randomly initialised ViT-S/14, frozen", "cpu-pretrained": "pretrained EfficientNet-Lite0, frozen",
+                  "cpu-finetune": "pretrained EfficientNet-Lite0, fine-tuned"}
 PROMPTED, UNPROMPTED = "vision_bbox_and_bbox", "none"
 #: the interventions run on this (variant, seed) checkpoint
 INTERVENTION_RUN = (PROMPTED, 42)
 #: the simple baseline the prompted model is bootstrapped against (the best of them, predicted for every seed)
 BASELINE = "prompt-retrieval"
-#: the paired bootstraps: (A, B), A - B
-COMPARES = ((PROMPTED, UNPROMPTED), (PROMPTED, BASELINE))
+#: the paired bootstraps: (A, B), A - B; a pair runs where both are planned with the same seeds (the baseline is
+#: predicted for the prompted variant's seeds)
+COMPARES = ((PROMPTED, UNPROMPTED), (PROMPTED, BASELINE), ("vision_bbox", UNPROMPTED), (PROMPTED, "bbox"))
 #: the README table's order and labels
 VARIANT_LABELS = {
     "vision_bbox_and_bbox": "SPOT, BBox + visual (`vision_bbox_and_bbox`)",
     "bbox": "SPOT, BBox (`bbox`)",
+    "point": "SPOT, point (`point`)",
     "vision_bbox": "SPOT, visual prompt (`vision_bbox`)",
+    "object_only": "SPOT, object only (`object_only`)",
     "target_only": "SPOT, target only (`target_only`)",
     "none": "SPOT, no prompt (`none`)",
 }
+
+
+def default_runs(preset: str) -> Runs:
+    """The runs ``spot reference --preset P`` plans when no ``--run`` is given."""
+    return PRESET_RUNS.get(preset, RUNS)
+
+
+def reference_folder(preset: str) -> str:
+    """The folder of a preset's results under ``synthetic-<scale>/``: ``spot`` (``cpu``), else ``spot-<preset>``."""
+    return "spot" if preset == "cpu" else f"spot-{preset}"
+
+
+def compares(o: Options) -> list[tuple[str, str]]:
+    """The paired bootstraps the plan runs: those of :data:`COMPARES` both sides of which it has, same seeds."""
+    runs = dict(o.runs)
+    runs[BASELINE] = runs[PROMPTED]
+    return [(a, b) for a, b in COMPARES if a in runs and b in runs and set(runs[a]) == set(runs[b])]
 #: the committed per-seed prediction files, ``spot/predictions/<variant>/seed<seed>.parquet`` (scored by ``demo``)
 PREDICTIONS_DIR = "predictions"
 W = "{W}"  # the scratch folder in a command's arguments; shown as $W in commands.md
+#: the console command of each module a step runs
+PROGRAMS = {"spvtp_bench": "spvtp-bench", "lerobot.scripts.lerobot_train": "lerobot-train"}
 
 
 @dataclass(frozen=True)
@@ -87,12 +131,14 @@ class Step:
         done_when: the file that shows it is complete (None: always run; a training is done when its newest
             checkpoint says finished).
         name: a short unique name (its log file's).
+        module: the Python module run with ``args`` (``python -m``); ``spvtp_bench`` unless another program's.
     """
 
     stage: str
     args: tuple[str, ...]
     done_when: str | None = None
     name: str = ""
+    module: str = "spvtp_bench"
 
     @property
     def parallel(self) -> bool:
@@ -108,7 +154,8 @@ class Step:
 
     def shown(self) -> str:
         """The command as typed in a shell with ``$W`` set."""
-        return "spvtp-bench " + " ".join(f'"{a.replace(W, "$W")}"' if W in a else shlex.quote(a) for a in self.args)
+        program = PROGRAMS.get(self.module, f"python -m {self.module}")
+        return program + " " + " ".join(f'"{a.replace(W, "$W")}"' if W in a else shlex.quote(a) for a in self.args)
 
 
 @dataclass(frozen=True)
@@ -116,7 +163,7 @@ class Options:
     """What the plan runs with. The defaults are the committed reference runs; tests shrink them."""
 
     scale: str = "small"
-    runs: tuple[tuple[str, tuple[int, ...]], ...] = RUNS
+    runs: Runs = ()  # empty: the preset's default runs (default_runs)
     preset: str = "cpu"
     settings: tuple[str, ...] = ()
     threads: int = 1
@@ -125,6 +172,15 @@ class Options:
     allow_few_episodes: bool = False
     width: int | None = None
     height: int | None = None
+
+    def __post_init__(self) -> None:
+        if not self.runs:
+            object.__setattr__(self, "runs", default_runs(self.preset))
+
+    @property
+    def tag(self) -> str:
+        """The preset's sub-folder of the scratch folder's runs/, preds/, eval/... ('' for ``cpu``)."""
+        return "" if self.preset == "cpu" else f"{self.preset}/"
 
 
 def run_name(variant: str, seed: int) -> str:
@@ -158,12 +214,17 @@ def check_options(o: Options) -> None:
     if INTERVENTION_RUN[1] not in _seeds(o, PROMPTED):
         raise ConfigError(f"the interventions run on {run_name(*INTERVENTION_RUN)}, which is not in the runs",
                           fix=f"include seed {INTERVENTION_RUN[1]} for {PROMPTED}")
-    if o.threads < 1 or o.feature_threads < 1 or o.resamples < 1:
-        raise ConfigError("threads and resamples must be >= 1", fix="pass --threads 1")
+    from ..scoring import MAX_RESAMPLES, MIN_RESAMPLES
+
+    if o.threads < 1 or o.feature_threads < 1:
+        raise ConfigError("threads must be >= 1", fix="pass --threads 1")
+    if not MIN_RESAMPLES <= o.resamples <= MAX_RESAMPLES:
+        raise ConfigError(f"--resamples {o.resamples} is outside {MIN_RESAMPLES:,}..{MAX_RESAMPLES:,} (what compare "
+                          "accepts)", fix="pass --resamples 10000, the paper's")
 
 
-def _pred(variant: str, seed: int) -> str:
-    return f"{W}/preds/{variant}/seed{seed}.parquet"
+def _pred(o: Options, variant: str, seed: int) -> str:
+    return f"{W}/preds/{o.tag}{variant}/seed{seed}.parquet"
 
 
 def plan(o: Options = Options()) -> list[Step]:
@@ -184,49 +245,53 @@ def plan(o: Options = Options()) -> list[Step]:
                   f"{W}/gt/protocol.json", "gt")]
     for v in _variants(o):
         steps.append(Step("features", ("spot", "features", *common, "--variant", v, *model, "--threads",
-                                       str(o.feature_threads), "--quiet"), name=f"features-{v}"))
-    for v, seeds in o.runs:
-        for s in seeds:
-            steps.append(Step("train", ("spot", "train", *common, "--variant", v, "--seed", str(s), *model,
-                                        "--threads", str(o.threads), "--quiet", "--out", f"{W}/runs/{run_name(v, s)}",
-                                        "--resume"), name=f"train-{run_name(v, s)}"))
+                                       str(o.feature_threads), "--quiet"), name=f"features-{o.tag}{v}"))
+    # seed-major: every variant's first seed before any second one, so the first finished trainings already give
+    # each comparison one paired seed
+    for v, s in sorted(((v, s) for v, seeds in o.runs for s in seeds),
+                       key=lambda vs: dict(o.runs)[vs[0]].index(vs[1])):
+        steps.append(Step("train", ("spot", "train", *common, "--variant", v, "--seed", str(s), *model,
+                                    "--threads", str(o.threads), "--quiet", "--out",
+                                    f"{W}/runs/{o.tag}{run_name(v, s)}", "--resume"),
+                          name=f"train-{o.tag}{run_name(v, s)}"))
     for v, seeds in o.runs:
         for s in seeds:
             steps.append(Step("predict", ("predict", "--predictor", "spot", "--predictor-arg",
-                                          f"checkpoint={W}/runs/{v}-s{{seed}}", *common, "--variant", v, "--seed",
-                                          str(s), "--quiet", "--out", _pred(v, s)), _pred(v, s),
-                              f"predict-{run_name(v, s)}"))
+                                          f"checkpoint={W}/runs/{o.tag}{v}-s{{seed}}", *common, "--variant", v,
+                                          "--seed", str(s), "--quiet", "--out", _pred(o, v, s)), _pred(o, v, s),
+                              f"predict-{o.tag}{run_name(v, s)}"))
     for s in _seeds(o, PROMPTED):
         steps.append(Step("predict", ("predict", "--predictor", BASELINE, *common, "--variant", PROMPTED, "--seed",
-                                      str(s), "--quiet", "--out", _pred(BASELINE, s)), _pred(BASELINE, s),
-                          f"predict-{BASELINE}-s{s}"))
+                                      str(s), "--quiet", "--out", _pred(o, BASELINE, s)), _pred(o, BASELINE, s),
+                          f"predict-{o.tag}{BASELINE}-s{s}"))
     for v, seeds in o.runs:  # the planned files, never whatever else a reused folder holds
-        steps.append(Step("score", ("score", *[_pred(v, s) for s in seeds], "--gt", f"{W}/gt", "--out",
-                                    f"{W}/eval/{v}"), name=f"score-{v}"))
+        steps.append(Step("score", ("score", *[_pred(o, v, s) for s in seeds], "--gt", f"{W}/gt", "--out",
+                                    f"{W}/eval/{o.tag}{v}"), name=f"score-{o.tag}{v}"))
     boot = ("--resamples", str(o.resamples), *(("--allow-few-episodes",) if o.allow_few_episodes else ()))
-    for a, b in COMPARES:
-        steps.append(Step("compare", ("compare", f"{W}/preds/{a}", f"{W}/preds/{b}", "--gt", f"{W}/gt", *boot,
-                                      "--out", f"{W}/compare/{a}-vs-{b}.json"), name=f"compare-{a}-vs-{b}"))
+    for a, b in compares(o):
+        steps.append(Step("compare", ("compare", f"{W}/preds/{o.tag}{a}", f"{W}/preds/{o.tag}{b}", "--gt",
+                                      f"{W}/gt", *boot, "--out", f"{W}/compare/{o.tag}{a}-vs-{b}.json"),
+                          name=f"compare-{o.tag}{a}-vs-{b}"))
     v, s = INTERVENTION_RUN
-    iv = f"{W}/interventions/{run_name(v, s)}"
+    iv = f"{W}/interventions/{o.tag}{run_name(v, s)}"
     steps.append(Step("interventions", ("interventions", "--predictor", "spot", "--predictor-arg",
-                                        f"checkpoint={W}/runs/{v}-s{{seed}}", *common, "--variant", v, "--seed",
-                                        str(s), "--quiet", "--out", iv), f"{iv}/{CONDITIONS[-1]}.parquet",
-                      f"interventions-{run_name(v, s)}"))
+                                        f"checkpoint={W}/runs/{o.tag}{v}-s{{seed}}", *common, "--variant", v,
+                                        "--seed", str(s), "--quiet", "--out", iv), f"{iv}/{CONDITIONS[-1]}.parquet",
+                      f"interventions-{o.tag}{run_name(v, s)}"))
     steps.append(Step("score", ("score", iv, "--gt", f"{W}/gt", "--out", f"{iv}-eval"),
-                      name=f"score-interventions-{run_name(v, s)}"))
+                      name=f"score-interventions-{o.tag}{run_name(v, s)}"))
     # the paper's claims on these results: each variant's folder stands for its row, the interventions for theirs
-    results = [x for v in _variants(o) for x in ("--results", f"{W}/eval/{v}")]
+    results = [x for v in _variants(o) for x in ("--results", f"{W}/eval/{o.tag}{v}")]
     steps.append(Step("claims", ("claims", *results, "--results", f"{iv}-eval", "--resamples", str(o.resamples),
-                                 "--format", "markdown", "--out", f"{W}/claims.md"), name="claims"))
-    return steps
+                                 "--format", "markdown", "--out", f"{W}/{o.tag}claims.md"), name=f"{o.tag}claims"))
+    return [Step(x.stage, x.args, x.done_when, x.name.replace("/", "-"), x.module) for x in steps]
 
 
 def reference_command(o: Options) -> str:
     """The ``spvtp-bench spot reference`` line that runs ``o``'s plan."""
     d = Options()
     parts = ["spvtp-bench spot reference", f"--scale {o.scale}", "--work $W", "--jobs 2"]
-    if o.runs != d.runs:
+    if o.runs != default_runs(o.preset):
         parts += [f"--run {v}:{','.join(map(str, seeds))}" for v, seeds in o.runs]
     if o.preset != d.preset:
         parts.append(f"--preset {o.preset}")
@@ -241,7 +306,7 @@ def reference_command(o: Options) -> str:
 
 def commands_text(o: Options = Options()) -> str:
     """``commands.md``: the plan as a shell session."""
-    lines = [f"# SPOT reference runs on synthetic-{o.scale}", "",
+    lines = [f"# SPOT reference runs on synthetic-{o.scale}: {ENCODER_LABELS.get(o.preset, o.preset)} (`{o.preset}`)", "",
              f"Run from the repository root; `$W` is any scratch folder. `{reference_command(o)}` runs exactly these "
              "commands (the trainings two at a time), skips those whose output is complete and then writes this "
              "folder.", "", "```bash", "export W=/tmp/spot-ref",
@@ -254,6 +319,85 @@ def commands_text(o: Options = Options()) -> str:
         lines.append(step.shown())
     lines += ["```", ""]
     return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# reusing committed runs
+
+#: the marker a reused run leaves in its run folder (and the interventions in theirs): the committed record
+REUSED = "reused.json"
+
+
+def config_sha(model: dict[str, Any], train: dict[str, Any]) -> str:
+    """The ``config_sha256`` of a run's records: of its ``run.json``'s model and training sections."""
+    from ..io import sha256_bytes
+
+    return sha256_bytes(json.dumps({"model": model, "train": train}, sort_keys=True).encode())
+
+
+#: the configuration hash a planned run of a variant will record (given by the caller, which may import SPOT's
+#: configuration: ``spvtp-bench spot reference`` computes it from the preset and ``--set``)
+ConfigShas = dict[str, str]
+
+
+def reusable_runs(o: Options, shas: ConfigShas,
+                  reference_root: str | Path = REFERENCE_ROOT) -> dict[tuple[str, int], dict[str, Any]]:
+    """The planned runs the committed folder already holds, by (variant, seed): their records.
+
+    A committed run stands for a planned one when its variant, seed, protocol id and configuration hash
+    (``shas[variant]``) are the plan's, its predictions file is committed, and, for a variant that draws boxes,
+    it was rendered by today's rule (``harness.prompts.RENDERING``; a record without one predates version 2)."""
+    from ..harness.prompts import RENDERING, VARIANTS
+
+    folder = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
+    try:
+        doc = json.loads((folder / "runs.json").read_text(encoding="utf-8"))
+        # the scale's protocol, as the committed simple baselines (regenerated with it) record it
+        protocol = json.loads((folder.parent / f"{BASELINE}.json").read_text(encoding="utf-8"))["protocol_id"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+    planned = {(v, s) for v, seeds in o.runs for s in seeds}
+    out = {}
+    for r in doc.get("runs") or []:
+        if not isinstance(r, dict):
+            continue
+        key = (r.get("variant"), r.get("seed"))
+        if not (isinstance(key[0], str) and isinstance(key[1], int)) or key not in planned or r.get("protocol_id") != protocol or r.get("config_sha256") != shas.get(key[0]):
+            continue
+        draws = VARIANTS[key[0]][0] or VARIANTS[key[0]][1]
+        if draws and r.get("rendering", 1) != RENDERING:
+            continue
+        if (folder / PREDICTIONS_DIR / key[0] / f"seed{key[1]}.parquet").is_file():
+            out[key] = r
+    return out
+
+
+def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_root: str | Path = REFERENCE_ROOT,
+                    echo: Callable[[str], None] = print) -> list[str]:
+    """Put the committed runs that stand for planned ones into ``work`` as finished: the predictions file where
+    the plan's prediction goes, the record as ``runs/<run>/reused.json``; the interventions' summary too when
+    their checkpoint is reused. Returns the reused run names. A run already trained in ``work`` is left alone."""
+    work = Path(work).expanduser().resolve()
+    folder = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
+    names = []
+    for (v, s), record in sorted(reusable_runs(o, shas, reference_root).items()):
+        run_dir = work / "runs" / f"{o.tag}{run_name(v, s)}"
+        if _finished_run(run_dir) is not None:
+            continue
+        shutil.rmtree(run_dir, ignore_errors=True)  # an unfinished training of the same run: not needed now
+        pred = Path(_pred(o, v, s).replace(W, str(work)))
+        pred.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(folder / PREDICTIONS_DIR / v / f"seed{s}.parquet", pred)
+        atomic_write_json(run_dir / REUSED, record)
+        names.append(run_name(v, s))
+        if (v, s) == INTERVENTION_RUN and (folder / "interventions" / f"{run_name(v, s)}.json").is_file():
+            iv = work / "interventions" / f"{o.tag}{run_name(v, s)}"
+            summary = json.loads((folder / "interventions" / f"{run_name(v, s)}.json").read_text(encoding="utf-8"))
+            atomic_write_json(Path(f"{iv}-eval") / "all" / "summary.json", summary)
+            atomic_write_json(iv / REUSED, {"from": str(folder / "interventions" / f"{run_name(v, s)}.json")})
+    if names:
+        echo(f"reused {len(names)} committed run(s) of {folder}: {', '.join(names)}")
+    return names
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -292,8 +436,15 @@ class Runner:
         """Why ``step`` need not run, or None."""
         out = step.out(self.work)
         if step.stage == "train" and out is not None:
+            if (out / REUSED).is_file():
+                return "reused from the committed results"
             ck = _finished_run(out)
             return f"finished at {ck.name}" if ck is not None else None
+        if step.stage == "interventions" and out is not None and (out / REUSED).is_file():
+            return "reused from the committed results"
+        if step.stage == "score" and out is not None and out.name.endswith("-eval") \
+                and (out.with_name(out.name.removesuffix("-eval")) / REUSED).is_file():
+            return "reused from the committed results"
         if step.done_when is None:
             return None
         path = Path(step.done_when.replace(W, str(self.work)))
@@ -302,7 +453,10 @@ class Runner:
         argv = step.argv(self.work)
         run = next((a.removeprefix("checkpoint=") for a in argv if a.startswith("checkpoint=")), None)
         if run is not None:  # SPOT's predictions are stale once their checkpoint is newer
-            ck = _finished_run(Path(run.replace("{seed}", argv[argv.index("--seed") + 1])))
+            run_dir = Path(run.replace("{seed}", argv[argv.index("--seed") + 1]))
+            if (run_dir / REUSED).is_file():
+                return f"{path} (reused)"
+            ck = _finished_run(run_dir)
             if ck is None or path.stat().st_mtime < ck.stat().st_mtime:
                 return None
         return str(path)
@@ -315,7 +469,7 @@ class Runner:
             shutil.rmtree(out, ignore_errors=True)
         t0 = time.perf_counter()
         with open(log, "w", encoding="utf-8") as fh:
-            proc = subprocess.run([sys.executable, "-m", "spvtp_bench", *argv], cwd=self.cwd, env=self.env(),
+            proc = subprocess.run([sys.executable, "-m", step.module, *argv], cwd=self.cwd, env=self.env(),
                                   stdout=fh, stderr=subprocess.STDOUT, check=False)
         self.timing[step.stage] = self.timing.get(step.stage, 0.0) + time.perf_counter() - t0
         if proc.returncode != 0:
@@ -458,8 +612,11 @@ def _read(path: Path, what: str) -> Any:
 
 
 def _run_record(run_dir: Path) -> dict[str, Any]:
-    from ..io import sha256_bytes
+    from ..harness.prompts import RENDERING
 
+    reused = run_dir / REUSED
+    if reused.is_file():  # a committed run of an earlier regeneration (see reuse_committed)
+        return _read(reused, "reused run record")
     run = _read(run_dir / "run.json", "training run")
     ck = _finished_run(run_dir)
     if ck is None:
@@ -473,8 +630,8 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
             by_epoch[r["epoch"]] = r
     val = [by_epoch[e] for e in sorted(by_epoch)]
     return {"variant": run["data"]["variant"], "seed": run["seed"], "protocol_id": run["data"]["protocol_id"],
-            "config_sha256": sha256_bytes(json.dumps({"model": run["model"], "train": run["train"]},
-                                                     sort_keys=True).encode()),
+            "config_sha256": config_sha(run["model"], run["train"]),
+            "rendering": RENDERING,
             "global_step": state["global_step"], "final_loss": state.get("last_loss"),
             # for the record: run.json is written when the run starts, the final state when it ends (a resumed
             # run's pause included)
@@ -491,57 +648,109 @@ def _checked(doc: dict[str, Any], seeds: Sequence[int], path: Path) -> dict[str,
     return doc
 
 
+def _finished_runs(o: Options, work: Path) -> list[tuple[str, int]]:
+    """The planned runs whose training is finished (or reused) and whose predictions are written."""
+    out = []
+    for v, seeds in o.runs:
+        for s in seeds:
+            run_dir = work / "runs" / f"{o.tag}{run_name(v, s)}"
+            pred = Path(_pred(o, v, s).replace(W, str(work)))
+            if not pred.is_file():
+                continue
+            ck = _finished_run(run_dir)
+            # predictions older than their checkpoint are stale (the run was retrained after predicting)
+            if (run_dir / REUSED).is_file() or (ck is not None and pred.stat().st_mtime >= ck.stat().st_mtime):
+                out.append((v, s))
+    return out
+
+
+def collect_partial(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT) -> Path:
+    """Write the finished part of an unfinished plan: ``runs.json`` (``"complete": false``, the planned runs
+    beside the finished ones), their predictions and, when done, the interventions' summary. A later
+    ``spvtp-bench spot reference`` (on this machine or another) reuses them and runs only the rest; the README
+    and the tables show only complete folders."""
+    check_options(o)
+    work = Path(work).expanduser()
+    dest = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
+    if is_complete(dest):
+        raise ConfigError("the reference folder holds a complete plan; a partial one would replace it",
+                          where=str(dest), fix="finish the plan with `spvtp-bench spot reference` instead, or "
+                          "collect the partial results into another --reference-root")
+    done = _finished_runs(o, work) if work.is_dir() else []
+    if not done:
+        raise ConfigError("no finished run with predictions in the work folder", where=str(work),
+                          fix="let `spvtp-bench spot reference` finish a training and its prediction first")
+    files: dict[str, Any] = {"runs.json": {
+        "preset": o.preset, "settings": list(o.settings), "complete": False,
+        "planned": [{"variant": v, "seeds": list(seeds)} for v, seeds in o.runs],
+        "runs": [_run_record(work / "runs" / f"{o.tag}{run_name(v, s)}") for v, s in done]}}
+    name = run_name(*INTERVENTION_RUN)
+    iv = work / "interventions" / f"{o.tag}{name}-eval" / "all" / "summary.json"
+    if INTERVENTION_RUN in done and iv.is_file():
+        files[f"interventions/{name}.json"] = _checked(_read(iv, "intervention scores"), [INTERVENTION_RUN[1]], iv)
+    predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, f"{o.tag}{v}", s) for v, s in done}
+    return _write_folder(o, work, reference_root, files, predictions, None)
+
+
 def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
             timing: dict[str, float] | None = None) -> Path:
-    """Write ``reference_results/synthetic-<scale>/spot/`` from the outputs of the plan in ``work``.
+    """Write ``reference_results/synthetic-<scale>/<reference_folder>/`` from the outputs of the plan in ``work``.
 
     Every input is checked before anything is written; the folder is built aside and swapped in whole."""
-    import tempfile
-
     check_options(o)
     work = Path(work).expanduser()
     if not work.is_dir():
         raise ConfigError("the work folder does not exist", where=str(work),
                           fix="pass the --work folder of an earlier `spvtp-bench spot reference`")
-    roots = _roots(work)
     files: dict[str, Any] = {}  # relative path -> JSON document
-    runs = [_run_record(work / "runs" / run_name(v, s)) for v, seeds in o.runs for s in seeds]
+    runs = [_run_record(work / "runs" / f"{o.tag}{run_name(v, s)}") for v, seeds in o.runs for s in seeds]
     for v, seeds in o.runs:
-        ev = work / "eval" / v
+        ev = work / "eval" / f"{o.tag}{v}"
         _checked(_read(ev / "all" / "summary.json", f"scores of {v}"), seeds, ev)
         for f in sorted(ev.rglob("summary.json")):  # the results; segmentation.json is the ground truth's
             files[f"{v}/{f.relative_to(ev).as_posix()}"] = _read(f, "score output")
-    for a, b in COMPARES:
-        f = work / "compare" / f"{a}-vs-{b}.json"
-        files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, PROMPTED), f)
+    for a, b in compares(o):
+        f = work / "compare" / f"{o.tag}{a}-vs-{b}.json"
+        files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, a), f)
     name = run_name(*INTERVENTION_RUN)
-    f = work / "interventions" / f"{name}-eval" / "all" / "summary.json"
+    f = work / "interventions" / f"{o.tag}{name}-eval" / "all" / "summary.json"
     files[f"interventions/{name}.json"] = _checked(_read(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
     files["runs.json"] = {"preset": o.preset, "settings": list(o.settings), "runs": runs}
-    predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, v, s) for v, seeds in o.runs
-                   for s in seeds}
+    predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, f"{o.tag}{v}", s)
+                   for v, seeds in o.runs for s in seeds}
     try:
-        claims = (work / "claims.md").read_text(encoding="utf-8")
+        claims = (work / f"{o.tag}claims.md").read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError("no claims report", where=str(work / "claims.md"),
+        raise ConfigError("no claims report", where=str(work / f"{o.tag}claims.md"),
                           fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing") from None
     if timing is None:
         timing = _timing(work)
     files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
                             "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
-                                    "runs; for the record, not compared by any test"}
+                                    "runs (reused committed runs cost nothing here: their wall_s in runs.json is "
+                                    "the session's that trained them); for the record, not compared by any test"}
+    return _write_folder(o, work, reference_root, files, predictions, claims)
 
-    dest = scale_dir(o.scale, reference_root) / "spot"
+
+def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dict[str, Any],
+                  predictions: dict[str, Path], claims: str | None) -> Path:
+    """Build the reference folder aside from ``files`` (JSON), ``predictions`` (copied, scrubbed), the commands
+    and the claims report, then swap it in whole."""
+    import tempfile
+
+    roots = _roots(work)
+    dest = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".spot-new-", dir=dest.parent))
-    old = dest.with_name(f".spot-old-{os.getpid()}")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}-new-", dir=dest.parent))
+    old = dest.with_name(f".{dest.name}-old-{os.getpid()}")
     try:
         for rel, doc in files.items():
             atomic_write_json(tmp / rel, _scrub(doc, roots))
         for rel, src in predictions.items():
             _copy_predictions(src, tmp / rel, roots)
         atomic_write_text(tmp / "commands.md", commands_text(o))
-        atomic_write_text(tmp / "claims.md", _scrub(claims, roots))
+        if claims is not None:
+            atomic_write_text(tmp / "claims.md", _scrub(claims, roots))
         if dest.exists():
             dest.rename(old)
         tmp.rename(dest)
@@ -552,8 +761,11 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
 
 
 def regenerate(o: Options, work: str | Path, jobs: int = 1, reference_root: str | Path = REFERENCE_ROOT,
-               echo: Callable[[str], None] = print) -> Path:
-    """Run the plan in ``work``, then write the reference folder; returns it."""
+               echo: Callable[[str], None] = print, reuse: ConfigShas | None = None) -> Path:
+    """Run the plan in ``work`` (first taking the committed runs that stand for planned ones when ``reuse``
+    gives the planned configuration hashes), then write the reference folder; returns it."""
+    if reuse is not None:
+        reuse_committed(o, work, reuse, reference_root, echo)
     timing = run_plan(o, work, jobs, echo)
     return collect(o, work, reference_root, timing)
 
@@ -565,10 +777,22 @@ COLUMNS = [("pos_l2_cm", "Pos.L2 cm", 2), ("fde_cm", "FDE cm", 2), ("rot_geo_deg
            ("grip_l1_mm", "Grip.L1 mm", 2), ("s10_pct", "S@10 %", 1), ("combined10_pct", "C@10 %", 1)]
 
 
-def load_spot(folder: Path) -> dict[str, Any]:
-    """The committed SPOT summaries of a scale folder: variants, compares, interventions, runs."""
-    spot = folder / "spot"
+def is_complete(spot_folder: Path) -> bool:
+    """Whether a committed SPOT folder holds a whole plan (a partial one, ``collect_partial``'s, does not)."""
+    try:
+        return json.loads((spot_folder / "runs.json").read_text(encoding="utf-8")).get("complete", True) is not False
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def load_spot(folder: Path, preset: str = "cpu") -> dict[str, Any]:
+    """The committed SPOT summaries of one encoder preset in a scale folder: variants, compares, interventions,
+    runs."""
+    spot = folder / reference_folder(preset)
     out: dict[str, Any] = {"variants": {}, "compare": {}, "interventions": {}}
+    if not is_complete(spot):
+        out["runs"] = None
+        return out
     for v in VARIANT_LABELS:
         f = spot / v / "all" / "summary.json"
         if f.is_file():
@@ -587,11 +811,13 @@ def _cell(m: dict[str, float], sd: dict[str, float] | None, key: str, d: int) ->
     return f"{m[key]:.{d}f}"
 
 
-def spot_table(folder: Path) -> str:
-    """The README's SPOT table: each variant (mean ± std over seeds) and the best simple baseline."""
-    s = load_spot(folder)
+def spot_table(folder: Path, preset: str = "cpu") -> str:
+    """The README's SPOT table of one encoder preset: each variant (mean ± std over seeds) and the best simple
+    baseline."""
+    s = load_spot(folder, preset)
     if not s["variants"]:
-        raise ConfigError(f"no SPOT reference summaries in {folder / 'spot'}", fix="run `spvtp-bench spot reference`")
+        raise ConfigError(f"no SPOT reference summaries in {folder / reference_folder(preset)}",
+                          fix=f"run `spvtp-bench spot reference --preset {preset}`")
     lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
              "|---|---|" + "---|" * len(COLUMNS)]
     for v, label in VARIANT_LABELS.items():
@@ -607,7 +833,7 @@ def spot_table(folder: Path) -> str:
                      + " | ".join(_cell(doc["metrics"], None, k, d) for k, _, d in COLUMNS) + " |")
     any_doc = next(iter(s["variants"].values()))
     head = (f"{any_doc['metrics']['n_samples']:,} validation samples, protocol `{any_doc['protocol_id'][:12]}`, "
-            f"correct prompt, `{s['runs']['preset'] if s['runs'] else '?'}` preset, randomly initialised backbone; "
+            f"correct prompt, `{preset}` preset ({ENCODER_LABELS.get(preset, 'backbone as configured')}); "
             "mean ± standard deviation over seeds:")
     return head + "\n\n" + "\n".join(lines)
 
@@ -617,9 +843,9 @@ def _delta(c: dict[str, Any], key: str, scale: float = 1.0, unit: str = " cm") -
     return (f"{r['delta'] * scale:+.2f}{unit} [{r['ci_low'] * scale:+.2f}, {r['ci_high'] * scale:+.2f}]")
 
 
-def spot_finding(folder: Path) -> str:
+def spot_finding(folder: Path, preset: str = "cpu") -> str:
     """The README's sentences on the finding: the paired bootstraps and the interventions."""
-    s = load_spot(folder)
+    s = load_spot(folder, preset)
     parts = []
     key = f"{PROMPTED}-vs-{UNPROMPTED}"
     if key in s["compare"]:
@@ -637,6 +863,13 @@ def spot_finding(folder: Path) -> str:
             parts.append("By phase (chunk endpoint): " + ", ".join(
                 f"{g.replace('_', '-')} {phase[g]['metrics']['fde_cm']['delta']:+.2f} cm" for g in PHASES if g in phase) +
                 f"; the largest reduction is in {best.replace('_', '-')}.")
+    for a, b, what in (("vision_bbox", UNPROMPTED, "Visual prompt alone minus no prompt"),
+                       (PROMPTED, "bbox", "BBox + visual minus BBox alone")):
+        c = s["compare"].get(f"{a}-vs-{b}")
+        if c is not None:
+            verdict = "excludes zero" if c["metrics"]["fde_cm"]["excludes_zero"] else "does NOT exclude zero"
+            parts.append(f"{what}: FDE {_delta(c, 'fde_cm')} ({verdict}), C@10 "
+                         f"{_delta(c, 'combined10_pct', unit=' points')}.")
     key = f"{PROMPTED}-vs-{BASELINE}"
     if key in s["compare"]:
         c = s["compare"][key]
@@ -654,7 +887,9 @@ def spot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[st
     blocks = {}
     for scale in scales:
         folder = scale_dir(scale, reference_root)
-        if (folder / "spot" / "runs.json").is_file():
-            blocks[f"spot-{scale}"] = spot_table(folder)
-            blocks[f"spot-finding-{scale}"] = spot_finding(folder)
+        for preset in PRESET_RUNS:
+            if is_complete(folder / reference_folder(preset)):
+                name = scale if preset == "cpu" else f"{preset}-{scale}"
+                blocks[f"spot-{name}"] = spot_table(folder, preset)
+                blocks[f"spot-finding-{name}"] = spot_finding(folder, preset)
     return blocks

@@ -9,6 +9,8 @@ from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.prompts import (
     CONDITIONS,
     OBJECT_COLOR,
+    OUTLINE_INPUT_PX,
+    RENDERING,
     TARGET_COLOR,
     VARIANTS,
     PromptConditioner,
@@ -16,6 +18,7 @@ from spvtp_bench.harness.prompts import (
     check_condition,
     coordinate_prompts,
     derangement,
+    outline_width,
     render_boxes,
     rendered_roles,
 )
@@ -146,7 +149,8 @@ def test_render_draws_both_colours_with_relative_width() -> None:
     img = render_boxes(frame, (0.1, 0.1, 0.2, 0.2), (0.5, 0.5, 0.6, 0.7))
     assert tuple(img[108, 250]) == OBJECT_COLOR  # top edge of the object box
     assert tuple(img[540, 1000]) == TARGET_COLOR
-    assert (img[108:112, 250] == OBJECT_COLOR).all() and not (img[113, 250] == OBJECT_COLOR).all()  # 4 px at 1080p
+    # 18 px at 1080p: ceil(2 * 1920 / 224) = ceil(17.14)
+    assert (img[108:126, 250] == OBJECT_COLOR).all() and not (img[126, 250] == OBJECT_COLOR).all()
     assert (frame == 0).all()  # the input is not modified
     only_target = render_boxes(frame, None, (0.5, 0.5, 0.6, 0.7))
     assert not (only_target == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1).any()
@@ -173,9 +177,13 @@ def test_jitter_moves_object_and_target_independently() -> None:
     assert np.std(a[:, 0] - a[:, 1]) > 0.5  # and not a fixed offset either: the two directions are unrelated
 
 
-@pytest.mark.parametrize("h, w, width_px", [(1080, 1920, 4), (720, 1280, 3), (144, 256, 1), (72, 128, 1),
-                                             (2160, 3840, 8), (1920, 1080, 4), (405, 720, 2)],
-                         ids=["1080p", "720p", "synthetic-small", "synthetic-tiny", "4k", "portrait-1080p", "405p"])
+# ceil(2 max(H, W) / 224), by hand: 3840/224 = 17.1, 2560/224 = 11.4, 512/224 = 2.3, 256/224 = 1.1, 7680/224 = 34.3,
+# 1440/224 = 6.4, 448/224 = 2, 200/224 = 0.9
+@pytest.mark.parametrize("h, w, width_px", [(1080, 1920, 18), (720, 1280, 12), (144, 256, 3), (72, 128, 2),
+                                             (2160, 3840, 35), (1920, 1080, 18), (405, 720, 7), (224, 224, 2),
+                                             (100, 100, 1)],
+                         ids=["1080p", "720p", "synthetic-small", "synthetic-tiny", "4k", "portrait-1080p", "405p",
+                              "encoder-input", "small-square"])
 def test_box_line_width_is_exact(h: int, w: int, width_px: int) -> None:
     img = render_boxes(np.zeros((h, w, 3), np.uint8), (0.25, 0.25, 0.75, 0.75), None)
     red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
@@ -185,6 +193,37 @@ def test_box_line_width_is_exact(h: int, w: int, width_px: int) -> None:
     assert red[row, :].sum() == 2 * width_px  # left and right edges
     assert red[y1 : y1 + width_px, col].all() and not red[y1 + width_px, col] and not red[y1 - 1, col]
     assert red[row, x1 : x1 + width_px].all() and not red[row, x1 + width_px]
+
+
+def test_outline_width_survives_the_resize_to_the_encoder_input() -> None:
+    """The rule's point: at least 2 px along both axes once squashed to 224 x 224, and no wider than needed."""
+    assert OUTLINE_INPUT_PX == 224 and RENDERING == 2
+    for h, w in ((144, 256), (72, 128), (1080, 1920), (1920, 1080), (405, 720), (480, 640), (224, 224), (113, 500)):
+        lw = outline_width(h, w)
+        assert lw == outline_width(w, h)  # the longer side decides, whichever it is
+        assert lw * OUTLINE_INPUT_PX / max(h, w) >= 2 and lw * OUTLINE_INPUT_PX / min(h, w) >= 2, (h, w)
+        assert (lw - 1) * OUTLINE_INPUT_PX / max(h, w) < 2, (h, w)  # the smallest such width
+    assert outline_width(1, 1) == outline_width(50, 50) == outline_width(112, 112) == 1  # never 0
+
+
+def test_synthetic_small_outline_is_3px_on_every_side() -> None:
+    """Every pixel of a box drawn on a 256 x 144 frame, by hand: (0.25, 0.25, 0.75, 0.75) is x 64..191, y 36..107."""
+    frame = np.full((144, 256, 3), 7, np.uint8)
+    img = render_boxes(frame, (0.25, 0.25, 0.75, 0.75), None)
+    red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
+    expect = np.zeros((144, 256), bool)
+    expect[36:39, 64:192] = True  # top: rows 36, 37, 38
+    expect[105:108, 64:192] = True  # bottom: rows 105, 106, 107
+    expect[36:108, 64:67] = True  # left: columns 64, 65, 66
+    expect[36:108, 189:192] = True  # right: columns 189, 190, 191
+    np.testing.assert_array_equal(red, expect)
+    assert (img[~expect] == 7).all()  # everything else is the frame
+    # a target box on the same frame: green, 3 px, the object's pixels untouched
+    both = render_boxes(frame, (0.25, 0.25, 0.75, 0.75), (0.5, 0.5, 0.625, 0.75))  # x 128..159, y 72..107
+    green = (both == np.array(TARGET_COLOR, np.uint8)).all(axis=-1)
+    assert green[72:75, 140].all() and not green[75, 140] and not green[71, 140]
+    assert green[90, 128:131].all() and not green[90, 131] and green[90, 157:160].all() and not green[90, 156]
+    assert (both[36:39, 64:128] == OBJECT_COLOR).all()
 
 
 def test_scale_reaching_the_image_edge_is_clipped() -> None:

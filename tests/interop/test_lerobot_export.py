@@ -168,6 +168,34 @@ def test_prompt_arrays_follow_the_variant(variant: str, mask: list[bool], tiny_r
             np.testing.assert_array_equal(box, np.concatenate([c, c]))
         else:
             np.testing.assert_array_equal(box, want)
+    env = lr_export.prompt_env(po, pt, got_mask)  # LeRobot's ENV input: the three in one vector
+    assert env.dtype == np.float32 and env.shape == (10,)
+    np.testing.assert_array_equal(env, np.array([*po, *pt, *got_mask], np.float32))
+
+
+def test_prompt_env_concatenates_along_the_last_axis() -> None:
+    rng = np.random.default_rng(5)
+    po, pt = rng.uniform(size=(3, 4)), rng.uniform(size=(3, 4))  # float64 in, float32 out
+    mask = np.array([[True, False], [False, True], [True, True]])
+    env = lr_export.prompt_env(po, pt, mask)
+    assert env.dtype == np.float32 and env.shape == (3, 10)
+    for i in range(3):
+        np.testing.assert_array_equal(env[i], np.array([*po[i], *pt[i], *mask[i]], np.float32))
+
+
+def test_environment_state_is_an_env_input_of_the_policy() -> None:
+    """ACT and Diffusion Policy read ``observation.environment_state`` (LeRobot's ENV type) beside the state;
+    the separate prompt keys stay STATE (which those policies ignore)."""
+    feats = lr_export.lerobot_features(SIZE)
+    env = feats[lr_export.PROMPT_ENV]
+    assert lr_export.PROMPT_ENV == "observation.environment_state"
+    assert env["dtype"] == "float32" and tuple(env["shape"]) == (10,) and len(env["names"]) == 10
+    specs = lr_export.policy_input_specs(SIZE)
+    assert specs[lr_export.PROMPT_ENV] == ("ENV", (10,))
+    assert lr_export.PROMPT_ENV in lr_export.OBSERVATION_FEATURES
+    for key in (lr_export.STATE, lr_export.PROMPT_OBJECT, lr_export.PROMPT_TARGET, lr_export.PROMPT_MASK):
+        assert specs[key][0] == "STATE"
+    assert [k for k, (kind, _) in specs.items() if kind == "ENV"] == [lr_export.PROMPT_ENV]
 
 
 # ---- through LeRobot ------------------------------------------------------------------------------------------
@@ -256,6 +284,33 @@ def test_state_action_and_prompts_per_frame(exported: Path, source: EgoSPTDatase
                           ("observation.prompt.target", sample.prompt_target)):
             np.testing.assert_array_equal(np.stack(rows[col]), np.tile(want, (b - a, 1)))
         assert np.stack(rows["observation.prompt.mask"]).all()
+        # LeRobot's ENV input: [object box, target box, mask] of the harness's sample, on every frame
+        env = np.stack(rows["observation.environment_state"])
+        assert env.dtype == np.float32 and env.shape == (b - a, 10)
+        want_env = np.concatenate([np.asarray(sample.prompt_object, np.float32),
+                                   np.asarray(sample.prompt_target, np.float32), np.ones(2, np.float32)])
+        np.testing.assert_array_equal(env, np.tile(want_env, (b - a, 1)))
+        np.testing.assert_array_equal(env, np.concatenate([np.stack(rows[c]) for c in (
+            "observation.prompt.object", "observation.prompt.target", "observation.prompt.mask")], axis=1))
+
+
+def test_lerobot_reads_the_environment_state_as_env(exported: Path) -> None:
+    """What lerobot-train derives from the export's metadata (``dataset_to_policy_features``) is what
+    ``policy_input_specs`` says: the prompt vector as ENV (10,), the other vectors STATE; an item carries it."""
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    ds = _open(exported)
+    ft = ds.meta.features["observation.environment_state"]
+    assert ft["dtype"] == "float32" and tuple(ft["shape"]) == (10,)
+    feats = dataset_to_policy_features(ds.meta.features)
+    got = {k: (v.type.value, tuple(v.shape)) for k, v in feats.items() if k.startswith("observation.")}
+    assert got == lr_export.policy_input_specs(SIZE)
+    assert got["observation.environment_state"] == ("ENV", (10,))
+    item = ds[0]
+    row = ds.hf_dataset.with_format("numpy")[0]
+    np.testing.assert_array_equal(item["observation.environment_state"].numpy(),
+                                  np.concatenate([row["observation.prompt.object"], row["observation.prompt.target"],
+                                                  row["observation.prompt.mask"]]))
 
 
 def _pose(x: np.ndarray) -> np.ndarray:

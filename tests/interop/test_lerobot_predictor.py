@@ -219,6 +219,13 @@ def act_folder(torch_one_thread: Any, tmp_path_factory: pytest.TempPathFactory) 
 def test_input_specs_are_lerobots_view_of_the_export(torch_one_thread: Any) -> None:
     inputs, _ = _features()
     assert {k: (v.type.value, tuple(v.shape)) for k, v in inputs.items()} == lr.policy_input_specs(SIZE)
+    assert (inputs[lr.PROMPT_ENV].type.value, tuple(inputs[lr.PROMPT_ENV].shape)) == ("ENV", (10,))
+
+
+def test_the_test_policies_take_the_environment_state(act_folder: Path) -> None:
+    """The random ACT these tests serve lists the export's ENV input, as one trained by lerobot-train does."""
+    doc = json.loads((act_folder / "config.json").read_text())
+    assert doc["input_features"][lr.PROMPT_ENV] == {"type": "ENV", "shape": [10]}
 
 
 @pytest.fixture(scope="module")
@@ -263,12 +270,13 @@ def test_conformance_at_the_policys_size(act_folder: Path, tiny_root: Path, tiny
     assert all(r.ok for r in results), [r.line() for r in results]
 
 
-def _setup(predictor: Any, tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path) -> tuple[Any, Any]:
+def _setup(predictor: Any, tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path,
+           variant: str = "vision_bbox_and_bbox", condition: str = "correct") -> tuple[Any, Any]:
     from spvtp_bench.harness.api import ensure_setup
     from spvtp_bench.harness.runner import BatchBuilder, RunSpec, make_context, open_validation
 
     spec = RunSpec(data_root=str(tiny_root), manifest=load_manifest(tiny_manifest_path), config=CFG,
-                   cache_dir=str(tmp_path / "c"))
+                   cache_dir=str(tmp_path / "c"), variant=variant, condition=condition)
     ds, protocol = open_validation(spec)
     ensure_setup(predictor, make_context(spec, ds, protocol["protocol_id"]))
     predictor.reset(0)
@@ -313,7 +321,10 @@ def test_outputs_against_a_direct_call_of_the_policy(act_folder: Path, tiny_root
                "observation.state": torch.tensor(state[None], dtype=torch.float32),
                "observation.prompt.object": torch.tensor(np.asarray(ep.annotation.normalised()[0])[None], dtype=torch.float32),
                "observation.prompt.target": torch.tensor(np.asarray(ep.annotation.normalised()[1])[None], dtype=torch.float32),
-               "observation.prompt.mask": torch.ones(1, 2), "task": [ep.key.task]}
+               "observation.prompt.mask": torch.ones(1, 2),
+               "observation.environment_state": torch.tensor(
+                   np.concatenate([*map(np.asarray, ep.annotation.normalised()), [1.0, 1.0]])[None], dtype=torch.float32),
+               "task": [ep.key.task]}
         with torch.inference_mode():
             chunk = post(policy.predict_action_chunk(pre(obs)))[0].double().numpy()
         assert chunk.shape == (20, 10)
@@ -352,6 +363,86 @@ def test_a_policy_that_predicts_the_recorded_states_gives_the_target(act_folder:
         np.testing.assert_allclose(got[n], future[ref.t - int(t0[0])], atol=2e-5)
         # the state it fed, normalised with mean 0 and std 1: the export's state of step t
         np.testing.assert_allclose(seen[n][0].numpy(), _reference_state(ds.episodes[ref.episode], ref.t), atol=1e-6)
+
+
+def _want_env(variant: str, ann: Any) -> np.ndarray:
+    """The ENV vector of the correct prompt, from the raw annotation: [object box, target box, mask]."""
+    from spvtp_bench.harness.prompts import VARIANTS
+
+    _, _, has_object, has_target, kind = VARIANTS[variant]
+    out = []
+    for box, present in zip(ann.normalised(), (has_object, has_target)):
+        b = np.asarray(box, float)
+        if not present:
+            b = np.zeros(4)
+        elif kind == "point":
+            b = np.concatenate([(b[:2] + b[2:]) / 2] * 2)
+        out.append(b)
+    return np.concatenate([*out, [float(has_object), float(has_target)]])
+
+
+@pytest.mark.parametrize(("variant", "condition", "only_env"), [
+    ("vision_bbox_and_bbox", "correct", False), ("object_only", "correct", False), ("target_only", "correct", False),
+    ("point", "correct", False), ("none", "correct", False), ("bbox", "jitter-0.10", False), ("bbox", "swap", False),
+    ("vision_bbox_and_bbox", "missing-target", False), ("object_only", "correct", True), ("bbox", "swap", True),
+], ids=lambda v: str(v))
+def test_the_environment_state_is_the_batchs_prompt(variant: str, condition: str, only_env: bool,
+                                                    torch_one_thread: Any, act_folder: Path, tiny_root: Path,
+                                                    tiny_manifest_path: Path, tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """A policy that lists observation.environment_state gets [object box, target box, mask] of the batch's
+    prompts (the condition's, not the annotation's), as (1, 10) float32; one that lists only it (no separate
+    prompt keys) gets no others."""
+    import torch
+
+    from spvtp_bench.harness.registry import load_predictor
+
+    folder = act_folder if not only_env else make_policy_folder(
+        tmp_path / "env-only", drop=(lr.PROMPT_OBJECT, lr.PROMPT_TARGET, lr.PROMPT_MASK))
+    pred = load_predictor("lerobot", {"policy": str(folder), "device": "cpu"})
+    ds, builder = _setup(pred, tiny_root, tiny_manifest_path, tmp_path, variant, condition)
+    idx = _picks(ds)
+    seen: list[dict[str, Any]] = []
+
+    def capture(batch: dict[str, Any]) -> Any:
+        seen.append(dict(batch))
+        return batch["observation.state"][:, None].repeat(1, 20, 1)  # no motion
+
+    monkeypatch.setattr(pred.policy, "predict_action_chunk", capture)
+    batch = builder.batch(idx)
+    pred.predict(batch)
+    assert len(seen) == len(idx)
+    for n, i in enumerate(idx):
+        got = seen[n][lr.PROMPT_ENV]
+        assert tuple(got.shape) == (1, 10) and got.dtype == torch.float32
+        po, pt = (np.asarray(x[n], float) for x in (batch.prompt_object, batch.prompt_target))
+        box = {4: lambda b: b, 2: lambda b: np.concatenate([b, b]), 0: lambda b: np.zeros(4)}
+        want = np.concatenate([box[len(po)](po), box[len(pt)](pt), np.asarray(batch.prompt_mask[n], float)])
+        np.testing.assert_allclose(got[0].numpy(), want, atol=1e-6)  # normalised with mean 0, std 1
+        ann = ds.episodes[ds.samples[i].episode].annotation
+        if condition == "correct":
+            np.testing.assert_allclose(got[0].numpy(), _want_env(variant, ann), atol=1e-6)
+        elif condition == "missing-target":
+            assert got[0, 9].item() == 0 and got[0, 8].item() == 1
+        else:  # a changed prompt reaches the policy
+            assert not np.allclose(got[0].numpy(), _want_env(variant, ann), atol=1e-6)
+        keys = {k for k in seen[n] if k.startswith("observation.")}
+        dropped = {lr.PROMPT_OBJECT, lr.PROMPT_TARGET, lr.PROMPT_MASK}
+        assert keys.isdisjoint(dropped) if only_env else keys >= dropped
+
+
+def test_an_env_only_policy_runs_through_predict_and_conformance(torch_one_thread: Any, tiny_root: Path,
+                                                                 tiny_manifest_path: Path, gt_64: Path,
+                                                                 tmp_path: Path) -> None:
+    """ACT as lerobot-train would build it if the prompt came only as the ENV vector."""
+    folder = make_policy_folder(tmp_path / "env-only", drop=(lr.PROMPT_OBJECT, lr.PROMPT_TARGET, lr.PROMPT_MASK))
+    out = tmp_path / "p.parquet"
+    r = _predict(tiny_root, tiny_manifest_path, out, "--limit", "4", policy=folder)
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["conformance", "--predictor", "lerobot", "--predictor-arg", f"policy={folder}",
+                                  "--predictor-arg", "device=cpu", "--predictor-arg", "resize_images=true",
+                                  "--samples", "4"])
+    assert r.exit_code == 0 and r.output.strip().endswith("conformant"), r.output
 
 
 def _copy_with_config(src: Path, dst: Path, edit: Any) -> Path:
@@ -436,3 +527,42 @@ def test_the_policy_type_name_is_the_model_name(act_folder: Path) -> None:
     assert pred.name == "lerobot-act" and pred.run_notes["lerobot_policy_type"] == "act"
     with pytest.raises(ConfigError, match="before setup"):
         pred.predict(None)
+
+
+def test_a_seed_template_serves_each_seeds_policy_as_one_model(act_folder: Path, tiny_root: Path,
+                                                               tiny_manifest_path: Path, gt_64: Path,
+                                                               tmp_path: Path) -> None:
+    """``policy=runs/act-s{seed}/...``: the run seed picks the policy; the files share one option string, so the
+    seeds score together, and each equals a prediction with that seed's own folder."""
+    import torch
+
+    for seed, weight_seed in ((0, None), (1, 7)):
+        dest = tmp_path / "runs" / f"act-s{seed}" / "pretrained_model"
+        shutil.copytree(act_folder, dest)
+        if weight_seed is not None:  # another policy: other weights for seed 1
+            from safetensors.torch import load_file, save_file
+
+            w = load_file(dest / "model.safetensors")
+            g = torch.Generator().manual_seed(weight_seed)
+            save_file({k: (v + 0.05 * torch.randn(v.shape, generator=g) if v.is_floating_point() else v)
+                       for k, v in w.items()}, dest / "model.safetensors")
+    template = tmp_path / "runs" / "act-s{seed}" / "pretrained_model"
+    outs = []
+    for seed in (0, 1):
+        out = tmp_path / "t" / f"seed{seed}.parquet"
+        r = _predict(tiny_root, tiny_manifest_path, out, "--seed", str(seed), policy=template)
+        assert r.exit_code == 0, r.output
+        own = tmp_path / "own" / f"seed{seed}.parquet"
+        r = _predict(tiny_root, tiny_manifest_path, own, "--seed", str(seed),
+                     policy=tmp_path / "runs" / f"act-s{seed}" / "pretrained_model")
+        assert r.exit_code == 0, r.output
+        assert pq.read_table(out).column("actions").to_pylist() == pq.read_table(own).column("actions").to_pylist()
+        outs.append(out)
+    a, b = (pq.read_table(f).column("actions").to_pylist() for f in outs)
+    assert a != b  # the two seeds' policies differ
+    options = {pq.read_schema(f).metadata[b"spvtp.predictor_options"] for f in outs}
+    assert len(options) == 1 and b"{seed}" in options.pop()
+    r = CliRunner().invoke(main, ["score", *map(str, outs), "--gt", str(gt_64), "--no-phases"])
+    assert r.exit_code == 0, r.output
+    r = _predict(tiny_root, tiny_manifest_path, tmp_path / "x.parquet", policy=tmp_path / "none-s{seed}" / "p")
+    assert r.exit_code == 2 and "no LeRobot policy folder matches the template" in r.output, r.output

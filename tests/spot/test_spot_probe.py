@@ -39,11 +39,16 @@ def test_r2_by_hand_and_alpha_choice() -> None:
 
 
 def test_line_width_follows_both_resizes() -> None:
-    # 256 x 144 source: 1 px outline; squash to 224 then 98: x 224/256 * 98/224, y 224/144 * 98/224
+    # 256 x 144 source: 3 px outline (ceil(2 * 256 / 224)); squash to 224 then 98: x 224/256 * 98/224, y 224/144 * 98/224
     v, h = line_width_px((144, 256), SampleConfig(), 98)
-    assert v == pytest.approx(98 / 256) and h == pytest.approx(98 / 144)
-    v, h = line_width_px((1080, 1920), SampleConfig(), 224)  # a 4 px outline on 1080p
-    assert v == pytest.approx(4 * 224 / 1920) and h == pytest.approx(4 * 224 / 1080)
+    assert v == pytest.approx(3 * 98 / 256) and h == pytest.approx(3 * 98 / 144)
+    v, h = line_width_px((144, 256), SampleConfig(), 224)  # at the paper's input: the rule's 2 px at least
+    assert v == pytest.approx(3 * 224 / 256) == 2.625 and h == pytest.approx(3 * 224 / 144) and min(v, h) >= 2
+    v, h = line_width_px((1080, 1920), SampleConfig(), 224)  # an 18 px outline on 1080p (ceil(3840 / 224))
+    assert v == pytest.approx(18 * 224 / 1920) == 2.1 and h == pytest.approx(18 * 224 / 1080)
+    # center_crop scales both axes by the short side: 224 / 144 at synthetic-small
+    v, h = line_width_px((144, 256), SampleConfig(resize="center_crop"), 224)
+    assert v == pytest.approx(3 * 224 / 144) and h == pytest.approx(3 * 224 / 144)
 
 
 def test_probe_command_on_tiny(tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path) -> None:

@@ -401,6 +401,12 @@ def _shown(path: Path, reference_root: str | Path) -> str:
     return str(path.relative_to(base)) if path.is_relative_to(base) else str(path)
 
 
+#: SPOT's committed reference folders, one per encoder preset (``spvtp-bench spot reference --preset``), and the
+#: row label of each: the encoder table (``ablation-vision-encoder-type``) reads them side by side
+SPOT_ENCODER_FOLDERS = (("spot", "SPOT"), ("spot-cpu-pretrained", "SPOT pretrained frozen EfficientNet-Lite0"),
+                        ("spot-cpu-finetune", "SPOT pretrained fine-tuned EfficientNet-Lite0"))
+
+
 def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> tuple[list[Results], list[str]]:
     """The synthetic reference rows of one scale (the simple baselines, and SPOT once its folder exists), and
     notes on what is not there."""
@@ -418,24 +424,30 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
             out.append(Results(name=label, path=str(src.relative_to(Path(reference_root).parent)
                                                     if src.is_relative_to(Path(reference_root).parent) else src),
                                kind="score", summaries={"all": _summary(src)}, origin=origin))
-    spot = folder / "spot"
-    if not spot.is_dir():
+    if not (folder / "spot").is_dir():
         notes.append(f"SPOT reference rows: not available yet (reference_results/synthetic-{scale}/spot/ does not "
                      "exist)")
-    else:
+    for name, label in SPOT_ENCODER_FOLDERS:
+        spot = folder / name
+        if not spot.is_dir():
+            continue
+        if (spot / "runs.json").is_file() and _read_json(spot / "runs.json").get("complete") is False:
+            notes.append(f"{label} reference rows: not shown, {_shown(spot, reference_root)} holds an unfinished "
+                         "plan (its finished runs only, for `spvtp-bench spot reference` to reuse)")
+            continue
         for sub in sorted(spot.iterdir(), key=lambda p: natural_key(p.name)):
             if sub.is_dir() and (sub / "all" / "summary.json").is_file():
-                out.append(load_score_folder(sub, f"SPOT ({sub.name})", _shown(sub, reference_root), origin))
+                out.append(load_score_folder(sub, f"{label} ({sub.name})", _shown(sub, reference_root), origin))
             elif sub.suffix == ".json":
                 doc = _read_json(sub)
                 if doc.get("schema") == SUMMARY_SCHEMA:
-                    out.append(Results(name=f"SPOT ({sub.stem})", path=_shown(sub, reference_root), kind="score",
+                    out.append(Results(name=f"{label} ({sub.stem})", path=_shown(sub, reference_root), kind="score",
                                        summaries={"all": check_summary(doc, str(sub))}, origin=origin))
         for f in sorted((spot / "interventions").glob("*.json"), key=lambda p: natural_key(p.name)):
             doc = _read_json(f)  # one checkpoint under every prompt condition: the intervention tables' rows
             if doc.get("schema") == SUMMARY_SCHEMA:
-                out.append(Results(name=f"SPOT ({f.stem}, interventions)", path=_shown(f, reference_root), kind="score",
-                                   summaries={"all": check_summary(doc, str(f))}, origin=origin))
+                out.append(Results(name=f"{label} ({f.stem}, interventions)", path=_shown(f, reference_root),
+                                   kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin))
     notes.append(f"the simple baselines' reference rows ({origin}) hold the all scope of one seed: no per-scene, "
                  "phase, pick/place or bootstrap rows")
     return out, notes

@@ -1,0 +1,404 @@
+"""LeRobot's round trip on a synthetic scale (issue "LeRobot", section 4), from the code, with the exact commands.
+
+EgoSPT -> ``spvtp-bench export lerobot`` (the training episodes) -> ``lerobot-train`` (ACT, on CPU, for a bounded
+number of steps, one run per seed) -> ``spvtp-bench predict --predictor lerobot`` -> ``score`` -> ``compare``
+(hierarchical paired bootstrap) against the best simple baseline and against SPOT's committed reference
+predictions. :func:`plan` lists the commands; :func:`run_plan` runs them (each in its own process, in the
+Python environment running this, which needs the ``[lerobot]`` extra), skipping what is complete, so an
+interrupted regeneration resumes (an unfinished ``lerobot-train`` resumes from its last checkpoint);
+:func:`collect` writes ``reference_results/synthetic-<scale>/lerobot/``; :func:`lerobot_blocks` renders the
+README's block from the committed JSON. Nothing here imports torch or lerobot: the commands do.
+
+The committed folder::
+
+    lerobot/
+      commands.md                      the commands, verbatim (``$W`` is the scratch folder)
+      runs.json                        each lerobot-train run: policy, steps, batch, wall time, final loss, the
+                                       policy's parameter count; lerobot's version
+      <policy>/all/summary.json ...    `spvtp-bench score` of the per-seed predictions (all/, scenes, phases/)
+      compare/<a>-vs-<b>.json          `spvtp-bench compare --out`
+      predictions/<policy>/seed<seed>.parquet   the scored predictions (paths as $W/...), for `demo` and `score`
+      timing.json                      wall-clock seconds of each stage, for the record
+
+Regenerate (about an hour on a 2-core machine; needs Python 3.12 and ``pip install -e ".[lerobot]"``)::
+
+    spvtp-bench lerobot reference --scale small --work /tmp/lerobot-ref --readme README.md
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import ConfigError
+from ..io import atomic_write_json, atomic_write_text
+from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from .baselines import scale_dir
+from .spot import BASELINE, PREDICTIONS_DIR, Runner, Step, W, _copy_predictions, _read, _roots, _scrub, _timing
+
+#: the seeds of the round trip (one lerobot-train run each), the same as SPOT's prompted runs
+SEEDS = (42, 0, 1)
+#: the prompt variant of the export and of the predictions: the first frame with the boxes drawn, the box
+#: coordinates in ``observation.environment_state``
+VARIANT = "vision_bbox_and_bbox"
+#: the image side of the export and of the policy's inputs
+IMAGE_SIZE = 64
+#: SPOT's committed predictions the policy is bootstrapped against (same variant, same seeds)
+SPOT_PREDICTIONS = f"spot/{PREDICTIONS_DIR}/{VARIANT}"
+#: ACT as it trains on two CPU cores in minutes. What is given up against LeRobot's defaults, and why:
+#: - ``pretrained_backbone_weights=null``: no download (the ResNet-18 trains from scratch with the rest);
+#: - ``chunk_size = n_action_steps = 16``: the protocol's horizon (the default 100 would be refused);
+#: - ``dim_model 256``, ``dim_feedforward 1024``, ``n_heads 8``, 2 encoder layers (defaults 512, 3200, 8, 4): a
+#:   quarter of the transformer's compute, for 5k training frames;
+#: - batch 32 and a bounded number of steps (``Options.steps``); LeRobot's own optimiser preset (AdamW, lr 1e-5,
+#:   backbone lr 1e-5) is kept.
+ACT_SETTINGS: tuple[tuple[str, str], ...] = (
+    ("policy.type", "act"), ("policy.device", "cpu"), ("policy.push_to_hub", "false"),
+    ("policy.pretrained_backbone_weights", "null"), ("policy.chunk_size", "16"), ("policy.n_action_steps", "16"),
+    ("policy.dim_model", "256"), ("policy.dim_feedforward", "1024"), ("policy.n_heads", "8"),
+    ("policy.n_encoder_layers", "2"),
+)
+POLICY = "act"
+LEROBOT_TRAIN = "lerobot.scripts.lerobot_train"
+
+
+@dataclass(frozen=True)
+class Options:
+    """What the round trip runs with. The defaults are the committed reference runs; tests shrink them."""
+
+    scale: str = "small"
+    seeds: tuple[int, ...] = SEEDS
+    steps: int = 300
+    batch_size: int = 16
+    threads: int = 1
+    num_workers: int = 1
+    image_size: int = IMAGE_SIZE
+    resamples: int = 10_000
+    allow_few_episodes: bool = False
+    settings: tuple[tuple[str, str], ...] = ACT_SETTINGS
+    width: int | None = None
+    height: int | None = None
+
+
+def check_options(o: Options) -> None:
+    """Refuse options that cannot give the round trip, in one line."""
+    if not o.seeds or len(set(o.seeds)) != len(o.seeds):
+        raise ConfigError(f"the seeds ({', '.join(map(str, o.seeds))}) are empty or repeat", fix="pass --seeds 42,0,1")
+    from ..scoring import MAX_RESAMPLES, MIN_RESAMPLES
+
+    for name in ("steps", "batch_size", "threads", "image_size"):
+        if getattr(o, name) < 1:
+            raise ConfigError(f"{name.replace('_', '-')} must be >= 1", fix=f"pass --{name.replace('_', '-')} 1 or more")
+    if not MIN_RESAMPLES <= o.resamples <= MAX_RESAMPLES:
+        raise ConfigError(f"--resamples {o.resamples} is outside {MIN_RESAMPLES:,}..{MAX_RESAMPLES:,} (what compare "
+                          "accepts)", fix="pass --resamples 10000, the paper's")
+    if o.num_workers < 0:
+        raise ConfigError("num-workers must be >= 0", fix="pass --num-workers 0")
+
+
+def _run_dir(seed: int | str) -> str:
+    return f"{W}/lerobot/runs/{POLICY}-s{seed}"
+
+
+def _pred(model: str, seed: int) -> str:
+    return f"{W}/lerobot/preds/{model}/seed{seed}.parquet"
+
+
+def final_checkpoint(run_dir: str | Path, steps: int) -> Path:
+    """The ``pretrained_model/`` of the last step of a ``lerobot-train`` run (LeRobot's checkpoint naming)."""
+    return Path(run_dir) / "checkpoints" / f"{steps:0{max(6, len(str(steps)))}d}" / "pretrained_model"
+
+
+def spot_predictions(o: Options, reference_root: str | Path = REFERENCE_ROOT) -> Path:
+    """SPOT's committed prediction folder the policy is compared with."""
+    return scale_dir(o.scale, reference_root) / SPOT_PREDICTIONS
+
+
+def compares(o: Options, reference_root: str | Path = REFERENCE_ROOT) -> list[tuple[str, str, str]]:
+    """(name, A folder, B folder) of the paired bootstraps, A - B (SPOT's folder relative to the repository
+    when it is inside it, as the commands run from its root)."""
+    spot = spot_predictions(o, reference_root).resolve()
+    repo = PROTOCOLS_ROOT.parent.resolve()
+    shown = spot.relative_to(repo).as_posix() if spot.is_relative_to(repo) else str(spot)
+    return [(f"{POLICY}-vs-{BASELINE}", f"{W}/lerobot/preds/{POLICY}", f"{W}/lerobot/preds/{BASELINE}"),
+            (f"{POLICY}-vs-spot-{VARIANT}", f"{W}/lerobot/preds/{POLICY}", shown)]
+
+
+def plan(o: Options = Options(), reference_root: str | Path = REFERENCE_ROOT) -> list[Step]:
+    """Every command of the round trip, in order: data, ground truth, export, trainings, predictions, scores,
+    paired bootstraps (against SPOT's predictions under ``reference_root``)."""
+    check_options(o)
+    data = f"{W}/egospt-{o.scale}"
+    manifest = f"{PROTOCOLS_ROOT.name}/synthetic-{o.scale}/split_manifest.json"
+    export = f"{W}/lerobot/egospt-{o.scale}-train-{o.image_size}"
+    common = ("--data-root", data, "--manifest", manifest)
+    size = (*(("--width", str(o.width)) if o.width else ()), *(("--height", str(o.height)) if o.height else ()))
+    steps = [Step("synth", ("synth", data, "--scale", o.scale, "--seed", "0", *size), f"{data}/synth_truth.json",
+                  "synth"),
+             Step("gt", ("gt", data, "--manifest", manifest, "--out", f"{W}/gt", "--no-register"),
+                  f"{W}/gt/protocol.json", "gt"),
+             Step("export", ("export", "lerobot", data, "--manifest", manifest, "--split", "train", "--variant",
+                             VARIANT, "--image-size", str(o.image_size), "--no-progress", "--out", export),
+                  f"{export}/meta/spvtp_export.json", "export")]
+    for s in o.seeds:
+        args = (f"--dataset.repo_id=spvtp/egospt-{o.scale}", f"--dataset.root={export}",
+                *(f"--{k}={v}" for k, v in o.settings), f"--batch_size={o.batch_size}", f"--steps={o.steps}",
+                f"--save_freq={o.steps}", f"--log_freq={max(1, min(100, o.steps // 10))}",
+                f"--num_workers={o.num_workers}", "--trackio.enable=false", f"--seed={s}",
+                f"--output_dir={_run_dir(s)}")
+        steps.append(Step("lerobot-train", args, f"{final_checkpoint(_run_dir(s), o.steps)}/model.safetensors",
+                          f"train-{POLICY}-s{s}", module=LEROBOT_TRAIN))
+    for s in o.seeds:
+        # the protocol's frames (224 px: the image size is part of the protocol id), resized to the policy's side
+        steps.append(Step("predict", ("predict", "--predictor", "lerobot", "--predictor-arg",
+                                      f"policy={final_checkpoint(_run_dir('{seed}'), o.steps)}", "--predictor-arg",
+                                      "resize_images=true", *common, "--variant", VARIANT, "--seed", str(s),
+                                      "--quiet", "--out", _pred(POLICY, s)), _pred(POLICY, s),
+                          f"predict-{POLICY}-s{s}"))
+        steps.append(Step("predict", ("predict", "--predictor", BASELINE, *common, "--variant", VARIANT, "--seed",
+                                      str(s), "--quiet", "--out", _pred(BASELINE, s)), _pred(BASELINE, s),
+                          f"predict-{BASELINE}-s{s}"))
+    steps.append(Step("score", ("score", *[_pred(POLICY, s) for s in o.seeds], "--gt", f"{W}/gt", "--out",
+                                f"{W}/lerobot/eval/{POLICY}"), name=f"score-{POLICY}"))
+    boot = ("--resamples", str(o.resamples), *(("--allow-few-episodes",) if o.allow_few_episodes else ()))
+    for name, a, b in compares(o, reference_root):
+        steps.append(Step("compare", ("compare", a, b, "--gt", f"{W}/gt", *boot, "--out",
+                                      f"{W}/lerobot/compare/{name}.json"), name=f"compare-{name}"))
+    return steps
+
+
+def reference_command(o: Options) -> str:
+    """The ``spvtp-bench lerobot reference`` line that runs ``o``'s plan."""
+    d = Options()
+    parts = ["spvtp-bench lerobot reference", f"--scale {o.scale}", "--work $W"]
+    if o.seeds != d.seeds:
+        parts.append(f"--seeds {','.join(map(str, o.seeds))}")
+    for name in ("steps", "batch_size", "threads", "num_workers", "image_size", "resamples", "width", "height"):
+        if getattr(o, name) != getattr(d, name):
+            parts.append(f"--{name.replace('_', '-')} {getattr(o, name)}")
+    if o.allow_few_episodes:
+        parts.append("--allow-few-episodes")
+    parts += [f"--set {shlex.quote(f'{k}={v}')}" for k, v in o.settings if (k, v) not in d.settings]
+    return " ".join(parts)
+
+
+def commands_text(o: Options = Options(), reference_root: str | Path = REFERENCE_ROOT) -> str:
+    """``commands.md``: the plan as a shell session."""
+    lines = [f"# LeRobot round trip on synthetic-{o.scale}: {POLICY.upper()} trained with lerobot-train, scored by "
+             "spvtp-bench", "",
+             f"Run from the repository root in a Python 3.12 environment with the `[lerobot]` extra; `$W` is any "
+             f"scratch folder. `{reference_command(o)}` runs exactly these commands (each lerobot-train with "
+             f"OMP_NUM_THREADS={o.threads}), skips those whose output is complete and then writes this folder.", "",
+             "```bash", "export W=/tmp/lerobot-ref", "export SPVTP_CACHE_DIR=$W/cache   # frame cache"]
+    stage = None
+    for step in plan(o, reference_root):
+        if step.stage != stage:
+            lines.append(f"# {step.stage}")
+            stage = step.stage
+        lines.append(step.shown())
+    lines += ["```", ""]
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# running
+
+
+def _walls(work: Path) -> dict[str, float]:
+    """Seconds each lerobot-train run took, summed over its resumed parts (``lerobot/walls.json``)."""
+    try:
+        return {k: float(v) for k, v in json.loads((work / "lerobot" / "walls.json").read_text(encoding="utf-8")).items()}
+    except (OSError, ValueError, TypeError, AttributeError):
+        return {}
+
+
+class LeRobotRunner(Runner):
+    """SPOT's runner, with ``lerobot-train`` resumed from its last checkpoint, given its thread count and timed
+    per run."""
+
+    threads: int = 2
+
+    def env(self) -> dict[str, str]:
+        return {**super().env(), "OMP_NUM_THREADS": str(self.threads), "MKL_NUM_THREADS": str(self.threads),
+                "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "TRANSFORMERS_OFFLINE": "1"}
+
+    def run_one(self, step: Step) -> None:
+        if step.stage != "lerobot-train":
+            super().run_one(step)
+            return
+        argv = step.argv(self.work)
+        out = Path(next(a for a in argv if a.startswith("--output_dir=")).split("=", 1)[1])
+        last = out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+        if last.is_file():  # LeRobot's resume: the saved config, the optimiser and the step counter
+            step = Step(step.stage, (f"--config_path={last}", "--resume=true"), step.done_when, step.name,
+                        module=step.module)
+        elif out.exists():  # a run killed before its first checkpoint: lerobot-train refuses an existing folder
+            shutil.rmtree(out)
+        t0 = time.perf_counter()
+        try:
+            super().run_one(step)
+        finally:
+            walls = _walls(self.work)
+            walls[step.name] = round(walls.get(step.name, 0.0) + time.perf_counter() - t0, 1)
+            atomic_write_json(self.work / "lerobot" / "walls.json", walls)
+
+
+def run_plan(o: Options, work: str | Path, echo: Callable[[str], None] = print,
+             reference_root: str | Path = REFERENCE_ROOT) -> dict[str, float]:
+    """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run."""
+    work = Path(work).expanduser().resolve()
+    runner = LeRobotRunner(work, 1, echo)
+    runner.threads = o.threads
+    before = _timing(work / "lerobot")
+    try:
+        runner.run(plan(o, reference_root))
+    finally:
+        total = {k: before.get(k, 0.0) + runner.timing.get(k, 0.0) for k in sorted({*before, *runner.timing})}
+        atomic_write_json(work / "lerobot" / "timing.json", total)
+    return total
+
+
+# ----------------------------------------------------------------------------------------------------------
+# collecting
+
+_LOSS = re.compile(r"step:\s*(\d+)\S*\s.*?loss:\s*([0-9.eE+-]+)")
+
+
+def _train_record(o: Options, work: Path, seed: int) -> dict[str, Any]:
+    """One lerobot-train run, from its saved config, its training state and its log."""
+    run = Path(_run_dir(seed).replace(W, str(work)))
+    ck = final_checkpoint(run, o.steps)
+    if not (ck / "model.safetensors").is_file():
+        raise ConfigError(f"lerobot-train of seed {seed} has not finished {o.steps} steps", where=str(run),
+                          fix="rerun `spvtp-bench lerobot reference` with the same options: the training resumes")
+    config = _read(ck / "config.json", "policy config")
+    train = _read(ck / "train_config.json", "training config")
+    log = work / "logs" / f"train-{POLICY}-s{seed}.log"
+    losses = [(int(m.group(1)), float(m.group(2)))
+              for m in _LOSS.finditer(log.read_text(encoding="utf-8", errors="replace"))] if log.is_file() else []
+    from ..io import sha256_bytes
+
+    return {"policy": config.get("type"), "seed": seed, "steps": train.get("steps"),
+            "batch_size": train.get("batch_size"),
+            "config_sha256": sha256_bytes(json.dumps(config, sort_keys=True).encode()),
+            "final_logged_loss": losses[-1][1] if losses else None,
+            "logged_losses": [{"step": s, "loss": v} for s, v in losses],
+            "wall_s": _walls(work).get(f"train-{POLICY}-s{seed}"),
+            "policy_settings": {k: v for k, v in o.settings}}
+
+
+def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
+            timing: dict[str, float] | None = None) -> Path:
+    """Write ``reference_results/synthetic-<scale>/lerobot/`` from the outputs of the plan in ``work``.
+
+    Every input is checked before anything is written; the folder is built aside and swapped in whole."""
+    import os
+    import tempfile
+
+    from ..interop.lerobot import lerobot_version
+
+    check_options(o)
+    work = Path(work).expanduser()
+    if not work.is_dir():
+        raise ConfigError("the work folder does not exist", where=str(work),
+                          fix="pass the --work folder of an earlier `spvtp-bench lerobot reference`")
+    roots = _roots(work)
+    files: dict[str, Any] = {}
+    runs = [_train_record(o, work, s) for s in o.seeds]
+    ev = work / "lerobot" / "eval" / POLICY
+    doc = _read(ev / "all" / "summary.json", f"scores of {POLICY}")
+    if sorted(doc.get("seeds") or []) != sorted(o.seeds):
+        raise ConfigError(f"holds seeds {doc.get('seeds')}, the plan {sorted(o.seeds)}", where=str(ev),
+                          fix="rerun `spvtp-bench lerobot reference` with the options that made this folder")
+    for f in sorted(ev.rglob("summary.json")):
+        files[f"{POLICY}/{f.relative_to(ev).as_posix()}"] = _read(f, "score output")
+    for name, _, _ in compares(o, reference_root):
+        f = work / "lerobot" / "compare" / f"{name}.json"
+        files[f"compare/{name}.json"] = _read(f, f"paired bootstrap {name}")
+    files["runs.json"] = {"lerobot": lerobot_version(), "variant": VARIANT, "image_size": o.image_size,
+                          "runs": runs}
+    predictions = {}
+    for s in o.seeds:
+        f = Path(_pred(POLICY, s).replace(W, str(work)))
+        if not f.is_file():
+            raise ConfigError(f"no predictions of {POLICY} seed {s}", where=str(f),
+                              fix="rerun `spvtp-bench lerobot reference` with the same options")
+        predictions[f"{PREDICTIONS_DIR}/{POLICY}/seed{s}.parquet"] = f
+    if timing is None:
+        timing = _timing(work / "lerobot")
+    files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
+                            "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
+                                    "runs; for the record, not compared by any test"}
+    dest = scale_dir(o.scale, reference_root) / "lerobot"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".lerobot-new-", dir=dest.parent))
+    old = dest.with_name(f".lerobot-old-{os.getpid()}")
+    try:
+        for rel, d in files.items():
+            atomic_write_json(tmp / rel, _scrub(d, roots))
+        for rel, src in predictions.items():
+            _copy_predictions(src, tmp / rel, roots)
+        atomic_write_text(tmp / "commands.md", commands_text(o, reference_root))
+        if dest.exists():
+            dest.rename(old)
+        tmp.rename(dest)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
+    return dest
+
+
+def regenerate(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
+               echo: Callable[[str], None] = print) -> Path:
+    """Run the plan in ``work``, then write the reference folder; returns it."""
+    timing = run_plan(o, work, echo, reference_root)
+    return collect(o, work, reference_root, timing)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the README's LeRobot block
+
+
+def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[str] = ("small",)) -> dict[str, str]:
+    """The README's LeRobot blocks, by name, from the committed JSON (none before the folder exists)."""
+    from .spot import COLUMNS, _cell, _delta
+
+    blocks = {}
+    for scale in scales:
+        folder = scale_dir(scale, reference_root)
+        lr = folder / "lerobot"
+        if not (lr / "runs.json").is_file():
+            continue
+        runs = json.loads((lr / "runs.json").read_text(encoding="utf-8"))
+        rows = [(f"LeRobot ACT (`{VARIANT}`), {runs['runs'][0]['steps']} steps", lr / POLICY / "all" / "summary.json"),
+                (f"SPOT, BBox + visual (`{VARIANT}`), random-init encoder", folder / "spot" / VARIANT / "all" /
+                 "summary.json"),
+                (f"{BASELINE} (best simple baseline)", folder / f"{BASELINE}.json")]
+        lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
+                 "|---|---|" + "---|" * len(COLUMNS)]
+        for label, f in rows:
+            if f.is_file():
+                doc = json.loads(f.read_text(encoding="utf-8"))
+                lines.append(f"| {label} | {', '.join(str(x) for x in doc['seeds'])} | " + " | ".join(
+                    _cell(doc["metrics"], doc.get("metrics_std"), k, d) for k, _, d in COLUMNS) + " |")
+        text = "\n".join(lines)
+        sentences = []
+        for name, what in ((f"{POLICY}-vs-{BASELINE}", f"ACT minus {BASELINE}"),
+                           (f"{POLICY}-vs-spot-{VARIANT}", "ACT minus SPOT (BBox + visual)")):
+            f = lr / "compare" / f"{name}.json"
+            if f.is_file():
+                c = json.loads(f.read_text(encoding="utf-8"))
+                sentences.append(f"{what}: FDE {_delta(c, 'fde_cm')}, C@10 "
+                                 f"{_delta(c, 'combined10_pct', unit=' points')}")
+        if sentences:
+            text += ("\n\nHierarchical paired bootstrap over the seeds and the validation episodes (95% intervals): "
+                     + "; ".join(sentences) + ".")
+        blocks[f"lerobot-{scale}"] = text
+    return blocks
