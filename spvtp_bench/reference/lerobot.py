@@ -38,10 +38,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text
+from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
 from .baselines import scale_dir
-from .spot import BASELINE, PREDICTIONS_DIR, Runner, Step, W, _copy_predictions, _read, _roots, _scrub, _timing
+from .spot import BASELINE, PREDICTIONS_DIR, Runner, Step, W, _read, _timing, write_reference_folder
 
 #: the seeds of the round trip (one lerobot-train run each), the same as SPOT's prompted runs
 SEEDS = (42, 0, 1)
@@ -299,9 +299,6 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     """Write ``reference_results/synthetic-<scale>/lerobot/`` from the outputs of the plan in ``work``.
 
     Every input is checked before anything is written; the folder is built aside and swapped in whole."""
-    import os
-    import tempfile
-
     from ..interop.lerobot import lerobot_version
 
     check_options(o)
@@ -309,7 +306,6 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     if not work.is_dir():
         raise ConfigError("the work folder does not exist", where=str(work),
                           fix="pass the --work folder of an earlier `spvtp-bench lerobot reference`")
-    roots = _roots(work)
     files: dict[str, Any] = {}
     runs = [_train_record(o, work, s) for s in o.seeds]
     ev = work / "lerobot" / "eval" / POLICY
@@ -336,23 +332,8 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
                             "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
                                     "runs; for the record, not compared by any test"}
-    dest = scale_dir(o.scale, reference_root) / "lerobot"
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".lerobot-new-", dir=dest.parent))
-    old = dest.with_name(f".lerobot-old-{os.getpid()}")
-    try:
-        for rel, d in files.items():
-            atomic_write_json(tmp / rel, _scrub(d, roots))
-        for rel, src in predictions.items():
-            _copy_predictions(src, tmp / rel, roots)
-        atomic_write_text(tmp / "commands.md", commands_text(o, reference_root))
-        if dest.exists():
-            dest.rename(old)
-        tmp.rename(dest)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        shutil.rmtree(old, ignore_errors=True)
-    return dest
+    return write_reference_folder(scale_dir(o.scale, reference_root) / "lerobot", work, files, predictions,
+                                  {"commands.md": commands_text(o, reference_root)})
 
 
 def regenerate(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,

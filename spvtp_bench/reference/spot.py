@@ -734,12 +734,21 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
 
 def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dict[str, Any],
                   predictions: dict[str, Path], claims: str | None) -> Path:
-    """Build the reference folder aside from ``files`` (JSON), ``predictions`` (copied, scrubbed), the commands
-    and the claims report, then swap it in whole."""
+    """SPOT's reference folder from ``files`` (JSON), ``predictions``, the commands and the claims report."""
+    texts = {"commands.md": commands_text(o),
+             **({"claims.md": _scrub(claims, _roots(work))} if claims is not None else {})}
+    return write_reference_folder(scale_dir(o.scale, reference_root) / reference_folder(o.preset), work, files,
+                                  predictions, texts)
+
+
+def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predictions: dict[str, Path],
+                           texts: dict[str, str]) -> Path:
+    """Build a reference folder aside from ``files`` (JSON) and ``predictions`` (copied), the machine paths of
+    ``work`` in both scrubbed, and ``texts`` (written as given), then swap it in whole for ``dest``; returns
+    ``dest``."""
     import tempfile
 
     roots = _roots(work)
-    dest = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}-new-", dir=dest.parent))
     old = dest.with_name(f".{dest.name}-old-{os.getpid()}")
@@ -748,9 +757,8 @@ def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dic
             atomic_write_json(tmp / rel, _scrub(doc, roots))
         for rel, src in predictions.items():
             _copy_predictions(src, tmp / rel, roots)
-        atomic_write_text(tmp / "commands.md", commands_text(o))
-        if claims is not None:
-            atomic_write_text(tmp / "claims.md", _scrub(claims, roots))
+        for rel, text in texts.items():
+            atomic_write_text(tmp / rel, text)
         if dest.exists():
             dest.rename(old)
         tmp.rename(dest)
