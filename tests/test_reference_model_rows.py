@@ -222,8 +222,8 @@ def reference_root(tmp_path: Path, runs: dict[str, Any] | None = None, spot: boo
 def test_the_encoder_folders_give_rows_named_by_their_encoder(tmp_path: Path) -> None:
     from spvtp_bench.reporting.paper.results import SPOT_ENCODER_FOLDERS, reference_results
 
-    assert SPOT_ENCODER_FOLDERS == (("spot", "SPOT"), ("spot-cpu-pretrained", PRETRAINED),
-                                    ("spot-cpu-finetune", FINETUNED))
+    assert [(f, label) for f, label, _ in SPOT_ENCODER_FOLDERS] == [
+        ("spot", "SPOT"), ("spot-cpu-pretrained", PRETRAINED), ("spot-cpu-finetune", FINETUNED)]
     root = reference_root(tmp_path, runs={"preset": "cpu-pretrained", "complete": True})
     out, notes = reference_results("small", root)
     by_name = {r.name: r for r in out}
@@ -276,24 +276,119 @@ def test_the_encoder_folders_are_read_without_spots_own(tmp_path: Path) -> None:
     assert any(n.startswith("SPOT reference rows: not available yet") for n in notes)
 
 
-def test_the_encoder_table_shows_the_encoder_rows(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """`tables --reference` takes no reference root (it reads the repository's reference_results/): the loader is
-    pointed at the copy here."""
-    from spvtp_bench.reporting.paper import results
+RANDOM_INIT, FROZEN, FINE_TUNED = ("ViT-S/14, random init (frozen)", "EfficientNet-Lite0, ImageNet (frozen)",
+                                   "EfficientNet-Lite0, ImageNet (fine-tuned)")
+
+
+def _markdown(root: Path, label: str = "ablation-vision-encoder-type") -> str:
+    from spvtp_bench.reporting.paper.render import make_tables, render_markdown
+
+    (view,) = make_tables([label], reference="small", reference_root=root)
+    return render_markdown(view)
+
+
+def test_the_encoder_table_has_one_row_per_encoder(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.results import encoder_reference_results
 
     root = reference_root(tmp_path, runs={"preset": "cpu-pretrained", "complete": True})
-    committed = results.reference_results
-    monkeypatch.setattr(results, "reference_results", lambda scale: committed(scale, root))
-    r = CliRunner().invoke(main, ["tables", "--table", "ablation-vision-encoder-type", "--reference", "small",
-                                  "--format", "markdown"])
-    assert r.exit_code == 0, r.output
-    for name in (f"{PRETRAINED} (none)", f"{FINETUNED} (vision\\_bbox\\_and\\_bbox)", "SPOT (none)"):
-        assert f"|  | {name} |" in r.output, name  # a row of the All group (markdown escapes `_`)
-    assert r.output.count(f"| {PRETRAINED} (none) |") == 4  # All and the three scenes
+    # the pretrained folder holds no `vision_bbox_and_bbox` (a copy of spot/none only): its row is missing, said
+    src = REFERENCE / "synthetic-small" / "spot" / "vision_bbox_and_bbox"
+    out, notes = encoder_reference_results("small", root)
+    assert [r.name for r in out] == [RANDOM_INIT, FINE_TUNED]
+    assert [r.path for r in out] == ["reference_results/synthetic-small/spot/vision_bbox_and_bbox",
+                                     "reference_results/synthetic-small/spot-cpu-finetune/vision_bbox_and_bbox"]
+    for r in out:  # the score folder whole: its summary and the scenes'
+        assert r.summaries["all"]["metrics"] == json.loads((src / "all" / "summary.json").read_text())["metrics"]
+        assert r.scenes and all(r.summaries[x]["metrics"] == json.loads((src / x / "summary.json").read_text())[
+            "metrics"] for x in r.scenes)
+    assert notes[0] == (f"{FROZEN}: no reference row yet (reference_results/synthetic-small/spot-cpu-pretrained/"
+                        "vision_bbox_and_bbox does not exist; `spvtp-bench spot reference --preset cpu-pretrained` "
+                        "writes it)")
+    assert "`vision_bbox_and_bbox`" in notes[-1] and len(notes) == 2
+    text = _markdown(root)
+    for name in (RANDOM_INIT, FINE_TUNED):
+        assert text.count(f"| {name} |") == 4, name  # All and the three scenes
+    # nothing else of the reference folder: no baseline, no other variant, no interventions
+    assert "SPOT" not in text.split("Rows:")[0].split("| Split |")[1] and "mean-chunk" not in text
+    assert "no reference row yet" in text
 
-    (root / "synthetic-small" / "spot-cpu-pretrained" / "runs.json").write_text(json.dumps({"complete": False}))
+    shutil.copytree(src, root / "synthetic-small" / "spot-cpu-pretrained" / "vision_bbox_and_bbox")
+    out, notes = encoder_reference_results("small", root)
+    assert [r.name for r in out] == [RANDOM_INIT, FROZEN, FINE_TUNED] and len(notes) == 1
+
+
+def test_the_encoder_table_leaves_out_an_unfinished_plan(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.results import encoder_reference_results
+
+    root = reference_root(tmp_path, runs={"preset": "cpu-pretrained", "complete": False})
+    shutil.copytree(REFERENCE / "synthetic-small" / "spot" / "vision_bbox_and_bbox",
+                    root / "synthetic-small" / "spot-cpu-pretrained" / "vision_bbox_and_bbox")
+    out, notes = encoder_reference_results("small", root)
+    assert [r.name for r in out] == [RANDOM_INIT, FINE_TUNED]
+    assert notes[0] == (f"{FROZEN}: not shown, reference_results/synthetic-small/spot-cpu-pretrained holds an "
+                        "unfinished plan (its finished runs only, for `spvtp-bench spot reference` to reuse)")
+    assert f"| {FROZEN} |" not in _markdown(root)
+
+
+def test_an_encoder_folder_of_changed_settings_is_not_named_after_its_encoder(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.results import encoder_reference_results
+
+    root = reference_root(tmp_path, runs={"preset": "cpu-pretrained", "complete": True,
+                                          "settings": ["freeze_backbone=false"]})
+    shutil.copytree(REFERENCE / "synthetic-small" / "spot" / "vision_bbox_and_bbox",
+                    root / "synthetic-small" / "spot-cpu-pretrained" / "vision_bbox_and_bbox")
+    out, notes = encoder_reference_results("small", root)
+    assert [r.name for r in out] == [RANDOM_INIT, FINE_TUNED]
+    assert notes[0] == (f"{FROZEN}: not shown, the runs of reference_results/synthetic-small/spot-cpu-pretrained "
+                        "changed the preset's configuration (--set freeze_backbone=false), so they stand for "
+                        "another model")
+
+
+def test_tables_without_table_show_the_encoder_rows_in_the_encoder_table(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.render import make_tables, render_markdown
+
+    root = reference_root(tmp_path, runs={"preset": "cpu-pretrained", "complete": True})
+    views = {v.label: v for v in make_tables(reference="small", reference_root=root)}
+    text = render_markdown(views["ablation-vision-encoder-type"])
+    assert f"|  | {RANDOM_INIT} |" in text and f"|  | {FINE_TUNED} |" in text
+    assert "not added" not in text
+    # a user's row that names no encoder still stays out of it
+    mine = REFERENCE / "synthetic-small" / "spot" / "none"
+    views = {v.label: v for v in make_tables(rows=[f"mine={mine}"], reference="small", reference_root=root)}
+    text = render_markdown(views["ablation-vision-encoder-type"])
+    assert f"|  | {RANDOM_INIT} |" in text and "| mine |" not in text and "mine: not added" in text
+
+
+def test_no_paper_and_no_fitting_reference_row_is_refused() -> None:
+    r = CliRunner().invoke(main, ["tables", "--table", "ablation-vision-encoder-type", "--reference", "tiny",
+                                  "--no-paper"])
+    assert r.exit_code != 0 and "nothing to show" in r.output and "Traceback" not in r.output, r.output
+    r = CliRunner().invoke(main, ["tables", "--table", "baseline-results", "--reference", "tiny", "--no-paper",
+                                  "--format", "markdown"])
+    assert r.exit_code == 0 and "| mean-chunk |" in r.output, r.output
+
+
+def test_a_report_notes_only_the_tables_it_shows(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.report import write_report
+
+    mine = REFERENCE / "synthetic-small" / "spot" / "none"
+    write_report([f"mine={mine}"], tmp_path / "r", reference="small", resamples=1000)
+    text = (tmp_path / "r" / "report.md").read_text()
+    assert "`ablation-vision-encoder-type`" in text.split("Tables these results cannot fill:")[1]
+    assert "the encoder rows" not in text  # that table is not shown: nor are its notes
+    assert "the simple baselines' reference rows" in text
+
+
+def test_every_other_table_keeps_every_reference_row(tmp_path: Path) -> None:
+    root = reference_root(tmp_path, runs={"preset": "cpu-pretrained", "complete": True})
+    text = _markdown(root, "baseline-results")
+    for name in (f"{PRETRAINED} (none)", f"{FINETUNED} (vision\\_bbox\\_and\\_bbox)", "SPOT (none)", "mean-chunk"):
+        assert f"| {name} |" in text, name
+    assert RANDOM_INIT not in text
+
+
+def test_the_cli_encoder_table_reads_the_committed_folders() -> None:
     r = CliRunner().invoke(main, ["tables", "--table", "ablation-vision-encoder-type", "--reference", "small",
                                   "--format", "markdown"])
     assert r.exit_code == 0, r.output
-    assert f"| {PRETRAINED} (none) |" not in r.output and f"| {FINETUNED} (vision\\_bbox\\_and\\_bbox) |" in r.output
-    assert f"{PRETRAINED} reference rows: not shown" in r.output
+    assert f"|  | {RANDOM_INIT} |" in r.output and "mean-chunk" not in r.output

@@ -10,6 +10,7 @@ import os
 import shlex
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ import pytest
 from click.testing import CliRunner
 
 from spvtp_bench.cli import main
+from spvtp_bench.cli.spot import with_backbone_caching
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.reference import TABLE_LABELS
 from spvtp_bench.reference import spot as sr
@@ -171,7 +173,25 @@ def test_preset_commands_name_the_preset_and_parse_back(preset: str, tmp_path: P
     for step in sr.plan(o):
         assert shlex.split(step.shown().replace("$W", str(work))) == ["spvtp-bench", *step.argv(work)]
     r = CliRunner().invoke(main, ["spot", "reference", "--preset", preset, "--dry-run"])
-    assert r.exit_code == 0 and r.output == text + "\n", r.output
+    # the CLI reads from the preset's configuration whether the backbone is frozen (cached) or trained
+    cached = preset != "cpu-finetune"
+    assert r.exit_code == 0 and r.output == sr.commands_text(replace(o, cached_features=cached)) + "\n", r.output
+    assert ("spvtp-bench spot features" in r.output) == cached
+
+
+def test_a_trained_backbone_plans_no_feature_caches() -> None:
+    o = replace(_options("cpu-finetune"), cached_features=False)
+    steps = sr.plan(o)
+    assert "features" not in {s.stage for s in steps}
+    # nothing else changes
+    assert [s for s in sr.plan(_options("cpu-finetune")) if s.stage != "features"] == steps
+    assert with_backbone_caching(_options("cpu-finetune")).cached_features is False
+    assert with_backbone_caching(_options("cpu-pretrained")).cached_features is True
+    frozen = sr.Options(preset="cpu-finetune", settings=("freeze_backbone=true",))
+    assert with_backbone_caching(frozen).cached_features is True
+    r = CliRunner().invoke(main, ["spot", "reference", "--preset", "cpu-finetune", "--set", "freeze_backbone=true",
+                                  "--dry-run"])
+    assert r.exit_code == 0 and r.output.count("spvtp-bench spot features") == 2, r.output
 
 
 def test_compares_need_the_same_seeds_on_both_sides() -> None:
@@ -431,12 +451,34 @@ def test_paper_tables_take_the_spot_reference_rows() -> None:
 
 def test_spot_blocks_render_the_committed_results() -> None:
     blocks = sr.spot_blocks(REFERENCE)
-    # one pair per committed complete encoder folder: random init, and the pretrained encoder's first runs
+    # a pair per complete encoder folder (random init, pretrained frozen, fine-tuned) and the encoders' table
     assert set(blocks) == {"spot-small", "spot-finding-small", "spot-cpu-pretrained-small",
-                           "spot-finding-cpu-pretrained-small"}
+                           "spot-finding-cpu-pretrained-small", "spot-cpu-finetune-small",
+                           "spot-finding-cpu-finetune-small", "spot-encoders-small"}
     table = blocks["spot-small"]
     prompted = _load("vision_bbox_and_bbox/all/summary.json")
     assert f"{prompted['metrics']['fde_cm']:.2f} ± {prompted['metrics_std']['fde_cm']:.2f}" in table
     assert len([x for x in table.splitlines() if x.startswith("| SPOT")]) == len(sr.RUNS)
     r = _load("compare/vision_bbox_and_bbox-vs-none.json")["metrics"]["fde_cm"]
     assert f"FDE {r['delta']:+.2f} cm [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}]" in blocks["spot-finding-small"]
+
+
+def test_the_encoder_block_has_each_encoders_prompted_and_unprompted_rows(tmp_path: Path) -> None:
+    src = REFERENCE / "synthetic-small"
+    dst = tmp_path / "synthetic-small"
+    shutil.copytree(src / "spot", dst / "spot", ignore=shutil.ignore_patterns("predictions"))
+    assert sr.encoder_table(dst) is None  # one encoder: nothing to compare
+    shutil.copytree(src / "spot", dst / "spot-cpu-finetune", ignore=shutil.ignore_patterns("predictions"))
+    (dst / "spot-cpu-pretrained").mkdir()
+    (dst / "spot-cpu-pretrained" / "runs.json").write_text(json.dumps({"complete": False}))  # skipped
+    table = sr.encoder_table(dst)
+    assert table is not None
+    lines = table.splitlines()
+    assert lines[0].startswith("| encoder | prompt | seeds | Pos.L2 cm | FDE cm |") and len(lines) == 2 + 4
+    prompted = _load("vision_bbox_and_bbox/all/summary.json")
+    fde = f"{prompted['metrics']['fde_cm']:.2f} ± {prompted['metrics_std']['fde_cm']:.2f}"
+    for row, preset, prompt in zip(lines[2:], ("cpu", "cpu", "cpu-finetune", "cpu-finetune"),
+                                   ("BBox + visual (`vision_bbox_and_bbox`)", "no prompt (`none`)") * 2):
+        assert row.startswith(f"| {sr.ENCODER_LABELS[preset]} (`{preset}`) | {prompt} | 0, 1, 42 | "), row
+        assert (fde in row) == prompt.startswith("BBox"), row
+    assert sr.spot_blocks(tmp_path)["spot-encoders-small"] == table

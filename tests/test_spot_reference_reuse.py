@@ -259,6 +259,33 @@ def test_reused_runs_are_finished_in_work(tmp_path: Path) -> None:
     assert json.loads((work / "runs" / "none-s0" / sr.REUSED).read_text()) == by_name["none-s0"]
 
 
+def test_a_feature_cache_is_built_only_for_a_training_still_to_run(tmp_path: Path) -> None:
+    o = _options()
+    ref = _reference(tmp_path, _as_committed_today(o), o)
+    work = tmp_path / "work"
+    assert _reuse(o, work, ref) == ["bbox-s42", "none-s0", "none-s1", "none-s42"]
+    steps = sr.plan(o)
+    runner = sr.Runner(work, steps=steps)
+    why = {s.option("--variant"): runner.done(s) for s in steps if s.stage == "features"}
+    every = "every training that reads this cache is done or reused (predictions run without it)"
+    assert why == {"vision_bbox_and_bbox": None, "none": every, "bbox": every, "vision_bbox": None,
+                   "target_only": None}
+    # one seed still to train is enough to build it
+    shutil.rmtree(work / "runs" / "none-s1")
+    assert runner.done(_step(o, "features-none")) is None
+    _trained(work / "runs" / "none-s1", o, "none", 1)
+    assert runner.done(_step(o, "features-none")) == every
+    # without a plan a features step always runs (its command is cheap once the cache is built) ...
+    assert sr.Runner(work).done(_step(o, "features-none")) is None
+    # ... and Runner.run hands done() the plan it runs
+    ran: list[str] = []
+    runner = sr.Runner(work, echo=lambda line: None)
+    runner.run_one = lambda step: ran.append(step.name)  # type: ignore[method-assign]
+    runner.run([s for s in steps if s.stage in ("features", "train")])
+    assert [n for n in ran if n.startswith("features-")] == ["features-vision_bbox_and_bbox", "features-vision_bbox",
+                                                             "features-target_only"]
+
+
 def test_the_intervention_checkpoint_brings_its_interventions(tmp_path: Path) -> None:
     o = _options()
     summary = {"seeds": [42], "per_condition": {"correct": {"metrics": {"fde_cm": 1.0}}}}

@@ -198,6 +198,19 @@ def planned_config_shas(o: Any) -> dict[str, str]:
     return out
 
 
+def with_backbone_caching(o: Any) -> Any:
+    """``o`` with ``cached_features`` set from its preset's configuration: a trained backbone has no feature
+    cache, so its plan has no ``features`` steps."""
+    from dataclasses import replace
+
+    from spvtp_baselines.spot.configuration import parse_overrides, preset
+
+    from ..reference.spot import PROMPTED
+
+    cfg, _ = preset(o.preset, PROMPTED, parse_overrides(list(o.settings)))
+    return replace(o, cached_features=bool(cfg.freeze_backbone))
+
+
 @command.command("reference")
 @click.option("--scale", type=click.Choice(["tiny", "small", "full"]), default="small", show_default=True)
 @click.option("--work", type=click.Path(file_okay=False), default=None,
@@ -240,6 +253,7 @@ def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, 
                                or spot_reference.default_runs(kw["preset"]),
                                settings=tuple(kw.pop("settings")), **kw)
     spot_reference.check_options(o)
+    o = with_backbone_caching(o)
     if jobs < 1:
         raise ConfigError("--jobs must be >= 1", fix="pass --jobs 2")
     if partial and not collect_only:

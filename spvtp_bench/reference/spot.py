@@ -152,6 +152,11 @@ class Step:
         argv = self.argv(work)
         return Path(argv[argv.index("--out") + 1]) if "--out" in argv else None
 
+    def option(self, name: str) -> str | None:
+        """The value of option ``name`` (``--variant``...), if given."""
+        i = self.args.index(name) + 1 if name in self.args else len(self.args)
+        return self.args[i] if i < len(self.args) else None
+
     def shown(self) -> str:
         """The command as typed in a shell with ``$W`` set."""
         program = PROGRAMS.get(self.module, f"python -m {self.module}")
@@ -172,6 +177,10 @@ class Options:
     allow_few_episodes: bool = False
     width: int | None = None
     height: int | None = None
+    #: the backbone is frozen, so its tokens are cached ahead (``features`` steps); False for a trained one,
+    #: which has no cache. Only the preset's configuration knows, and this package does not import the
+    #: baselines: a caller sets it (``spot reference`` does, ``cli.spot.with_backbone_caching``)
+    cached_features: bool = True
 
     def __post_init__(self) -> None:
         if not self.runs:
@@ -243,7 +252,7 @@ def plan(o: Options = Options()) -> list[Step]:
                   "synth"),
              Step("gt", ("gt", data, "--manifest", manifest, "--out", f"{W}/gt", "--no-register"),
                   f"{W}/gt/protocol.json", "gt")]
-    for v in _variants(o):
+    for v in _variants(o) if o.cached_features else ():
         steps.append(Step("features", ("spot", "features", *common, "--variant", v, *model, "--threads",
                                        str(o.feature_threads), "--quiet"), name=f"features-{o.tag}{v}"))
     # seed-major: every variant's first seed before any second one, so the first finished trainings already give
@@ -428,6 +437,8 @@ class Runner:
     echo: Callable[[str], None] = print
     cwd: Path = field(default_factory=lambda: PROTOCOLS_ROOT.parent)
     timing: dict[str, float] = field(default_factory=dict)
+    #: the plan being run (a features step is needless once every training of its variant is done)
+    steps: Sequence[Step] = ()
 
     def env(self) -> dict[str, str]:
         return {**os.environ, "SPVTP_CACHE_DIR": str(self.work / "cache"), "PYTHONUNBUFFERED": "1"}
@@ -440,6 +451,11 @@ class Runner:
                 return "reused from the committed results"
             ck = _finished_run(out)
             return f"finished at {ck.name}" if ck is not None else None
+        if step.stage == "features":
+            trains = [x for x in self.steps if x.stage == "train" and x.option("--variant") == step.option("--variant")]
+            if trains and all(self.done(x) is not None for x in trains):
+                return "every training that reads this cache is done or reused (predictions run without it)"
+            return None
         if step.stage == "interventions" and out is not None and (out / REUSED).is_file():
             return "reused from the committed results"
         if step.stage == "score" and out is not None and out.name.endswith("-eval") \
@@ -518,6 +534,7 @@ class Runner:
 
     def run(self, steps: Sequence[Step]) -> None:
         (self.work / "logs").mkdir(parents=True, exist_ok=True)
+        self.steps = steps
         i = 0
         while i < len(steps):
             stage = steps[i].stage
@@ -846,6 +863,25 @@ def spot_table(folder: Path, preset: str = "cpu") -> str:
     return head + "\n\n" + "\n".join(lines)
 
 
+def encoder_table(folder: Path) -> str | None:
+    """The README's encoder table: SPOT with BBox + visual and with no prompt under each encoder preset whose
+    folder is complete (None with fewer than two)."""
+    rows = []
+    for preset in PRESET_RUNS:
+        s = load_spot(folder, preset)
+        for v in (PROMPTED, UNPROMPTED):
+            if v in s["variants"]:
+                doc = s["variants"][v]
+                rows.append(f"| {ENCODER_LABELS[preset]} (`{preset}`) | {VARIANT_LABELS[v].split(', ', 1)[1]} | "
+                            f"{', '.join(str(x) for x in doc['seeds'])} | "
+                            + " | ".join(_cell(doc["metrics"], doc.get("metrics_std"), k, d) for k, _, d in COLUMNS)
+                            + " |")
+    if len({r.split(" | ", 1)[0] for r in rows}) < 2:
+        return None
+    return "\n".join(["| encoder | prompt | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
+                      "|---|---|---|" + "---|" * len(COLUMNS), *rows])
+
+
 def _delta(c: dict[str, Any], key: str, scale: float = 1.0, unit: str = " cm") -> str:
     r = c["metrics"][key]
     return (f"{r['delta'] * scale:+.2f}{unit} [{r['ci_low'] * scale:+.2f}, {r['ci_high'] * scale:+.2f}]")
@@ -900,4 +936,7 @@ def spot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[st
                 name = scale if preset == "cpu" else f"{preset}-{scale}"
                 blocks[f"spot-{name}"] = spot_table(folder, preset)
                 blocks[f"spot-finding-{name}"] = spot_finding(folder, preset)
+        table = encoder_table(folder)
+        if table is not None:
+            blocks[f"spot-encoders-{scale}"] = table
     return blocks

@@ -363,16 +363,19 @@ def output_files(view: TableView, fmt_name: str) -> dict[str, str]:
 
 def make_tables(labels: Sequence[str] = (), paper: bool = True, rows: Sequence[str] = (), reference: str | None = None,
                 gt_dir: str | Path | None = None, allow_mixed_protocols: bool = False,
-                results: Sequence[Results] = ()) -> list[TableView]:
+                results: Sequence[Results] = (), reference_root: str | Path | None = None) -> list[TableView]:
     """The tables of ``labels`` (all by default; with ``rows`` or ``reference`` and no labels, those that get a
     row), each with the paper's rows (unless ``paper`` is False), the synthetic reference rows of ``reference``
-    (a scale: tiny, small, full) and one set of rows per ``NAME=RESULTS`` of ``rows``.
+    (a scale: tiny, small, full; read from ``reference_root``, by default the repository's) as that table takes
+    them (:class:`~.results.ReferenceRows`: the encoder table one row per encoder) and one set of rows per
+    ``NAME=RESULTS`` of ``rows``.
 
     Raises:
         ConfigError: an unknown label, nothing to show, or rows from several protocols without
             ``allow_mixed_protocols``.
     """
-    from .results import load_results, reference_results
+    from ...paths import REFERENCE_ROOT
+    from .results import ReferenceRows, load_results
 
     chosen = check_labels(labels) if labels else list(TABLE_LABELS)
     loaded = [*results, *(load_results(spec, gt_dir=gt_dir) for spec in rows)]
@@ -380,25 +383,27 @@ def make_tables(labels: Sequence[str] = (), paper: bool = True, rows: Sequence[s
     if len(set(names)) != len(names):
         raise ConfigError(f"two row sets share a name ({', '.join(sorted({n for n in names if names.count(n) > 1}))})",
                           fix="name each --row differently: NAME=RESULTS")
-    extra_notes: list[str] = []
-    if reference is not None:
-        ref, extra_notes = reference_results(reference)
-        loaded = [*ref, *loaded]
-    if not paper and not loaded:
+    if not paper and not loaded and reference is None:
         raise ConfigError("nothing to show: --no-paper and no --row or --reference",
                           fix="pass --row NAME=RESULTS, --reference SCALE, or drop --no-paper")
+    refs = ReferenceRows(reference, reference_root or REFERENCE_ROOT) if reference is not None else None
     views = []
     for label in chosen:  # tables chosen for the results take only the results that fit them
-        view = build_table(load_paper_table(label), paper=paper, results=loaded,
-                           allow_mixed_protocols=allow_mixed_protocols, only_fitting=bool(loaded) and not labels)
-        if extra_notes:
-            view = replace(view, notes=view.notes + tuple(extra_notes))
+        ref, ref_notes = refs(label) if refs is not None else ([], [])
+        shown = [*ref, *loaded]
+        view = build_table(load_paper_table(label), paper=paper, results=shown,
+                           allow_mixed_protocols=allow_mixed_protocols, only_fitting=bool(shown) and not labels)
+        if ref_notes:
+            view = replace(view, notes=view.notes + tuple(ref_notes))
         views.append(view)
-    if loaded and not labels:
+    if (loaded or refs is not None) and not labels:
         views = [v for v in views if v.added]
         if not views:
             raise ConfigError("none of the paper's tables can take a row from the given results",
                               fix="check the results folders (`spvtp-bench tables --table LABEL --row ...` says why)")
+    if not paper and not any(v.added for v in views):
+        raise ConfigError("nothing to show: --no-paper, and no --row or --reference row fits "
+                          f"{', '.join(v.label for v in views)}", fix="pass other results or tables, or drop --no-paper")
     return views
 
 

@@ -86,7 +86,7 @@ def write_report(results: Sequence[str], out: str | Path, reference: str | None 
     """Write the report of ``results`` (``[NAME=]PATH`` each) into ``out``; returns what was written."""
     from . import claims as cl
     from .render import build_table, render_latex, render_markdown
-    from .results import load_results, reference_results, split_spec
+    from .results import ReferenceRows, load_results, split_spec
     from .tables import TABLE_LABELS, load_paper_table, md_escape
 
     if not results:
@@ -113,17 +113,16 @@ def write_report(results: Sequence[str], out: str | Path, reference: str | None 
     if len(set(names)) != len(names):
         raise ConfigError("two results share a name", fix="name each one: --results NAME=PATH")
     rows, notes = cl.check_results(loaded, resamples=resamples, seed=seed, allow_mixed_protocols=allow_mixed_protocols)
-    shown = list(loaded)
-    ref_notes: list[str] = []
-    if reference is not None:
-        ref, ref_notes = reference_results(reference)
-        shown = [*ref, *loaded]
+    refs = ReferenceRows(reference) if reference is not None else None
+    ref_notes: list[str] = []  # those of the tables shown
     filled, empty = [], []
-    for label in TABLE_LABELS:
-        view = build_table(load_paper_table(label), paper=paper, results=shown,
+    for label in TABLE_LABELS:  # each table with the reference rows it takes (the encoder table: one per encoder)
+        ref, notes_of_table = refs(label) if refs is not None else ([], [])
+        view = build_table(load_paper_table(label), paper=paper, results=[*ref, *loaded],
                            allow_mixed_protocols=allow_mixed_protocols, only_fitting=True)
         if any(r.origin in names for p in view.parts for g in p.groups for r in g.rows):
             filled.append(view)
+            ref_notes += [n for n in notes_of_table if n not in ref_notes]
         else:
             empty.append((label, view.notes))
     ensure_dir(folder / "tables")

@@ -65,6 +65,9 @@ class Results:
     origin: str = "results"
     scored_from: str | None = None
     horizon: Path | None = None  # all/horizon.csv of a score output (the error against future step h)
+    #: the settings of the paper's tables this row is known to stand for, beyond what a score output records
+    #: (model, variant, condition): ``encoder`` for the encoder table's reference rows
+    settings: tuple[str, ...] = ()
 
     @property
     def head(self) -> dict[str, Any]:
@@ -401,20 +404,92 @@ def _shown(path: Path, reference_root: str | Path) -> str:
     return str(path.relative_to(base)) if path.is_relative_to(base) else str(path)
 
 
-#: SPOT's committed reference folders, one per encoder preset (``spvtp-bench spot reference --preset``), and the
-#: row label of each: the encoder table (``ablation-vision-encoder-type``) reads them side by side
-SPOT_ENCODER_FOLDERS = (("spot", "SPOT"), ("spot-cpu-pretrained", "SPOT pretrained frozen EfficientNet-Lite0"),
-                        ("spot-cpu-finetune", "SPOT pretrained fine-tuned EfficientNet-Lite0"))
+#: SPOT's committed reference folders, one per encoder preset (``spvtp-bench spot reference --preset``): the folder,
+#: the label of its rows in every table, and the encoder it stands for (its row in the encoder table)
+SPOT_ENCODER_FOLDERS = (("spot", "SPOT", "ViT-S/14, random init (frozen)"),
+                        ("spot-cpu-pretrained", "SPOT pretrained frozen EfficientNet-Lite0",
+                         "EfficientNet-Lite0, ImageNet (frozen)"),
+                        ("spot-cpu-finetune", "SPOT pretrained fine-tuned EfficientNet-Lite0",
+                         "EfficientNet-Lite0, ImageNet (fine-tuned)"))
+#: the paper's encoder comparison; its reference rows are one per encoder, at one prompt variant
+ENCODER_TABLE = "ablation-vision-encoder-type"
+#: the SPOT configuration the encoders are compared under: the paper's, BBox + visual prompt
+ENCODER_TABLE_VARIANT = "vision_bbox_and_bbox"
+
+
+def _existing_reference_dir(scale: str, reference_root: str | Path) -> Path:
+    folder = reference_dir(scale, reference_root)
+    if not folder.is_dir():
+        raise ConfigError(f"no reference results for scale {scale!r}", where=str(folder),
+                          fix="use a scale with a reference_results/synthetic-<scale>/ folder (tiny, small, full)")
+    return folder
+
+
+def _unfinished(spot: Path) -> bool:
+    """A reference folder that holds an unfinished plan (``spot reference --collect-only --partial``)."""
+    return (spot / "runs.json").is_file() and _read_json(spot / "runs.json").get("complete") is False
+
+
+def _unfinished_note(label: str, spot: Path, reference_root: str | Path) -> str:
+    return (f"{label} reference rows: not shown, {_shown(spot, reference_root)} holds an unfinished plan (its "
+            "finished runs only, for `spvtp-bench spot reference` to reuse)")
+
+
+def encoder_reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT
+                              ) -> tuple[list[Results], list[str]]:
+    """The encoder table's synthetic reference rows: one per committed encoder folder, SPOT under the paper's
+    configuration (:data:`ENCODER_TABLE_VARIANT`) named by its encoder, and notes on what is missing.
+
+    A folder whose runs changed the preset's configuration (``runs.json`` ``settings``, from ``--set``) stands for
+    another model than its encoder's name: it is left out, with a note."""
+    folder, origin = _existing_reference_dir(scale, reference_root), f"reference synthetic-{scale}"
+    out, notes = [], []
+    for name, _, encoder in SPOT_ENCODER_FOLDERS:
+        spot = folder / name
+        sub = spot / ENCODER_TABLE_VARIANT
+        runs = _read_json(spot / "runs.json") if (spot / "runs.json").is_file() else {}
+        if spot.is_dir() and _unfinished(spot):
+            notes.append(f"{encoder}: not shown, {_shown(spot, reference_root)} holds an unfinished plan (its "
+                         "finished runs only, for `spvtp-bench spot reference` to reuse)")
+        elif runs.get("settings"):
+            notes.append(f"{encoder}: not shown, the runs of {_shown(spot, reference_root)} changed the preset's "
+                         f"configuration (--set {' '.join(map(str, runs['settings']))}), so they stand for another "
+                         "model")
+        elif (sub / "all" / "summary.json").is_file():
+            row = load_score_folder(sub, encoder, _shown(sub, reference_root), origin)
+            out.append(replace(row, settings=("encoder",)))
+        else:
+            preset = "cpu" if name == "spot" else name.removeprefix("spot-")
+            notes.append(f"{encoder}: no reference row yet ({_shown(sub, reference_root)} does not exist; "
+                         f"`spvtp-bench spot reference --preset {preset}` writes it)")
+    notes.append(f"the encoder rows ({origin}) are SPOT with the BBox + visual prompt (`{ENCODER_TABLE_VARIANT}`), "
+                 "the paper's configuration, one row per encoder; each row's seeds are those its folder holds")
+    return out, notes
+
+
+@dataclass
+class ReferenceRows:
+    """The synthetic reference rows of one scale, as each table takes them: the encoder table one row per
+    encoder (:func:`encoder_reference_results`), every other table all of :func:`reference_results`; each set
+    is read once, when a table first needs it."""
+
+    scale: str
+    reference_root: str | Path = REFERENCE_ROOT
+    _read: dict[bool, tuple[list[Results], list[str]]] = field(default_factory=dict, init=False, repr=False)
+
+    def __call__(self, label: str) -> tuple[list[Results], list[str]]:
+        """The rows and notes of table ``label``."""
+        encoders = label == ENCODER_TABLE
+        if encoders not in self._read:
+            read = encoder_reference_results if encoders else reference_results
+            self._read[encoders] = read(self.scale, self.reference_root)
+        return self._read[encoders]
 
 
 def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> tuple[list[Results], list[str]]:
     """The synthetic reference rows of one scale (the simple baselines, and SPOT once its folder exists), and
     notes on what is not there."""
-    folder = reference_dir(scale, reference_root)
-    if not folder.is_dir():
-        raise ConfigError(f"no reference results for scale {scale!r}", where=str(folder),
-                          fix="use a scale with a reference_results/synthetic-<scale>/ folder (tiny, small, full)")
-    origin = f"reference synthetic-{scale}"
+    folder, origin = _existing_reference_dir(scale, reference_root), f"reference synthetic-{scale}"
     out, notes = [], []
     for base, label in BASELINE_LABELS.items():
         f = folder / f"{base}.json"
@@ -427,13 +502,12 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
     if not (folder / "spot").is_dir():
         notes.append(f"SPOT reference rows: not available yet (reference_results/synthetic-{scale}/spot/ does not "
                      "exist)")
-    for name, label in SPOT_ENCODER_FOLDERS:
+    for name, label, _ in SPOT_ENCODER_FOLDERS:
         spot = folder / name
         if not spot.is_dir():
             continue
-        if (spot / "runs.json").is_file() and _read_json(spot / "runs.json").get("complete") is False:
-            notes.append(f"{label} reference rows: not shown, {_shown(spot, reference_root)} holds an unfinished "
-                         "plan (its finished runs only, for `spvtp-bench spot reference` to reuse)")
+        if _unfinished(spot):
+            notes.append(_unfinished_note(label, spot, reference_root))
             continue
         for sub in sorted(spot.iterdir(), key=lambda p: natural_key(p.name)):
             if sub.is_dir() and (sub / "all" / "summary.json").is_file():

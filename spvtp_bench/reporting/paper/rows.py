@@ -165,7 +165,8 @@ def fit_reason(table: PaperTable, res: Results) -> str | None:
     ``--table``), or None when it does.
 
     It belongs when it is named after one of the table's rows (``DINOv2-Small=DIR``); otherwise when the table
-    compares only what a results folder records (models, prompt variants, prompt conditions) and, for a table of
+    compares only what a results folder records (models, prompt variants, prompt conditions) or what the row is
+    known to stand for (``Results.settings``: the encoder of an encoder-table reference row) and, for a table of
     the prompt conditions of one checkpoint, the results hold one of those conditions besides the correct prompt.
     """
     if table.inputs == "compare" or res.compare is not None:
@@ -174,7 +175,7 @@ def fit_reason(table: PaperTable, res: Results) -> str | None:
     names |= {_normalized(f"{g.name}/{r.name}") for p in table.parts for g in p.groups if g.name for r in g.rows}
     if _normalized(res.name) in names:
         return None
-    other = [k for k in compared_settings(table) if k not in _RECORDED]
+    other = [k for k in compared_settings(table) if k not in _RECORDED and k not in res.settings]
     if other:
         return (f"{res.name}: not added: the table compares {', '.join(other)}, which score outputs do not record "
                 f"(name the results after one of its rows to add them, or ask for the table with --table)")
