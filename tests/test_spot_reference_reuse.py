@@ -237,8 +237,14 @@ def test_reused_runs_are_finished_in_work(tmp_path: Path) -> None:
         v, s = name.rsplit("-s", 1)
         assert json.loads((work / "runs" / name / sr.REUSED).read_text()) == by_name[name]
         assert sr._run_record(work / "runs" / name) == by_name[name]  # what collect records for it
-        assert (work / "preds" / v / f"seed{s}.parquet").read_bytes() == \
-            (folder / sr.PREDICTIONS_DIR / v / f"seed{s}.parquet").read_bytes()
+        # the same predictions, the checkpoint option naming this scratch folder as a file predicted here does
+        # (so it scores with the seeds trained here as one model), and committed again as it was
+        mine, committed = work / "preds" / v / f"seed{s}.parquet", folder / sr.PREDICTIONS_DIR / v / f"seed{s}.parquet"
+        assert pq.read_table(mine).equals(pq.read_table(committed))
+        options = json.loads(pq.read_schema(mine).metadata[b"spvtp.predictor_options"])
+        assert options == {"checkpoint": f"{work.resolve()}/runs/x-s{{seed}}"}
+        sr._copy_predictions(mine, tmp_path / "again.parquet", sr._roots(work.resolve()))
+        assert (tmp_path / "again.parquet").read_bytes() == committed.read_bytes()
     assert sorted(p.name for p in (work / "runs").iterdir()) == reused  # nothing for the visual runs
     assert sorted(p.name for p in (work / "preds").iterdir()) == ["bbox", "none"]
     assert not (work / "interventions").exists()  # their checkpoint is not reused: neither are they

@@ -395,8 +395,9 @@ def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_ro
             continue
         shutil.rmtree(run_dir, ignore_errors=True)  # an unfinished training of the same run: not needed now
         pred = Path(_pred(o, v, s).replace(W, str(work)))
-        pred.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(folder / PREDICTIONS_DIR / v / f"seed{s}.parquet", pred)
+        # the committed file names the scratch folder $W: put this one's back, so the file scores with the
+        # seeds trained here as one model (score refuses files of different predictor options)
+        _copy_predictions(folder / PREDICTIONS_DIR / v / f"seed{s}.parquet", pred, _unscrub_roots(work))
         atomic_write_json(run_dir / REUSED, record)
         names.append(run_name(v, s))
         if (v, s) == INTERVENTION_RUN and (folder / "interventions" / f"{run_name(v, s)}.json").is_file():
@@ -594,6 +595,11 @@ def _roots(work: Path) -> list[tuple[str, str]]:
     if data is not None and data.is_symlink():
         roots[str(data.resolve())] = f"$W/{data.name}"
     return sorted(roots.items(), key=lambda kv: -len(kv[0]))  # longest first: a path inside another
+
+
+def _unscrub_roots(work: Path) -> list[tuple[str, str]]:
+    """The inverse of :func:`_roots` for a committed file brought into ``work``: placeholders -> paths."""
+    return [("$REPO", str(PROTOCOLS_ROOT.parent)), ("$W", str(work))]
 
 
 def _prediction_file(work: Path, variant: str, seed: int) -> Path:
