@@ -41,7 +41,18 @@ from ..errors import ConfigError
 from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
 from .baselines import scale_dir
-from .spot import BASELINE, PREDICTIONS_DIR, Runner, Step, W, _read, _timing, write_reference_folder
+from .spot import (
+    BASELINE,
+    PREDICTIONS_DIR,
+    Runner,
+    Step,
+    W,
+    _read,
+    _timing,
+    existing_work,
+    score_files,
+    write_reference_folder,
+)
 
 #: the seeds of the round trip (one lerobot-train run each), the same as SPOT's prompted runs
 SEEDS = (42, 0, 1)
@@ -302,19 +313,10 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     from ..interop.lerobot import lerobot_version
 
     check_options(o)
-    work = Path(work).expanduser()
-    if not work.is_dir():
-        raise ConfigError("the work folder does not exist", where=str(work),
-                          fix="pass the --work folder of an earlier `spvtp-bench lerobot reference`")
-    files: dict[str, Any] = {}
+    work = existing_work(work, "lerobot reference")
     runs = [_train_record(o, work, s) for s in o.seeds]
-    ev = work / "lerobot" / "eval" / POLICY
-    doc = _read(ev / "all" / "summary.json", f"scores of {POLICY}")
-    if sorted(doc.get("seeds") or []) != sorted(o.seeds):
-        raise ConfigError(f"holds seeds {doc.get('seeds')}, the plan {sorted(o.seeds)}", where=str(ev),
-                          fix="rerun `spvtp-bench lerobot reference` with the options that made this folder")
-    for f in sorted(ev.rglob("summary.json")):
-        files[f"{POLICY}/{f.relative_to(ev).as_posix()}"] = _read(f, "score output")
+    files = score_files(work / "lerobot" / "eval" / POLICY, POLICY, o.seeds, f"scores of {POLICY}",
+                        "lerobot reference")
     for name, _, _ in compares(o, reference_root):
         f = work / "lerobot" / "compare" / f"{name}.json"
         files[f"compare/{name}.json"] = _read(f, f"paired bootstrap {name}")

@@ -664,11 +664,30 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
                             "pos_l2_cm": r["all"]["pos_l2_cm"]} for r in val]}
 
 
-def _checked(doc: dict[str, Any], seeds: Sequence[int], path: Path) -> dict[str, Any]:
+def _checked(doc: dict[str, Any], seeds: Sequence[int], path: Path, command: str = "spot reference"
+             ) -> dict[str, Any]:
     if sorted(doc.get("seeds") or []) != sorted(seeds):
         raise ConfigError(f"holds seeds {doc.get('seeds')}, the plan {sorted(seeds)}", where=str(path),
-                          fix="rerun `spvtp-bench spot reference` with the options that made this folder")
+                          fix=f"rerun `spvtp-bench {command}` with the options that made this folder")
     return doc
+
+
+def existing_work(work: str | Path, command: str = "spot reference") -> Path:
+    """The scratch folder of an earlier run of ``spvtp-bench <command>``, which must exist to be collected."""
+    work = Path(work).expanduser()
+    if not work.is_dir():
+        raise ConfigError("the work folder does not exist", where=str(work),
+                          fix=f"pass the --work folder of an earlier `spvtp-bench {command}`")
+    return work
+
+
+def score_files(ev: Path, prefix: str, seeds: Sequence[int], what: str, command: str = "spot reference"
+                ) -> dict[str, Any]:
+    """A score output folder's summaries as reference files ``<prefix>/<path in ev>``, once its
+    ``all/summary.json`` is checked to hold the plan's seeds (segmentation.json, the ground truth's, is left)."""
+    _checked(_read(ev / "all" / "summary.json", what), seeds, ev, command)
+    return {f"{prefix}/{f.relative_to(ev).as_posix()}": _read(f, "score output")
+            for f in sorted(ev.rglob("summary.json"))}
 
 
 def _finished_runs(o: Options, work: Path) -> list[tuple[str, int]]:
@@ -721,17 +740,11 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
 
     Every input is checked before anything is written; the folder is built aside and swapped in whole."""
     check_options(o)
-    work = Path(work).expanduser()
-    if not work.is_dir():
-        raise ConfigError("the work folder does not exist", where=str(work),
-                          fix="pass the --work folder of an earlier `spvtp-bench spot reference`")
+    work = existing_work(work)
     files: dict[str, Any] = {}  # relative path -> JSON document
     runs = [_run_record(work / "runs" / f"{o.tag}{run_name(v, s)}") for v, seeds in o.runs for s in seeds]
     for v, seeds in o.runs:
-        ev = work / "eval" / f"{o.tag}{v}"
-        _checked(_read(ev / "all" / "summary.json", f"scores of {v}"), seeds, ev)
-        for f in sorted(ev.rglob("summary.json")):  # the results; segmentation.json is the ground truth's
-            files[f"{v}/{f.relative_to(ev).as_posix()}"] = _read(f, "score output")
+        files.update(score_files(work / "eval" / f"{o.tag}{v}", v, seeds, f"scores of {v}"))
     for a, b in compares(o):
         f = work / "compare" / f"{o.tag}{a}-vs-{b}.json"
         files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, a), f)

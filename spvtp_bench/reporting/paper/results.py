@@ -425,9 +425,14 @@ def _existing_reference_dir(scale: str, reference_root: str | Path) -> Path:
     return folder
 
 
-def _unfinished(spot: Path) -> bool:
-    """A reference folder that holds an unfinished plan (``spot reference --collect-only --partial``)."""
-    return (spot / "runs.json").is_file() and _read_json(spot / "runs.json").get("complete") is False
+def _runs_doc(spot: Path) -> dict[str, Any]:
+    """A SPOT reference folder's ``runs.json`` (empty when absent)."""
+    return _read_json(spot / "runs.json") if (spot / "runs.json").is_file() else {}
+
+
+def _unfinished(runs: dict[str, Any]) -> bool:
+    """``runs.json`` of a folder that holds an unfinished plan (``spot reference --collect-only --partial``)."""
+    return runs.get("complete") is False
 
 
 def _unfinished_note(label: str, spot: Path, reference_root: str | Path) -> str:
@@ -447,8 +452,8 @@ def encoder_reference_results(scale: str, reference_root: str | Path = REFERENCE
     for name, _, encoder in SPOT_ENCODER_FOLDERS:
         spot = folder / name
         sub = spot / ENCODER_TABLE_VARIANT
-        runs = _read_json(spot / "runs.json") if (spot / "runs.json").is_file() else {}
-        if spot.is_dir() and _unfinished(spot):
+        runs = _runs_doc(spot)
+        if _unfinished(runs):
             notes.append(f"{encoder}: not shown, {_shown(spot, reference_root)} holds an unfinished plan (its "
                          "finished runs only, for `spvtp-bench spot reference` to reuse)")
         elif runs.get("settings"):
@@ -506,7 +511,7 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
         spot = folder / name
         if not spot.is_dir():
             continue
-        if _unfinished(spot):
+        if _unfinished(_runs_doc(spot)):
             notes.append(_unfinished_note(label, spot, reference_root))
             continue
         for sub in sorted(spot.iterdir(), key=lambda p: natural_key(p.name)):
