@@ -247,6 +247,26 @@ def test_the_encoder_folders_give_rows_named_by_their_encoder(tmp_path: Path) ->
     assert not any("not shown" in n or "not available" in n for n in notes)
 
 
+def test_the_interventions_row_brings_its_committed_phases(tmp_path: Path) -> None:
+    """The phase tables' intervention cells (shuffled object per phase, ...) are filled from the committed
+    ``interventions/<run>/phases/summary.json``; without it the row has the summary only."""
+    from spvtp_bench.reporting.paper.results import reference_results
+
+    root = reference_root(tmp_path)
+    name = f"{FINETUNED} (vision_bbox_and_bbox-s42, interventions)"
+    out, _ = reference_results("small", root)
+    assert {r.name: r for r in out}[name].phases is None
+    phases = json.loads((REFERENCE / "synthetic-small" / "spot" / "vision_bbox_and_bbox" / "phases" / "summary.json")
+                        .read_text())
+    f = root / "synthetic-small" / "spot-cpu-finetune" / "interventions" / "vision_bbox_and_bbox-s42" / "phases"
+    f.mkdir(parents=True)
+    (f / "summary.json").write_text(json.dumps(phases))
+    out, _ = reference_results("small", root)
+    by_name = {r.name: r for r in out}
+    assert by_name[name].phases == phases
+    assert [n for n in by_name if n.startswith(FINETUNED)] == [f"{FINETUNED} (vision_bbox_and_bbox)", name]
+
+
 def test_an_unfinished_plan_is_not_shown_and_a_note_names_its_folder(tmp_path: Path) -> None:
     from spvtp_bench.reporting.paper.results import reference_results
 

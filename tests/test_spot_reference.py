@@ -366,7 +366,10 @@ def test_committed_folder_is_complete() -> None:
             if f.suffix == ".parquet":
                 meta = {k.decode(): v.decode() for k, v in (pq.read_schema(f).metadata or {}).items()}
                 text = json.dumps(meta)
-                assert "$W/runs/" in meta["spvtp.predictor_options"]
+                if f.is_relative_to(SPOT / sr.PREDICTIONS_DIR):
+                    assert "$W/runs/" in meta["spvtp.predictor_options"]
+                else:  # the interventions' per-sample values
+                    assert f == SPOT / "interventions" / "vision_bbox_and_bbox-s42" / "per_sample.parquet", f
             else:
                 text = f.read_text(encoding="utf-8").replace("export W=/tmp/spot-ref", "")  # commands.md's example
             for machine in ("/tmp/", "/root/", "/home/", str(REFERENCE.parent)):

@@ -409,6 +409,101 @@ def test_collect_partial_writes_the_finished_runs_marked_incomplete(tmp_path: Pa
     assert (fresh / "interventions" / f"{IV}-eval" / "all" / "summary.json").is_file()
 
 
+def _intervention_score(ev: Path, work: Path) -> pa.Table:
+    """A score output of the interventions as `spvtp-bench score` writes it: the summary, the phases, and a
+    per-sample file with per-step columns beside the values; returns that file's table."""
+    from spvtp_bench.metrics.core import VALUE_KEYS
+
+    conditions = ["correct", "swap"]
+    n = 6
+    cols: dict[str, Any] = {"condition": [c for c in conditions for _ in range(n)], "seed": [42] * (2 * n),
+                            "sample_id": [f"e{i // 2}:{i}" for i in range(n)] * 2,
+                            "episode_key": [f"scene1/e{i // 2}" for i in range(n)] * 2, "scene": ["scene1"] * (2 * n),
+                            "pos_err_cm_steps": [[float(i)] * 16 for i in range(2 * n)]}
+    for j, k in enumerate(VALUE_KEYS):
+        cols[k] = [0.25 * i + j for i in range(2 * n)]
+    table = pa.table(cols).replace_schema_metadata({"spvtp.model": "spot-vision_bbox_and_bbox",
+                                                    "spvtp.note": f"scored in {work}/interventions"})
+    (ev / "all").mkdir(parents=True)
+    (ev / "phases").mkdir()
+    pq.write_table(table, ev / "per_sample.parquet")
+    shutil.copyfile(SMALL / "spot-cpu-pretrained" / "interventions" / f"{IV}.json", ev / "all" / "summary.json")
+    (ev / "phases" / "summary.json").write_text(json.dumps(
+        {"schema": "spvtp-phase-summary", "scopes": {"all": {"swap": {"approach": {"metrics": {"fde_cm": 2.0}}}}},
+         "note": f"{work}/x"}))
+    return table
+
+
+def test_the_interventions_score_is_committed_and_reused_whole(tmp_path: Path) -> None:
+    """The claims on the interventions resample their per-sample values and read their phases: a plan that
+    reuses the checkpoint gets both back (the per-step columns, most of the file, are not committed)."""
+    from spvtp_bench.metrics.core import VALUE_KEYS
+    from spvtp_bench.reporting.paper.claims import _per_sample
+    from spvtp_bench.reporting.paper.results import load_score_folder
+
+    o = _options()
+    ref = _reference(tmp_path, _as_committed_today(o), o, complete=False)
+    work = _half_done_work(tmp_path, o, ref)
+    table = _intervention_score(work / "interventions" / f"{IV}-eval", work)
+    dest = sr.collect_partial(o, work, ref)
+    committed = dest / "interventions" / IV / "per_sample.parquet"
+    kept = [*sr.SAMPLE_KEYS, *VALUE_KEYS]
+    assert pq.read_schema(committed).names == kept
+    assert pq.read_table(committed).select(kept).equals(table.select(kept))
+    assert pq.read_schema(committed).metadata[b"spvtp.note"] == b"scored in $W/interventions"  # scrubbed
+    phases = json.loads((dest / "interventions" / IV / "phases" / "summary.json").read_text())
+    assert phases["note"] == "$W/x" and phases["scopes"]["all"]["swap"]["approach"]["metrics"] == {"fde_cm": 2.0}
+    assert sorted(p.relative_to(dest / "interventions").as_posix() for p in (dest / "interventions").rglob("*")
+                  if p.is_file()) == [f"{IV}.json", f"{IV}/per_sample.parquet", f"{IV}/phases/summary.json"]
+    # reused elsewhere: the score folder the claims read, per-sample values and phases included
+    fresh = tmp_path / "elsewhere"
+    assert "vision_bbox_and_bbox-s42" in _reuse(o, fresh, ref)
+    ev = fresh / "interventions" / f"{IV}-eval"
+    back = pq.read_table(ev / "per_sample.parquet")
+    assert back.select(kept).equals(table.select(kept))
+    assert back.schema.metadata[b"spvtp.note"] == f"scored in {fresh.resolve()}/interventions".encode()
+    assert json.loads((ev / "phases" / "summary.json").read_text()) == phases
+    res = load_score_folder(ev, "iv")
+    assert res.per_sample == ev / "per_sample.parquet" and res.phases == phases
+    df = _per_sample(str(res.per_sample))
+    assert list(df["condition"].unique()) == ["correct", "swap"] and len(df) == 12
+    assert df["fde_cm"].tolist() == table.column("fde_cm").to_pylist()
+    assert sr.Runner(fresh).done(_step(o, f"score-interventions-{IV}")) == "reused from the committed results"
+    # the committed folders' loaders see the summary only, as before
+    (dest / "runs.json").write_text(json.dumps({**json.loads((dest / "runs.json").read_text()), "complete": True}))
+    assert list(sr.load_spot(dest.parent)["interventions"]) == [IV]
+
+
+def test_an_interventions_score_without_phases_or_samples_is_committed_as_its_summary(tmp_path: Path) -> None:
+    o = _options()
+    ref = _reference(tmp_path, _as_committed_today(o), o, complete=False)
+    work = _half_done_work(tmp_path, o, ref)
+    (work / "interventions" / f"{IV}-eval" / "all").mkdir(parents=True)
+    (work / "interventions" / f"{IV}-eval" / "all" / "summary.json").write_text(json.dumps({"seeds": [42]}))
+    dest = sr.collect_partial(o, work, ref)
+    assert sorted(p.name for p in (dest / "interventions").iterdir()) == [f"{IV}.json"]
+    fresh = tmp_path / "elsewhere"
+    _reuse(o, fresh, ref)
+    ev = fresh / "interventions" / f"{IV}-eval"
+    assert sorted(p.relative_to(ev).as_posix() for p in ev.rglob("*") if p.is_file()) == ["all/summary.json"]
+
+
+def test_each_preset_keeps_its_own_timing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two presets' plans in one scratch folder: each sums the seconds of its own earlier runs only."""
+    def fake_run(self: sr.Runner, steps: Any) -> None:
+        self.timing["train"] = 10.0 if "cpu-finetune" in str(steps[-1].args) else 1.0
+
+    monkeypatch.setattr(sr.Runner, "run", fake_run)
+    work = tmp_path / "work"
+    work.mkdir()
+    assert sr.run_plan(_options(), work) == {"train": 1.0}
+    assert sr.run_plan(_options("cpu-finetune"), work) == {"train": 10.0}
+    assert sr.run_plan(_options("cpu-finetune"), work) == {"train": 20.0}
+    assert sr.run_plan(_options(), work) == {"train": 2.0}
+    assert json.loads((work / "timing.json").read_text()) == {"train": 2.0}
+    assert json.loads((work / "cpu-finetune" / "timing.json").read_text()) == {"train": 20.0}
+
+
 def test_collect_partial_never_replaces_a_complete_folder(tmp_path: Path) -> None:
     o = _options()
     ref = _reference(tmp_path, _as_committed_today(o), o)  # a complete plan's folder

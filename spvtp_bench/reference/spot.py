@@ -15,6 +15,9 @@ The committed folder::
         all/summary.json ...           parquet): all/ and per-scene summaries, phases/, pick_place/
       compare/<a>-vs-<b>.json          `spvtp-bench compare --out` (hierarchical paired bootstrap, phase groups)
       interventions/<variant>-s<seed>.json   the all/summary.json of the checkpoint under every condition
+      interventions/<variant>-s<seed>/  what the claims read of that score besides: phases/summary.json and
+        per_sample.parquet             per_sample.parquet's scalar values (no per-step columns), so a plan that
+                                       reuses the checkpoint checks the intervention claims with intervals
       predictions/<variant>/seed<seed>.parquet   the predictions that were scored (checkpoint paths as $W/...),
                                        so `demo` and `score` reproduce SPOT's rows without torch
       claims.md                        `spvtp-bench claims` on these results: which of the paper's claims hold here
@@ -335,6 +338,9 @@ def commands_text(o: Options = Options()) -> str:
 
 #: the marker a reused run leaves in its run folder (and the interventions in theirs): the committed record
 REUSED = "reused.json"
+#: the columns of an interventions' per_sample.parquet that are committed: what the claims resample (the
+#: per-step arrays, most of the file, are left)
+SAMPLE_KEYS = ("condition", "seed", "sample_id", "episode_key", "scene")
 
 
 def config_sha(model: dict[str, Any], train: dict[str, Any]) -> str:
@@ -401,13 +407,25 @@ def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_ro
         atomic_write_json(run_dir / REUSED, record)
         names.append(run_name(v, s))
         if (v, s) == INTERVENTION_RUN and (folder / "interventions" / f"{run_name(v, s)}.json").is_file():
-            iv = work / "interventions" / f"{o.tag}{run_name(v, s)}"
-            summary = json.loads((folder / "interventions" / f"{run_name(v, s)}.json").read_text(encoding="utf-8"))
-            atomic_write_json(Path(f"{iv}-eval") / "all" / "summary.json", summary)
-            atomic_write_json(iv / REUSED, {"from": str(folder / "interventions" / f"{run_name(v, s)}.json")})
+            _reuse_interventions(folder / "interventions" / run_name(v, s),
+                                 work / "interventions" / f"{o.tag}{run_name(v, s)}", work)
     if names:
         echo(f"reused {len(names)} committed run(s) of {folder}: {', '.join(names)}")
     return names
+
+
+def _reuse_interventions(committed: Path, iv: Path, work: Path) -> None:
+    """The committed score of the interventions (``<committed>.json`` and what ``<committed>/`` holds) as the
+    score step would have left it in ``<iv>-eval``, and ``iv`` marked reused."""
+    ev = Path(f"{iv}-eval")
+    summary = json.loads(committed.with_suffix(".json").read_text(encoding="utf-8"))
+    atomic_write_json(ev / "all" / "summary.json", summary)
+    if (committed / "phases" / "summary.json").is_file():
+        atomic_write_json(ev / "phases" / "summary.json",
+                          json.loads((committed / "phases" / "summary.json").read_text(encoding="utf-8")))
+    if (committed / "per_sample.parquet").is_file():
+        _copy_predictions(committed / "per_sample.parquet", ev / "per_sample.parquet", _unscrub_roots(work))
+    atomic_write_json(iv / REUSED, {"from": str(committed.with_suffix(".json"))})
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -554,19 +572,21 @@ def run_plan(o: Options, work: str | Path, jobs: int = 1, echo: Callable[[str], 
     """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run in ``work``."""
     work = Path(work).expanduser().resolve()
     runner = Runner(work, jobs, echo)
-    before = _timing(work)
+    before = _timing(work / o.tag)
     try:
         runner.run(plan(o))
     finally:
         total = {k: before.get(k, 0.0) + runner.timing.get(k, 0.0) for k in sorted({*before, *runner.timing})}
-        atomic_write_json(work / "timing.json", total)
+        atomic_write_json(work / o.tag / "timing.json", total)
     return total
 
 
-def _timing(work: Path) -> dict[str, float]:
-    """The seconds per stage that the earlier runs of the plan in ``work`` took (none yet: empty)."""
+def _timing(folder: Path) -> dict[str, float]:
+    """The seconds per stage that the earlier runs of a plan took, from its ``folder``'s timing.json (the
+    scratch folder for preset ``cpu``, its preset's sub-folder for another: each plan its own; none yet:
+    empty)."""
     try:
-        return {k: float(v) for k, v in json.loads((work / "timing.json").read_text(encoding="utf-8")).items()}
+        return {k: float(v) for k, v in json.loads((folder / "timing.json").read_text(encoding="utf-8")).items()}
     except (OSError, ValueError, TypeError, AttributeError):
         return {}
 
@@ -610,14 +630,15 @@ def _prediction_file(work: Path, variant: str, seed: int) -> Path:
     return f
 
 
-def _copy_predictions(src: Path, dest: Path, roots: Sequence[tuple[str, str]]) -> None:
-    """Copy a predictions file, its columns as they are, its metadata with machine paths replaced (the
-    checkpoint path in ``spvtp.predictor_options``)."""
+def _copy_predictions(src: Path, dest: Path, roots: Sequence[tuple[str, str]],
+                      columns: Sequence[str] | None = None) -> None:
+    """Copy a predictions (or per-sample) file, its columns (all, or ``columns``) as they are, its metadata with
+    machine paths replaced (the checkpoint path in ``spvtp.predictor_options``)."""
     import pyarrow.parquet as pq
 
     from ..io import atomic_path
 
-    table = pq.read_table(src)
+    table = pq.read_table(src, columns=None if columns is None else list(columns))
     meta = {k: _scrub(v.decode("utf-8"), roots).encode("utf-8") for k, v in (table.schema.metadata or {}).items()}
     dest.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(dest, suffix=".parquet") as tmp:
@@ -726,12 +747,28 @@ def collect_partial(o: Options, work: str | Path, reference_root: str | Path = R
         "preset": o.preset, "settings": list(o.settings), "complete": False,
         "planned": [{"variant": v, "seeds": list(seeds)} for v, seeds in o.runs],
         "runs": [_run_record(work / "runs" / f"{o.tag}{run_name(v, s)}") for v, s in done]}}
-    name = run_name(*INTERVENTION_RUN)
-    iv = work / "interventions" / f"{o.tag}{name}-eval" / "all" / "summary.json"
-    if INTERVENTION_RUN in done and iv.is_file():
-        files[f"interventions/{name}.json"] = _checked(_read(iv, "intervention scores"), [INTERVENTION_RUN[1]], iv)
+    samples: dict[str, Path] = {}
+    if INTERVENTION_RUN in done and (_intervention_eval(o, work) / "all" / "summary.json").is_file():
+        samples = _intervention_files(o, work, files)
     predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, f"{o.tag}{v}", s) for v, s in done}
-    return _write_folder(o, work, reference_root, files, predictions, None)
+    return _write_folder(o, work, reference_root, files, predictions, None, samples)
+
+
+def _intervention_eval(o: Options, work: Path) -> Path:
+    return work / "interventions" / f"{o.tag}{run_name(*INTERVENTION_RUN)}-eval"
+
+
+def _intervention_files(o: Options, work: Path, files: dict[str, Any]) -> dict[str, Path]:
+    """Add the interventions' score to ``files``: its summary (checked to hold the seed) and, where the score
+    wrote it, the phase summary; returns the per-sample file to commit (its ``SAMPLE_KEYS`` and values)."""
+    name, ev = run_name(*INTERVENTION_RUN), _intervention_eval(o, work)
+    f = ev / "all" / "summary.json"
+    files[f"interventions/{name}.json"] = _checked(_read(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
+    if (ev / "phases" / "summary.json").is_file():
+        files[f"interventions/{name}/phases/summary.json"] = _read(ev / "phases" / "summary.json",
+                                                                   "intervention phase scores")
+    per_sample = ev / "per_sample.parquet"
+    return {f"interventions/{name}/per_sample.parquet": per_sample} if per_sample.is_file() else {}
 
 
 def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
@@ -748,9 +785,7 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     for a, b in compares(o):
         f = work / "compare" / f"{o.tag}{a}-vs-{b}.json"
         files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, a), f)
-    name = run_name(*INTERVENTION_RUN)
-    f = work / "interventions" / f"{o.tag}{name}-eval" / "all" / "summary.json"
-    files[f"interventions/{name}.json"] = _checked(_read(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
+    samples = _intervention_files(o, work, files)
     files["runs.json"] = {"preset": o.preset, "settings": list(o.settings), "runs": runs}
     predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, f"{o.tag}{v}", s)
                    for v, seeds in o.runs for s in seeds}
@@ -760,29 +795,33 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         raise ConfigError("no claims report", where=str(work / f"{o.tag}claims.md"),
                           fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing") from None
     if timing is None:
-        timing = _timing(work)
+        timing = _timing(work / o.tag)
     files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
                             "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
                                     "runs (reused committed runs cost nothing here: their wall_s in runs.json is "
                                     "the session's that trained them); for the record, not compared by any test"}
-    return _write_folder(o, work, reference_root, files, predictions, claims)
+    return _write_folder(o, work, reference_root, files, predictions, claims, samples)
 
 
 def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dict[str, Any],
-                  predictions: dict[str, Path], claims: str | None) -> Path:
-    """SPOT's reference folder from ``files`` (JSON), ``predictions``, the commands and the claims report."""
+                  predictions: dict[str, Path], claims: str | None, samples: dict[str, Path]) -> Path:
+    """SPOT's reference folder from ``files`` (JSON), ``predictions``, per-sample ``samples``, the commands and
+    the claims report."""
     texts = {"commands.md": commands_text(o),
              **({"claims.md": _scrub(claims, _roots(work))} if claims is not None else {})}
     return write_reference_folder(scale_dir(o.scale, reference_root) / reference_folder(o.preset), work, files,
-                                  predictions, texts)
+                                  predictions, texts, samples)
 
 
 def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predictions: dict[str, Path],
-                           texts: dict[str, str]) -> Path:
-    """Build a reference folder aside from ``files`` (JSON) and ``predictions`` (copied), the machine paths of
-    ``work`` in both scrubbed, and ``texts`` (written as given), then swap it in whole for ``dest``; returns
-    ``dest``."""
+                           texts: dict[str, str], samples: dict[str, Path] | None = None) -> Path:
+    """Build a reference folder aside from ``files`` (JSON), ``predictions`` (copied) and ``samples``
+    (``score``'s per_sample.parquet files, their ``SAMPLE_KEYS`` and scalar values copied), the machine paths of
+    ``work`` in all of them scrubbed, and ``texts`` (written as given), then swap it in whole for ``dest``;
+    returns ``dest``."""
     import tempfile
+
+    from ..metrics.core import VALUE_KEYS
 
     roots = _roots(work)
     dest.parent.mkdir(parents=True, exist_ok=True)
@@ -793,6 +832,8 @@ def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predic
             atomic_write_json(tmp / rel, _scrub(doc, roots))
         for rel, src in predictions.items():
             _copy_predictions(src, tmp / rel, roots)
+        for rel, src in (samples or {}).items():
+            _copy_predictions(src, tmp / rel, roots, (*SAMPLE_KEYS, *VALUE_KEYS))
         for rel, text in texts.items():
             atomic_write_text(tmp / rel, text)
         if dest.exists():

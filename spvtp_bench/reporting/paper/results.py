@@ -524,9 +524,10 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
                                        summaries={"all": check_summary(doc, str(sub))}, origin=origin))
         for f in sorted((spot / "interventions").glob("*.json"), key=lambda p: natural_key(p.name)):
             doc = _read_json(f)  # one checkpoint under every prompt condition: the intervention tables' rows
-            if doc.get("schema") == SUMMARY_SCHEMA:
+            if doc.get("schema") == SUMMARY_SCHEMA:  # with their phases where committed (interventions/<run>/)
                 out.append(Results(name=f"{label} ({f.stem}, interventions)", path=_shown(f, reference_root),
-                                   kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin))
+                                   kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin,
+                                   phases=_optional(f.with_suffix("") / "phases" / "summary.json", PHASE_SCHEMA)))
     notes.append(f"the simple baselines' reference rows ({origin}) hold the all scope of one seed: no per-scene, "
                  "phase, pick/place or bootstrap rows")
     return out, notes
