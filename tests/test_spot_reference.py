@@ -421,6 +421,49 @@ def test_committed_results_show_the_finding() -> None:
     assert fde["shuffle-object"] < fde["swap"] < fde["shuffle-target"]
 
 
+@pytest.mark.parametrize("preset", ["cpu-pretrained", "cpu-finetune"])
+def test_each_encoders_committed_folder_is_its_whole_plan(preset: str) -> None:
+    """The pretrained encoders' folders hold every planned run (the issue's variants and seeds), the predictions
+    scored, and the interventions' phases and per-sample values beside their summary, so the intervention claims
+    in claims.md have their intervals."""
+    import pyarrow.parquet as pq
+
+    from spvtp_bench.metrics.core import VALUE_KEYS
+
+    folder = REFERENCE / "synthetic-small" / sr.reference_folder(preset)
+    runs = json.loads((folder / "runs.json").read_text())
+    assert runs["preset"] == preset and runs.get("complete", True) and runs["settings"] == []
+    planned = sorted((v, s) for v, seeds in sr.default_runs(preset) for s in seeds)
+    assert sorted((r["variant"], r["seed"]) for r in runs["runs"]) == planned
+    for v, seeds in sr.default_runs(preset):
+        assert json.loads((folder / v / "all" / "summary.json").read_text())["seeds"] == sorted(seeds)
+        assert sorted(p.name for p in (folder / sr.PREDICTIONS_DIR / v).iterdir()) == sorted(
+            f"seed{s}.parquet" for s in seeds)
+    iv = folder / "interventions" / sr.run_name(*sr.INTERVENTION_RUN)
+    per_sample = pq.read_table(iv / "per_sample.parquet")
+    assert per_sample.column_names == [*sr.SAMPLE_KEYS, *VALUE_KEYS]
+    assert len(set(per_sample.column("condition").to_pylist())) == 14 and set(per_sample.column("seed").to_pylist()) == {42}
+    assert json.loads((iv / "phases" / "summary.json").read_text())["schema"] == "spvtp-phase-summary"
+    text = (folder / "claims.md").read_text(encoding="utf-8")
+    assert "per\\_sample.parquet missing" not in text and "no phases/summary.json" not in text
+    row = next(x for x in text.splitlines() if "`pi-shuffle-raises-fde`" in x)
+    assert row.split("|")[4].count("[") == 3  # its three differences, each with an interval
+
+
+def test_committed_pretrained_results_answer_the_issue() -> None:
+    """Section 4's expectations with the frozen pretrained encoder, three seeds: the visual prompt alone lowers
+    FDE against no prompt (an interval that excludes zero), BBox + visual is at least as good as BBox (FDE, point
+    values: the README says its interval includes zero)."""
+    folder = REFERENCE / "synthetic-small" / "spot-cpu-pretrained"
+    c = json.loads((folder / "compare" / "vision_bbox-vs-none.json").read_text())
+    assert c["seeds"] == [0, 1, 42]
+    assert c["metrics"]["fde_cm"]["ci_high"] < 0 and c["metrics"]["fde_cm"]["excludes_zero"]
+    fde = {v: json.loads((folder / v / "all" / "summary.json").read_text())["metrics"]["fde_cm"]
+           for v in ("vision_bbox_and_bbox", "bbox", "vision_bbox", "none")}
+    assert fde["vision_bbox_and_bbox"] <= fde["bbox"] and fde["vision_bbox"] < fde["none"]
+    assert json.loads((folder / "compare" / "vision_bbox_and_bbox-vs-bbox.json").read_text())["seeds"] == [0, 1, 42]
+
+
 def test_committed_claims_report_checks_the_papers_prompting_claims() -> None:
     text = (SPOT / "claims.md").read_text(encoding="utf-8")
     for cid in ("pb-bbv-lowers-pos-fde", "abstract-prompting-reduces-errors", "pi-shuffle-raises-fde"):

@@ -222,6 +222,50 @@ def test_a_condition_row_prefers_the_results_that_hold_its_condition(tmp_path: P
                        f"several results have variant vision_bbox_and_bbox: used {Path(seeds).name}"]
 
 
+PHASE_KEYS = ("approach", "pre_grasp", "grasp", "transport", "placement")
+
+
+def with_phases(folder: Path, fde: dict[str, list[float]]) -> Path:
+    """Give a fake score folder a phases/summary.json: each condition's FDE in the five phases."""
+    (folder / "phases").mkdir()
+    scopes = {"all": {c: {p: {"metrics": {"fde_cm": x}} for p, x in zip(PHASE_KEYS, v, strict=True)}
+                      for c, v in fde.items()}}
+    (folder / "phases" / "summary.json").write_text(json.dumps({"schema": "spvtp-phase-summary", "scopes": scopes}))
+    return folder
+
+
+def test_an_interventions_effect_is_measured_on_its_own_checkpoint(tmp_path: Path) -> None:
+    """The phase claims set each shuffle against BBox + visual: with a correct-prompt folder over other seeds
+    beside the interventions folder, the BBox + visual row is the interventions' own correct prompt (its
+    checkpoint, its seed), not the mean of the other seeds, which would mix a seed's luck into the effect."""
+    seeds, _ = fake_score_folder(tmp_path / "seeds", "vision_bbox_and_bbox")
+    iv, _ = fake_score_folder(tmp_path / "iv", "vision_bbox_and_bbox",
+                              {"correct": 0.0, "shuffle-object": 1.0, "shuffle-target": 2.0}, seeds=(42,))
+    with_phases(seeds, {"correct": [10.0, 10.0, 10.0, 5.0, 5.0]})
+    # +40% in the first three phases and +10% in the last two for the object, the other way round for the target
+    with_phases(iv, {"correct": [10.0] * 5, "shuffle-object": [14.0, 14.0, 14.0, 11.0, 11.0],
+                     "shuffle-target": [11.0, 11.0, 11.0, 14.0, 14.0]})
+    loaded = [load_results(str(seeds)), load_results(str(iv))]
+    for cid in ("ph-shuffled-object-early", "ph-object-acquisition-target-delivery"):
+        (r,), _ = cl.check_results(loaded, [cid], resamples=1000)
+        assert r["verdict"] == cl.REPRODUCED, r
+        bbv = {k: v for k, v in r["values"].items() if "BBox + visual" in k}
+        assert sorted(bbv.values()) == [10.0] * 5 and all(k.startswith("phase-analysis: iv (as") for k in bbv)
+    # against the other seeds' mean (5 cm in the late phases) the object's effect would look late: not reproduced
+    m = cl.Matcher(loaded)
+    t = cl.load_paper_table("phase-analysis")
+    assert m.for_row(t, None, "BBox + visual") is loaded[0]
+    claim = next(c for c in cl.select(["ph-shuffled-object-early"]))
+    paired = cl.paired_matcher(claim, m)
+    assert paired.paired is loaded[1] and paired.for_row(t, None, "BBox + visual") is loaded[1]
+    assert paired.for_row(t, None, "No prompt") is None  # another variant's row is matched as before
+    # a claim with no intervention row, or interventions without the correct prompt, keep the matcher
+    assert cl.paired_matcher(next(iter(cl.select(["ph-bbv-late"]))), m) is m
+    no_correct, _ = fake_score_folder(tmp_path / "nc", "vision_bbox_and_bbox", {"shuffle-object": 1.0}, seeds=(42,))
+    m2 = cl.Matcher([loaded[0], load_results(str(no_correct))])
+    assert cl.paired_matcher(claim, m2) is m2
+
+
 def test_mixed_protocols_are_refused(tmp_path: Path) -> None:
     a, _ = fake_score_folder(tmp_path / "a", "none")
     b, _ = fake_score_folder(tmp_path / "b", "vision_bbox_and_bbox", protocol_id="e" * 64)

@@ -1233,6 +1233,9 @@ class Matcher:
 
     results: Sequence[Results]
     notes: list[str] = field(default_factory=list)
+    #: the results that hold a claim's intervention conditions: its correct-prompt row comes from them too
+    #: (see :func:`paired_matcher`)
+    paired: Results | None = None
 
     def for_row(self, table: PaperTable, group: str | None, row: str) -> Results | None:
         _, g, r = table.find(row, group)
@@ -1254,6 +1257,9 @@ class Matcher:
             hits.sort(key=lambda res: (cond not in res.conditions,
                                        -sum(c in res.conditions for c in table.user_conditions) if one_checkpoint
                                        else 0))
+            if self.paired is not None and cond in self.paired.conditions \
+                    and any(res is self.paired for res in hits):
+                return self.paired
             if len(hits) > 1 and cond in hits[1].conditions:
                 self.notes.append(f"several results have variant {r.source['variant']}: used {hits[0].name}")
             if hits:
@@ -1265,6 +1271,31 @@ class Matcher:
             if _norm(res.name) == _norm(role):
                 return res
         return None
+
+
+def paired_matcher(claim: Claim, m: Matcher) -> Matcher:
+    """``m`` for one claim: where the claim sets SPOT's prompt interventions (rows of a condition other than the
+    correct prompt) against a correct-prompt row, and one results holds every intervention row and the correct
+    condition too, that row is taken from those results: an intervention's effect is measured on its own
+    checkpoint and seeds, never against the mean of other seeds. Otherwise ``m`` as it is."""
+    held: list[Results] = []
+    correct_row = False
+    for ref in claim.refs.values():
+        if ref.table is None:
+            continue
+        t = load_paper_table(ref.table)
+        _, _, r = t.find(ref.row, ref.group)
+        if r.source.get("model") != "SPOT":
+            continue
+        if str(r.source.get("condition", "correct")) == "correct":
+            correct_row = True
+            continue
+        res = m.for_row(t, ref.group, ref.row)
+        if res is not None and not any(res is h for h in held):
+            held.append(res)
+    if correct_row and len(held) == 1 and "correct" in held[0].conditions:
+        return Matcher(m.results, m.notes, held[0])
+    return m
 
 
 @dataclass(frozen=True)
@@ -1396,6 +1427,7 @@ def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, se
             "form": claim.form}
     located: dict[str, Located] = {}
     missing: list[str] = []
+    m = paired_matcher(claim, m)
     for k, ref in claim.refs.items():
         loc = locate(ref, m)
         if isinstance(loc, str):
