@@ -1251,15 +1251,15 @@ class Matcher:
         if model == "SPOT" and "variant" in r.source and not any(k in r.source for k in _SETTINGS):
             hits = [res for res in self.results if res.variant == r.source["variant"] and res.compare is None]
             cond = str(r.source.get("condition", "correct"))
+            if self.paired is not None and cond in self.paired.conditions \
+                    and any(res is self.paired for res in hits):  # the claim's interventions' own folder
+                return self.paired
             # stable: those with the row's condition first; in a table of one checkpoint's prompt conditions,
             # the results holding most of them, so every row of a claim comes from one paired folder
             one_checkpoint = compared_settings(table) == ["condition"]
             hits.sort(key=lambda res: (cond not in res.conditions,
                                        -sum(c in res.conditions for c in table.user_conditions) if one_checkpoint
                                        else 0))
-            if self.paired is not None and cond in self.paired.conditions \
-                    and any(res is self.paired for res in hits):
-                return self.paired
             if len(hits) > 1 and cond in hits[1].conditions:
                 self.notes.append(f"several results have variant {r.source['variant']}: used {hits[0].name}")
             if hits:
