@@ -4,6 +4,6 @@ Importing this package is light: numpy only. Video, zarr, torch and plotting are
 modules that need them.
 """
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 
 __all__ = ["__version__"]

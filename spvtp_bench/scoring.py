@@ -41,6 +41,8 @@ from .stats.bootstrap import paired_bootstrap
 from .stats.seeds import mean_std_over_seeds
 from .submission import (
     DEFAULT_CONDITION,
+    DRAWN_VARIANTS,
+    META_NOTES,
     GroundTruth,
     Predictions,
     load_gt,
@@ -125,6 +127,47 @@ def validated(paths: Sequence[Path], gt: GroundTruth, allow_partial: bool) -> Pr
         raise SubmissionError(first.line().split(": ", 1)[1] + more, where=first.file)
     assert report.predictions is not None
     return report.predictions
+
+
+#: the rules a predictions file's ``spvtp.notes`` records that decide its values beyond the model: the prompt
+#: rendering of a visual variant (``harness.prompts.RENDERING``) and SPOT's evaluation-noise seed
+RULE_NOTES = {"rendering": "prompt rendering version", "spot_noise_seed": "SPOT evaluation-noise seed"}
+
+
+def _file_rules(path: Path) -> dict[str, str]:
+    """The rules one file was made under, by ``RULE_NOTES`` key; ``unrecorded`` where it should say and does not
+    (a visual variant's file without ``rendering``, a SPOT file without ``spot_noise_seed``)."""
+    import pyarrow.parquet as pq
+
+    try:
+        raw = (pq.read_schema(path).metadata or {}).get(META_NOTES.encode())
+        notes = json.loads(raw) if raw else {}
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(notes, dict):
+        return {}
+    out = {}
+    if notes.get("variant") in DRAWN_VARIANTS:
+        out["rendering"] = str(notes.get("rendering", "unrecorded (before 3)"))
+    if "spot_noise_seed" in notes or any(str(k).startswith("spot_trained") for k in notes):
+        out["spot_noise_seed"] = str(notes.get("spot_noise_seed", "unrecorded"))
+    return out
+
+
+def rule_notes(files: Sequence[Path]) -> list[str]:
+    """One line per ``RULE_NOTES`` rule on which the files of one score or comparison differ, naming the files of
+    each value (results made under two rules are not comparable)."""
+    by_rule: dict[str, dict[str, list[str]]] = {}
+    for f in files:
+        for rule, value in _file_rules(Path(f)).items():
+            by_rule.setdefault(rule, {}).setdefault(value, []).append(Path(f).name)
+    out = []
+    for rule, values in sorted(by_rule.items()):
+        if len(values) > 1:
+            parts = "; ".join(f"{quote(v, 40)} in {', '.join(names[:3])}{' ...' if len(names) > 3 else ''}"
+                              for v, names in sorted(values.items()))
+            out.append(f"the files differ in their {RULE_NOTES[rule]} ({parts}): their values are not comparable")
+    return out
 
 
 @dataclass
@@ -248,6 +291,7 @@ def score(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: st
     files = expand_paths(paths, out=out)
     gt = resolve_gt(list(files), gt_dir)
     result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced)
+    result.predictions.notes.extend(rule_notes(files))
     if out is not None:
         write_outputs(Path(out).expanduser(), result)
     return result.summaries
@@ -445,6 +489,7 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
         raise SubmissionError(f"A and B are the same predictions under the same condition {cond_a!r}",
                               where=str(a), fix="compare two models, or two conditions with --condition-b")
     cva, cvb = condition_values(pa_, gt, cond_a), condition_values(pb_, gt, cond_b)
+    rules = rule_notes([*files_a, *files_b])
     if set(cva.seeds) != set(cvb.seeds):
         raise SubmissionError(
             f"seeds are unpaired: A has {cva.seeds}, B has {cvb.seeds}",
@@ -501,6 +546,7 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     if flat:
         warnings.append(f"zero-width interval for {', '.join(flat)}: every resample gave the same difference (e.g. one "
                         "episode under one seed), so it is never marked as excluding zero")
+    warnings += rules
     result = {
         "tool_version": __version__, "protocol_id": gt.protocol_id,
         "model_a": pa_.model, "model_b": pb_.model, "variant_a": pa_.variant, "variant_b": pb_.variant,

@@ -21,7 +21,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / ROOT
 #: bottom first; units in one layer are independent of each other
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("spvtp_bench", "spvtp_bench.errors", "spvtp_bench.types", "spvtp_bench.paths"),  # the root: __version__ only
-    ("spvtp_bench.values", "spvtp_bench.io", "spvtp_bench.geometry"),
+    ("spvtp_bench.values", "spvtp_bench.io", "spvtp_bench.geometry", "spvtp_bench.provenance"),
     ("spvtp_bench.data", "spvtp_bench.metrics", "spvtp_bench.stats"),
     ("spvtp_bench.protocol",),
     ("spvtp_bench.synth", "spvtp_bench.submission"),

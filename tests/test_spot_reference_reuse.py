@@ -117,18 +117,15 @@ def _step(o: sr.Options, name: str) -> sr.Step:
 
 
 def test_the_committed_random_init_runs_reuse_only_the_non_visual_ones() -> None:
-    """Until reference_results/ is regenerated under rendering version 2 its records have no rendering, so only
-    the runs that draw nothing stand for today's plan; afterwards every committed run does."""
+    """A committed visual run stands for today's plan only when it was drawn under today's rendering version;
+    the runs that draw nothing are reused whatever the version."""
     from spvtp_bench.harness.prompts import VARIANTS
 
     committed = {(r["variant"], r["seed"]): r for r in json.loads((SMALL / "spot" / "runs.json").read_text())["runs"]}
     got = sr.reusable_runs(sr.Options(), planned_config_shas(sr.Options()))  # the repository's folder
-    assert got == {k: r for k, r in committed.items()
-                   if not (VARIANTS[k[0]][0] or VARIANTS[k[0]][1]) or r.get("rendering") == RENDERING}
-    if not any("rendering" in r for r in committed.values()):  # the folder of 0.2.0
-        assert sorted(got) == [("bbox", 42), ("none", 0), ("none", 1), ("none", 42)]
-    else:
-        assert sorted(got) == sorted(committed)
+    draws = {k for k in committed if VARIANTS[k[0]][0] or VARIANTS[k[0]][1]}
+    assert got == {k: r for k, r in committed.items() if k not in draws or r.get("rendering") == RENDERING}
+    assert {("bbox", 42), ("none", 0), ("none", 1), ("none", 42)} <= set(got)
 
 
 def test_a_record_of_the_plan_is_reusable(tmp_path: Path) -> None:

@@ -19,7 +19,9 @@ model, e.g. 0.5 / 0.5 for the TF-ported EfficientNet-Lite), and part of the back
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -217,6 +219,27 @@ def state_sha256(module: nn.Module) -> str:
     return h.hexdigest()
 
 
+#: intra-op threads of a frozen encoder on the CPU, whatever ``--threads`` says for the rest of a run: a float32
+#: convolution's reduction order depends on the thread count (timm's tf_efficientnet_lite0 differs by up to 4e-5
+#: between 1 and 2 threads), and the feature cache must not hold tokens of two orders. One thread is what every
+#: machine has; a build uses more cores through processes (``spot features --shard i/n``), not threads.
+ENCODE_THREADS = 1
+
+
+@contextlib.contextmanager
+def encode_threads(device: torch.device) -> Iterator[None]:
+    """Run the block at ``ENCODE_THREADS`` intra-op threads on the CPU (no change on a GPU), then restore."""
+    if device.type != "cpu":
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(ENCODE_THREADS)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 class Backbone(nn.Module):
     """Frames (B, S, S, 3) uint8 -> tokens (B, N + 1, C) float32, token 0 the image summary.
 
@@ -280,12 +303,12 @@ class Backbone(nn.Module):
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         self.frames_encoded += int(frames.shape[0])
-        x = self.preprocess(frames.to(self.mean.device))
-        if self.frozen:
-            with torch.no_grad():
-                tokens = self._tokens(x)
+        frames = frames.to(self.mean.device)
+        if self.frozen:  # the feature cache's tokens: the same bits whatever --threads says (see ENCODE_THREADS)
+            with torch.no_grad(), encode_threads(frames.device):
+                tokens = self._tokens(self.preprocess(frames))
             return self.round(tokens)
-        return self._tokens(x)
+        return self._tokens(self.preprocess(frames))
 
     def _tokens(self, x: torch.Tensor) -> torch.Tensor:
         stage = self.cfg.backbone_stage

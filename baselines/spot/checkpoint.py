@@ -75,6 +75,7 @@ RUN_SCHEMA: dict[str, Any] = {
             "properties": {"weights_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
                            "weights_file_name": {"type": ["string", "null"]}},
         },
+        "conditions": {"type": "object", "description": "provenance.conditions of the process that started the run"},
     },
 }
 #: what ``state.json`` of a checkpoint must hold
@@ -87,6 +88,7 @@ STATE_SCHEMA: dict[str, Any] = {
         "epoch": {"type": "integer", "minimum": 0},
         "step_in_epoch": {"type": "integer", "minimum": 0},
         "finished": {"type": "boolean"},
+        "conditions": {"type": "object", "description": "provenance.conditions of the process that wrote it"},
     },
 }
 
@@ -158,8 +160,10 @@ def start_run(run_dir: Path, run: dict[str, Any], resume: bool, write: bool = Tr
             raise ConfigError("the output folder already holds a SPOT run", where=str(run_dir),
                               fix="add --resume to continue it, or pass another --out")
         have = read_run(run_dir)
-        diff = first_difference({k: v for k, v in have.items() if k != "created_with"},
-                                {k: v for k, v in run.items() if k != "created_with"})
+        # the version and the machine's conditions may change on a resume; each checkpoint's state.json says
+        # which conditions trained up to it
+        diff = first_difference({k: v for k, v in have.items() if k not in ("created_with", "conditions")},
+                                {k: v for k, v in run.items() if k not in ("created_with", "conditions")})
         if diff:
             raise ConfigError(f"--resume with a changed configuration ({diff} differs from the run's)",
                               where=str(existing), fix="resume with the run's own options, or train into another --out")

@@ -5,11 +5,14 @@ variant's boxes rendered on first frames). So everything that changes the pixels
 resize mode, the variant's rendering and the prompt condition) changes the key, and current frames, which are
 the same pixels under every variant and condition, are shared by all of them. Everything else that changes the
 tokens (backbone name and arguments, stage, input normalisation, the weights' sha256, the backbone's input size,
-the token dtype) is the
-cache's *identity*, written to ``cache.json``; a folder built for another identity is refused.
+the token dtype, and the kernels: device, CPU capability, torch and timm versions, the fixed encode thread count)
+is the cache's *identity*, written to ``cache.json``; a folder built for another identity is refused, and the
+default folder is one per identity, so a cache never mixes tokens computed under two conditions.
 
-Layout: ``DIR/cache.json`` and ``DIR/chunks/<name>.npy`` (n, N+1, C) tokens with ``<name>.keys.npy`` (n, 16)
-uint8 keys. A chunk counts once its keys file exists (written after the tokens, each atomically), so a build
+Layout: ``DIR/cache.json`` and ``DIR/chunks/<name>.npy`` (n, N+1, C) tokens with ``<name>.sha256`` (the token
+file's sha256) and ``<name>.keys.npy`` (n, 16) uint8 keys. A chunk counts once its keys file exists (written
+after the tokens and their hash, each atomically) and its tokens still have the recorded hash (an edited or
+damaged chunk is a miss, rebuilt when needed), so a build
 that is interrupted resumes at the first missing chunk, and processes that build disjoint chunks
 (``shard=(i, n)``) never write the same file.
 
@@ -32,7 +35,7 @@ from spvtp_bench.errors import ConfigError
 from spvtp_bench.io import atomic_path, atomic_write_json, canonical_json, sha256_bytes
 
 KEY_BYTES = 16
-FORMAT = 2
+FORMAT = 3
 
 
 def frame_keys(frames: np.ndarray) -> np.ndarray:
@@ -46,12 +49,32 @@ def frame_keys(frames: np.ndarray) -> np.ndarray:
 
 
 def cache_identity(cfg: Any, weights_sha256: str, backbone: Any) -> dict[str, Any]:
-    """What, besides the pixels, decides a frame's tokens; ``backbone`` gives the token shape and normalisation."""
+    """What, besides the pixels, decides a frame's tokens; ``backbone`` gives the token shape and normalisation.
+
+    The bits of a token also depend on the kernels that computed it: the device (``cpu``, or the GPU's name), the
+    CPU's vector unit, torch's and timm's versions, and the intra-op thread count, which is fixed
+    (``backbone.ENCODE_THREADS``) so that ``--threads`` never splits a cache. A cache is never mixed from two
+    such conditions: another machine or version gets a folder of its own."""
+    from spvtp_bench.provenance import cpu_capability, package_versions
+
+    from .backbone import ENCODE_THREADS
+
+    device = next(backbone.parameters()).device
+    versions = package_versions()
+    kernels = {"device": "cpu" if device.type == "cpu" else _device_name(device), "cpu_capability": cpu_capability(),
+               "torch": versions.get("torch"), "timm": versions.get("timm"),
+               "threads": ENCODE_THREADS if device.type == "cpu" else None}
     return {"format": FORMAT, "backbone": cfg.backbone, "backbone_kwargs": cfg.backbone_kwargs,
             "backbone_image_size": cfg.backbone_image_size, "backbone_stage": cfg.backbone_stage,
             "normalization": backbone.normalization, "resize": "bilinear-antialias",
             "weights_sha256": weights_sha256, "feature_dtype": cfg.feature_dtype,
-            "token_shape": list(backbone.token_shape)}
+            "token_shape": list(backbone.token_shape), "kernels": kernels}
+
+
+def _device_name(device: Any) -> str:
+    import torch
+
+    return f"{device.type}:{torch.cuda.get_device_name(device)}" if device.type == "cuda" else str(device.type)
 
 
 def identity_hash(identity: dict[str, Any]) -> str:
@@ -63,6 +86,14 @@ def default_feature_dir(identity: dict[str, Any]) -> Path:
     from spvtp_bench.data.frames import default_cache_dir
 
     return default_cache_dir() / "spot-features" / identity_hash(identity)[:16]
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 class FeatureStore:
@@ -105,10 +136,14 @@ class FeatureStore:
             name = keys_file.name[: -len(".keys.npy")]
             if name in self._names:
                 continue
+            tokens_file = self.chunks_dir / f"{name}.npy"
             try:
+                want = (self.chunks_dir / f"{name}.sha256").read_text(encoding="ascii").strip()
+                if _file_sha256(tokens_file) != want:
+                    continue  # edited or damaged since it was written: a miss, rebuilt when needed
                 keys = np.load(keys_file, allow_pickle=False)
-                arr = np.load(self.chunks_dir / f"{name}.npy", mmap_mode="r", allow_pickle=False)
-            except (OSError, ValueError):
+                arr = np.load(tokens_file, mmap_mode="r", allow_pickle=False)
+            except (OSError, ValueError, UnicodeDecodeError):
                 continue  # half-written by another process, or damaged: rebuilt when needed
             if arr.shape[0] != len(keys) or tuple(arr.shape[1:]) != tuple(self.identity["token_shape"]):
                 continue
@@ -147,6 +182,8 @@ class FeatureStore:
         with atomic_path(self.chunks_dir / f"{name}.npy", suffix=".npy") as tmp:
             with open(tmp, "wb") as fh:
                 np.save(fh, arr, allow_pickle=False)
+        with atomic_path(self.chunks_dir / f"{name}.sha256", suffix=".sha256") as tmp:
+            Path(tmp).write_text(_file_sha256(self.chunks_dir / f"{name}.npy") + "\n", encoding="ascii")
         with atomic_path(self.chunks_dir / f"{name}.keys.npy", suffix=".npy") as tmp:
             with open(tmp, "wb") as fh:
                 np.save(fh, np.ascontiguousarray(keys, np.uint8), allow_pickle=False)

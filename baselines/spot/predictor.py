@@ -47,6 +47,11 @@ def _noise_seed(value: Any) -> int | None:
     return parse_int("noise_seed", value, 0, (1 << 63) - 1)
 
 
+def noise_rule(noise_seed: int | None) -> int | str:
+    """The evaluation-noise rule a file records (``spot_noise_seed`` in its notes): the integer seed, or ``run``."""
+    return "run" if noise_seed is None else noise_seed
+
+
 def load_cached(checkpoint: str, device: str) -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """``checkpoint.load_policy`` memoised per (path, device) for the life of the process."""
     from .checkpoint import load_policy
@@ -113,13 +118,15 @@ class SpotPredictor:
             #: written into the predictions' ``spvtp.notes`` (beside the run's own protocol id and variant), so a
             #: mismatch accepted with ``allow_mismatch`` stays visible in the file
             self.run_notes: dict[str, Any] = {"spot_trained_protocol_id": sorted(pids)[0] if len(pids) == 1 else sorted(pids),
-                                              "spot_trained_variant": self.variant, "spot_checkpoint": self.template}
+                                              "spot_trained_variant": self.variant, "spot_checkpoint": self.template,
+                                              "spot_noise_seed": noise_rule(self.noise_seed)}
         else:
             self._select(self.template)
             self.variant = self.run["data"]["variant"]
             self.run_notes = {"spot_trained_protocol_id": self.run["data"]["protocol_id"],
                               "spot_trained_variant": self.variant, "spot_training_seed": self.run["seed"],
-                              "spot_checkpoint_step": self.state.get("global_step")}
+                              "spot_checkpoint_step": self.state.get("global_step"),
+                              "spot_noise_seed": noise_rule(self.noise_seed)}
         # one name for every training seed, so per-seed files of a model score and compare as one model
         self.name = f"spot-{self.variant}"
 

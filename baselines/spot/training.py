@@ -150,6 +150,19 @@ def _append_jsonl(path: Path, row: dict[str, Any]) -> None:
         fh.write(json.dumps(row, sort_keys=True) + "\n")
 
 
+def run_conditions(device: torch.device, cfg: SpotConfig) -> dict[str, Any]:
+    """``provenance.conditions`` of a training process: its intra-op threads, and the frozen encoder's fixed
+    ones (``backbone.ENCODE_THREADS``, the feature cache's too) on the CPU."""
+    from spvtp_bench.provenance import conditions
+
+    from .backbone import ENCODE_THREADS
+
+    cpu = device.type == "cpu"
+    name = "cpu" if cpu else f"{device.type}:{torch.cuda.get_device_name(device)}"
+    encode = ENCODE_THREADS if cpu and cfg.freeze_backbone else None
+    return conditions(name, train=torch.get_num_threads() if cpu else None, encode=encode)
+
+
 def train(job: TrainJob) -> TrainResult:
     """Train (or resume) one SPOT run; returns where it stands. See the module docstring."""
     from accelerate import Accelerator
@@ -193,6 +206,8 @@ def train(job: TrainJob) -> TrainResult:
                  "sample_config": sc.to_dict(), "n_train_samples": len(data), "n_val_samples": len(val)},
         "backbone": {"weights_file_name": Path(job.backbone_weights).name if job.backbone_weights else None,
                      "weights_sha256": weights_sha},
+        # what decides the run's bits beyond its configuration (not compared on --resume: see checkpoint.start_run)
+        "conditions": run_conditions(acc.device, cfg),
     }
     resuming = start_run(run_dir, run, job.resume, write=False)  # every process checks before any writes
     acc.wait_for_everyone()
@@ -275,6 +290,7 @@ def train(job: TrainJob) -> TrainResult:
                 "rng_cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
                 {"epoch": epoch, "step_in_epoch": step_in_epoch, "global_step": global_step, "finished": finished,
                  "last_loss": last_loss, "protocol_id": protocol_id, "variant": cfg.variant,
+                 "conditions": run["conditions"],
                  "normalization": {"mean": mean.tolist(), "std": std.tolist()}}, tc.keep_checkpoints)
         acc.wait_for_everyone()
 

@@ -23,6 +23,7 @@ from ..scoring import (
     compare,
     expand_paths,
     resolve_gt,
+    rule_notes,
     scope_masks,
     score_predictions,
     validated,
@@ -219,6 +220,7 @@ def score_with_phases(paths: Sequence[str | Path], gt_dir: str | Path | None = N
     files = expand_paths(paths, out=out)
     gt = resolve_gt(list(files), gt_dir)
     result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced=episode_balanced)
+    result.predictions.notes.extend(rule_notes(files))
     report = phase_report(result, episode_balanced=episode_balanced) if phases else None
     if out is not None:
         outp = Path(out).expanduser()

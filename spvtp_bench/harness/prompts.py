@@ -4,13 +4,19 @@ Variants decide what a predictor receives: coordinate prompts (boxes, or box cen
 boxes rendered on the first frame. Interventions change only the prompts, before the variant is applied, so
 the rendered boxes and the coordinates always agree; observation, history and ground truth stay fixed.
 
-Rendering style (fixed by the protocol): rectangle outlines drawn on the source-resolution first frame,
-object in red (255, 48, 48), target in green (48, 220, 48), line width ``ceil(2 max(H, W) / 224)`` pixels, so
-that the lines are at least 2 px wide along both axes once the frame is resized to the paper's 224 px encoder
-input (3 px at the synthetic 256 x 144, 18 px at 1920 x 1080), then the frame is resized to the model size like
-every other frame. The paper gives no width; this is the protocol's choice (changed after 0.2.0; until then
-``max(1, round(min(H, W) / 270))``, 1 px at 256 x 144, which the resize blurred away: see ``spvtp-bench spot
-probe`` and the README).
+Rendering style (fixed by the protocol, version ``RENDERING`` = 3): rectangle outlines drawn on the
+source-resolution first frame, object in red (255, 48, 48), target in green (48, 220, 48), line width
+``ceil(2 max(H, W) / 224)`` pixels, so that the lines are at least 2 px wide along both axes once the frame is
+resized to the paper's 224 px encoder input (3 px at the synthetic 256 x 144, 18 px at 1920 x 1080), then the
+frame is resized to the model size like every other frame. The paper gives no width; this is the protocol's
+choice.
+
+The outline lies outside its box: a box covers the pixel columns ``floor(x1 W) .. ceil(x2 W) - 1`` and rows
+``floor(y1 H) .. ceil(y2 H) - 1`` (at least one of each), and the outline is the ring of ``lw`` pixels around
+them, its inner edge on the box edge. So no pixel inside a box changes and a small object stays visible
+inside its outline. Where the ring leaves the image it is clipped at the border (a box touching the border has
+no line on that side). The target is drawn first and its ring never covers a pixel of the object's box; the
+object's ring is drawn over everything else, the target's interior included.
 
 Interventions (randomness from ``stable_int(protocol_id, sample_id, condition, seed, role)``, never call order):
 
@@ -158,9 +164,10 @@ class PromptConditioner:
 
 #: the encoder input side the outline is sized for (the paper's DINOv2 input)
 OUTLINE_INPUT_PX = 224
-#: the version of the rendering rule (colours, outline width): 2 since the width survives the resize; results of a
-#: visual variant made under another version are not comparable (SPOT's reference runs record it)
-RENDERING = 2
+#: the version of the rendering rule (colours, outline width and place): 3 since the outline lies outside the box;
+#: results of a visual variant made under another version are not comparable (SPOT's reference runs and the
+#: predictions' ``spvtp.notes`` record it; CHANGELOG.md has the earlier rules)
+RENDERING = 3
 
 
 def outline_width(height: int, width: int) -> int:
@@ -169,23 +176,33 @@ def outline_width(height: int, width: int) -> int:
     return max(1, -(-2 * max(height, width) // OUTLINE_INPUT_PX))
 
 
+def box_pixels(box: Box, height: int, width: int) -> tuple[int, int, int, int]:
+    """The pixel rectangle ``[c1, c2) x [r1, r2)`` a normalised xyxy box covers on an (height, width) frame:
+    every pixel the box overlaps, at least one column and one row, clipped to the frame."""
+    c1 = min(max(int(np.floor(box[0] * width)), 0), width - 1)
+    r1 = min(max(int(np.floor(box[1] * height)), 0), height - 1)
+    c2 = min(max(int(np.ceil(box[2] * width)), c1 + 1), width)
+    r2 = min(max(int(np.ceil(box[3] * height)), r1 + 1), height)
+    return c1, r1, c2, r2
+
+
 def render_boxes(frame: np.ndarray, object_box: Box | None, target_box: Box | None) -> np.ndarray:
-    """Draw the boxes (normalised xyxy) as outlines on a copy of an (H, W, 3) uint8 frame."""
+    """Draw the boxes (normalised xyxy) as outlines outside them on a copy of an (H, W, 3) uint8 frame (the
+    module docstring has the rule: no pixel inside a box changes, the target's ring spares the object's box)."""
     img = frame.copy()
     H, W = img.shape[:2]
     lw = outline_width(H, W)
-    for box, color in ((object_box, OBJECT_COLOR), (target_box, TARGET_COLOR)):
+    spared = box_pixels(object_box, H, W) if object_box is not None else None
+    for box, color, spare in ((target_box, TARGET_COLOR, spared), (object_box, OBJECT_COLOR, None)):
         if box is None:
             continue
-        x1, x2 = (int(round(v * W)) for v in (box[0], box[2]))
-        y1, y2 = (int(round(v * H)) for v in (box[1], box[3]))
-        x1, x2 = max(0, min(x1, W - 1)), max(0, min(max(x2, x1 + 1), W))
-        y1, y2 = max(0, min(y1, H - 1)), max(0, min(max(y2, y1 + 1), H))
-        c = np.asarray(color, dtype=np.uint8)
-        img[y1 : min(y1 + lw, y2), x1:x2] = c
-        img[max(y2 - lw, y1) : y2, x1:x2] = c
-        img[y1:y2, x1 : min(x1 + lw, x2)] = c
-        img[y1:y2, max(x2 - lw, x1) : x2] = c
+        c1, r1, c2, r2 = box_pixels(box, H, W)
+        ring = np.zeros((H, W), bool)
+        ring[max(r1 - lw, 0) : r2 + lw, max(c1 - lw, 0) : c2 + lw] = True
+        ring[r1:r2, c1:c2] = False
+        if spare is not None:
+            ring[spare[1] : spare[3], spare[0] : spare[2]] = False
+        img[ring] = np.asarray(color, dtype=np.uint8)
     return img
 
 

@@ -212,9 +212,14 @@ def iter_batches(indices: Sequence[int], batch_size: int) -> Iterator[list[int]]
 
 
 def _notes(spec: RunSpec, n_samples: int, extra: dict[str, Any] | None = None) -> str:
-    """The run's ``spvtp.notes``; ``extra`` is the predictor's ``run_notes`` (what it was trained on, say)."""
-    return json.dumps({**(extra or {}), "variant": spec.variant, "condition": spec.condition, "seed": spec.seed,
-                       "n_samples": n_samples}, sort_keys=True, default=str)
+    """The run's ``spvtp.notes``; ``extra`` is the predictor's ``run_notes`` (what it was trained on, say). A
+    visual variant's notes carry the rendering rule's version (``prompts.RENDERING``), so files drawn under
+    another rule can be told apart."""
+    from .prompts import RENDERING, VARIANTS
+
+    drawn = {"rendering": RENDERING} if VARIANTS[spec.variant][0] or VARIANTS[spec.variant][1] else {}
+    return json.dumps({**(extra or {}), **drawn, "variant": spec.variant, "condition": spec.condition,
+                       "seed": spec.seed, "n_samples": n_samples}, sort_keys=True, default=str)
 
 
 def _check_options(options: dict[str, Any]) -> dict[str, Any]:

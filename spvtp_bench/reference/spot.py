@@ -673,9 +673,15 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
             r = json.loads(line)
             by_epoch[r["epoch"]] = r
     val = [by_epoch[e] for e in sorted(by_epoch)]
+    conditions = run.get("conditions")
+    at_end = state.get("conditions")
     return {"variant": run["data"]["variant"], "seed": run["seed"], "protocol_id": run["data"]["protocol_id"],
             "config_sha256": config_sha(run["model"], run["train"]),
             "rendering": RENDERING,
+            # what decides the bits: the conditions the run started under, and those of its last segment where a
+            # resume changed them (provenance.conditions)
+            **({"conditions": conditions} if conditions else {}),
+            **({"conditions_at_end": at_end} if at_end and at_end != conditions else {}),
             "global_step": state["global_step"], "final_loss": state.get("last_loss"),
             # for the record: run.json is written when the run starts, the final state when it ends (a resumed
             # run's pause included)

@@ -40,6 +40,7 @@ from .contract import (
     ACTION_DIM,
     CONTRACT_RULES,
     DEFAULT_CONDITION,
+    DRAWN_VARIANTS,
     GRIPPER_MAX_M,
     KNOWN_CONDITIONS,
     META_MODEL,
@@ -57,7 +58,7 @@ from .contract import (
 from .validate import Issue, Predictions, ValidationReport, validate_predictions
 
 __all__ = [
-    "ACTION_DIM", "CONTRACT_RULES", "DEFAULT_CONDITION", "EPISODE_COLUMNS", "GRIPPER_MAX_M", "GT_FORMAT", "GT_VERSION",
+    "ACTION_DIM", "CONTRACT_RULES", "DEFAULT_CONDITION", "DRAWN_VARIANTS", "EPISODE_COLUMNS", "GRIPPER_MAX_M", "GT_FORMAT", "GT_VERSION",
     "KNOWN_CONDITIONS", "META_MODEL", "META_NOTES", "META_PREDICTOR_OPTIONS", "META_PROTOCOL", "META_TEXT_LIMITS",
     "META_TOOL", "META_VARIANT", "PARAM_FIELDS", "PROTOCOL_FIELDS", "REGISTRY_FILE", "SAMPLE_COLUMNS", "STORE_ENV",
     "UNHASHED_PROTOCOL_FIELDS", "GroundTruth", "Issue", "Predictions", "ValidationReport", "build_gt",

@@ -31,6 +31,9 @@ META_PROTOCOL = "spvtp.protocol_id"
 META_MODEL = "spvtp.model"
 
 META_NOTES = "spvtp.notes"
+#: the prompt variants that draw boxes on the first frame (``harness.prompts.VARIANTS`` with a rendered role):
+#: their files' notes carry the rendering version
+DRAWN_VARIANTS = frozenset({"vision_bbox", "vision_bbox_and_bbox", "object_only", "target_only"})
 
 META_TOOL = "spvtp.tool_version"
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -15,6 +17,7 @@ from spvtp_bench.harness.prompts import (
     VARIANTS,
     PromptConditioner,
     Prompts,
+    box_pixels,
     check_condition,
     coordinate_prompts,
     derangement,
@@ -146,11 +149,12 @@ def test_variants_coordinates_and_rendering() -> None:
 
 def test_render_draws_both_colours_with_relative_width() -> None:
     frame = np.zeros((1080, 1920, 3), np.uint8)
-    img = render_boxes(frame, (0.1, 0.1, 0.2, 0.2), (0.5, 0.5, 0.6, 0.7))
-    assert tuple(img[108, 250]) == OBJECT_COLOR  # top edge of the object box
-    assert tuple(img[540, 1000]) == TARGET_COLOR
-    # 18 px at 1080p: ceil(2 * 1920 / 224) = ceil(17.14)
-    assert (img[108:126, 250] == OBJECT_COLOR).all() and not (img[126, 250] == OBJECT_COLOR).all()
+    img = render_boxes(frame, (0.1, 0.1, 0.2, 0.2), (0.5, 0.5, 0.6, 0.7))  # object rows 108..215, target from 540
+    assert tuple(img[107, 250]) == OBJECT_COLOR  # just above the object box's top edge
+    assert tuple(img[539, 1000]) == TARGET_COLOR
+    # 18 px at 1080p: ceil(2 * 1920 / 224) = ceil(17.14), rows 90..107, outside the box
+    assert (img[90:108, 250] == OBJECT_COLOR).all() and not (img[89, 250] == OBJECT_COLOR).all()
+    assert (img[108, 250] == 0).all()  # the box's first row is the frame's
     assert (frame == 0).all()  # the input is not modified
     only_target = render_boxes(frame, None, (0.5, 0.5, 0.6, 0.7))
     assert not (only_target == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1).any()
@@ -188,16 +192,16 @@ def test_box_line_width_is_exact(h: int, w: int, width_px: int) -> None:
     img = render_boxes(np.zeros((h, w, 3), np.uint8), (0.25, 0.25, 0.75, 0.75), None)
     red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
     col, row = w // 2, h // 2
-    y1, x1 = round(0.25 * h), round(0.25 * w)
+    y1, x1 = int(np.floor(0.25 * h)), int(np.floor(0.25 * w))  # the box's first row and column
     assert red[:, col].sum() == 2 * width_px  # top and bottom edges
     assert red[row, :].sum() == 2 * width_px  # left and right edges
-    assert red[y1 : y1 + width_px, col].all() and not red[y1 + width_px, col] and not red[y1 - 1, col]
-    assert red[row, x1 : x1 + width_px].all() and not red[row, x1 + width_px]
+    assert red[y1 - width_px : y1, col].all() and not red[y1, col] and not red[y1 - width_px - 1, col]
+    assert red[row, x1 - width_px : x1].all() and not red[row, x1] and not red[row, x1 - width_px - 1]
 
 
 def test_outline_width_survives_the_resize_to_the_encoder_input() -> None:
     """The rule's point: at least 2 px along both axes once squashed to 224 x 224, and no wider than needed."""
-    assert OUTLINE_INPUT_PX == 224 and RENDERING == 2
+    assert OUTLINE_INPUT_PX == 224 and RENDERING == 3
     for h, w in ((144, 256), (72, 128), (1080, 1920), (1920, 1080), (405, 720), (480, 640), (224, 224), (113, 500)):
         lw = outline_width(h, w)
         assert lw == outline_width(w, h)  # the longer side decides, whichever it is
@@ -207,23 +211,71 @@ def test_outline_width_survives_the_resize_to_the_encoder_input() -> None:
 
 
 def test_synthetic_small_outline_is_3px_on_every_side() -> None:
-    """Every pixel of a box drawn on a 256 x 144 frame, by hand: (0.25, 0.25, 0.75, 0.75) is x 64..191, y 36..107."""
+    """Every pixel of a box drawn on a 256 x 144 frame, by hand: (0.25, 0.25, 0.75, 0.75) covers x 64..191,
+    y 36..107, so its 3 px ring is x 61..194, y 33..110 without the box."""
     frame = np.full((144, 256, 3), 7, np.uint8)
     img = render_boxes(frame, (0.25, 0.25, 0.75, 0.75), None)
     red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
     expect = np.zeros((144, 256), bool)
-    expect[36:39, 64:192] = True  # top: rows 36, 37, 38
-    expect[105:108, 64:192] = True  # bottom: rows 105, 106, 107
-    expect[36:108, 64:67] = True  # left: columns 64, 65, 66
-    expect[36:108, 189:192] = True  # right: columns 189, 190, 191
+    expect[33:36, 61:195] = True  # top: rows 33, 34, 35
+    expect[108:111, 61:195] = True  # bottom: rows 108, 109, 110
+    expect[33:111, 61:64] = True  # left: columns 61, 62, 63
+    expect[33:111, 192:195] = True  # right: columns 192, 193, 194
     np.testing.assert_array_equal(red, expect)
-    assert (img[~expect] == 7).all()  # everything else is the frame
-    # a target box on the same frame: green, 3 px, the object's pixels untouched
+    assert (img[~expect] == 7).all()  # everything else is the frame, the box's inside too
+    # a target box inside the object's: green, 3 px outside it, and never over the object's box
     both = render_boxes(frame, (0.25, 0.25, 0.75, 0.75), (0.5, 0.5, 0.625, 0.75))  # x 128..159, y 72..107
-    green = (both == np.array(TARGET_COLOR, np.uint8)).all(axis=-1)
-    assert green[72:75, 140].all() and not green[75, 140] and not green[71, 140]
-    assert green[90, 128:131].all() and not green[90, 131] and green[90, 157:160].all() and not green[90, 156]
-    assert (both[36:39, 64:128] == OBJECT_COLOR).all()
+    assert (both[36:108, 64:192] == 7).all()  # the object's box is untouched, the target's ring included
+    # a target beside the object: its ring is x 125..162, y 69..110; the part over the object's box is spared
+    beside = render_boxes(frame, (0.0, 0.0, 0.5, 0.5), (0.5, 0.5, 0.625, 0.75))  # object x 0..127, y 0..71
+    green = (beside == np.array(TARGET_COLOR, np.uint8)).all(axis=-1)
+    red = (beside == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
+    assert not green[:72, :128].any() and (beside[:72, :128] == 7).all()  # the object's box is spared
+    assert green[69:72, 131:163].all() and green[75:111, 125:128].all()  # the rest of the target's ring
+    assert red[:75, 128:131].all() and red[72:75, :131].all()  # the object's ring drawn last, over the target's
+    assert not green[72:108, 128:160].any() and (beside[75:108, 131:160] == 7).all()  # inside the target: only
+    # the object's ring, which may cross it
+
+
+def test_a_zero_width_box_keeps_one_pixel_column_inside_its_outline() -> None:
+    """A degenerate box (x1 == x2) still covers one column: it is drawn, and that column is the frame's."""
+    frame = np.full((144, 256, 3), 7, np.uint8)
+    img = render_boxes(frame, (0.5, 0.25, 0.5, 0.75), None)  # column 128, rows 36..107
+    red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
+    assert (img[36:108, 128] == 7).all() and red[36:108, 125:128].all() and red[36:108, 129:132].all()
+    assert not red[36:108, 132].any() and red[33:36, 125:132].all() and red.sum() == 7 * 78 - 72
+
+
+def test_an_outline_leaving_the_image_is_clipped_at_the_border() -> None:
+    img = render_boxes(np.zeros((144, 256, 3), np.uint8), (0.0, 0.0, 0.25, 0.25), None)  # x 0..63, y 0..35
+    red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
+    expect = np.zeros((144, 256), bool)
+    expect[0:39, 64:67] = True
+    expect[36:39, 0:67] = True
+    np.testing.assert_array_equal(red, expect)
+
+
+def test_no_pixel_inside_a_box_of_a_synthetic_root_changes(tiny_root: Path) -> None:
+    """For every episode of a synthetic root, the rendered first frame equals the raw one inside the object's box
+    (both boxes drawn) and inside the target's (drawn alone, and beside the object wherever the object's ring
+    does not reach)."""
+    from spvtp_bench.data.dataset import EgoSPTDataset, EpisodeReader
+
+    ds = EgoSPTDataset(tiny_root, frames=False)
+    n = 0
+    for ep in ds.episodes:
+        frame = EpisodeReader(ep, ds.config).first_frame_source_resolution()
+        H, W = frame.shape[:2]
+        obj, tgt = (tuple(float(v) for v in np.asarray(b, np.float32)) for b in ep.annotation.normalised())
+        both = render_boxes(frame, obj, tgt)
+        c1, r1, c2, r2 = box_pixels(obj, H, W)
+        np.testing.assert_array_equal(both[r1:r2, c1:c2], frame[r1:r2, c1:c2])
+        assert (both != frame).any(), ep.key  # and something was drawn
+        alone = render_boxes(frame, None, tgt)
+        t1, s1, t2, s2 = box_pixels(tgt, H, W)
+        np.testing.assert_array_equal(alone[s1:s2, t1:t2], frame[s1:s2, t1:t2])
+        n += 1
+    assert n >= 4
 
 
 def test_scale_reaching_the_image_edge_is_clipped() -> None:
@@ -236,4 +288,5 @@ def test_scale_reaching_the_image_edge_is_clipped() -> None:
     np.testing.assert_allclose(p.object_box, (0.91, 0.01, 0.99, 0.09), atol=1e-12)
     img = render_boxes(np.zeros((100, 100, 3), np.uint8), pc.prompts("scale-1.2", "s/t/e@4", "s/t/e").object_box, None)
     red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
-    assert red[0, 89:].all() and red[:11, 99].all()  # the clipped box is drawn up to the image border
+    # the box covers x 89..99, y 0..10: its ring below (y 11) and left (x 88) is drawn, the rest leaves the image
+    assert red[11, 88:].all() and red[:12, 88].all() and not red[:11, 89:].any()
