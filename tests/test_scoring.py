@@ -517,3 +517,42 @@ def test_compare_never_prints_a_negative_zero(tiny_gt: Path, tmp_path: Path, mon
     assert "-0.0" not in out and "+0.0000" in out and "[+0.00, +0.00]" in out  # the table and the groups
     res = scoring.compare(a, b, gt_dir=tiny_gt, resamples=1000, allow_few_episodes=True)
     assert all(np.copysign(1.0, v) > 0 for m in res["metrics"].values() for v in (m["delta"], m["ci_low"], m["ci_high"]))
+
+
+def test_score_and_compare_say_when_files_were_made_under_two_rendering_rules(tiny_gt: Path, tmp_path: Path) -> None:
+    """Predictions of a visual variant record the prompt rendering version; files of one score or comparison that
+    differ in it (or in SPOT's evaluation-noise seed) are named, since their values are not comparable."""
+    gt = load_gt(tiny_gt)
+    for name, rendering in (("new", 3), ("old", 2)):
+        (tmp_path / name).mkdir()
+        for s in (0, 1):
+            notes = {"variant": "vision_bbox", "rendering": rendering if not (name == "old" and s == 1) else 3}
+            write_predictions(tmp_path / name / f"s{s}.parquet", gt.sample_ids, noisy(tiny_gt, s), gt.protocol_id,
+                              name, seed=s, notes=json.dumps(notes))
+    code, out = run("score", str(tmp_path / "old"), "--gt", str(tiny_gt), "--out", str(tmp_path / "eval-old"))
+    assert code == 0, out
+    assert "differ in their prompt rendering version" in out and "'2' in s0.parquet" in out and "'3' in s1.parquet" in out
+    code, out = run("score", str(tmp_path / "new"), "--gt", str(tiny_gt), "--out", str(tmp_path / "eval-new"))
+    assert code == 0 and "differ in their" not in out
+    code, out = run("compare", str(tmp_path / "new"), str(tmp_path / "old"), "--gt", str(tiny_gt), "--resamples", "1000",
+                    "--allow-few-episodes", "--json")
+    assert code == 0, out
+    assert any("prompt rendering version" in w for w in json.loads(out)["warnings"])
+    code, table = run("compare", str(tmp_path / "new"), str(tmp_path / "new"), "--gt", str(tiny_gt), "--resamples", "1000",
+                      "--allow-few-episodes")
+    assert "rendering" not in table
+
+
+def test_a_visual_file_without_a_rendering_version_is_told_apart_from_one_with(tiny_gt: Path, tmp_path: Path) -> None:
+    from spvtp_bench.scoring import rule_notes
+
+    gt = load_gt(tiny_gt)
+    a = write_predictions(tmp_path / "a.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "m",
+                          notes=json.dumps({"variant": "bbox"}))
+    b = write_predictions(tmp_path / "b.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "m",
+                          notes=json.dumps({"variant": "vision_bbox_and_bbox", "rendering": 3}))
+    c = write_predictions(tmp_path / "c.parquet", gt.sample_ids, noisy(tiny_gt, 0), gt.protocol_id, "m",
+                          notes=json.dumps({"variant": "vision_bbox_and_bbox"}))
+    assert rule_notes([a, b]) == []  # bbox draws nothing: no rendering to compare
+    (line,) = rule_notes([a, b, c])
+    assert "'3' in b.parquet" in line and "'unrecorded (before 3)' in c.parquet" in line

@@ -133,3 +133,41 @@ def test_token_memo_encodes_each_frame_once(vit_weights: Path) -> None:
     assert bb.frames_encoded == 4
     torch.testing.assert_close(again, torch.cat([first[2:], first[:2]]))
     assert TINY_VIT["backbone"] == bb.cfg.backbone
+
+
+def test_an_edited_chunk_is_a_miss_and_rebuilt_bit_for_bit(train_samples: HarnessSamples, vit_weights: Path,
+                                                          tmp_path: Path) -> None:
+    """A chunk whose tokens were zeroed keeps a valid .npy header and shape: only its sha256 tells, and it does."""
+    bb = Backbone(tiny_config(), vit_weights)
+    store = _store(tmp_path / "f", bb)
+    build_features(store, train_samples, bb, "p", chunk_samples=128)
+    victim = tmp_path / "f" / "chunks" / "p-00000.npy"
+    before = victim.read_bytes()
+    arr = np.load(victim)
+    np.save(victim, np.zeros_like(arr), allow_pickle=False)
+    again = _store(tmp_path / "f", bb)
+    assert not again.has_chunk("p-00000") and again.has_chunk("p-00001")
+    assert build_features(again, train_samples, bb, "p", chunk_samples=128) > 0
+    assert victim.read_bytes() == before
+
+
+def test_the_cache_does_not_depend_on_the_thread_count(train_samples: HarnessSamples, vit_weights: Path,
+                                                       tmp_path: Path) -> None:
+    """Frozen tokens are encoded at a fixed intra-op thread count: the identity and the bits are the same whatever
+    torch's thread count is set to around them, and the identity names the kernels that made them."""
+    from spvtp_baselines.spot.backbone import ENCODE_THREADS
+
+    bb = Backbone(tiny_config(), vit_weights)
+    frames = train_samples.batch(list(range(8))).current_frame
+    before = torch.get_num_threads()
+    got = {}
+    try:
+        for n in (1, 2):
+            torch.set_num_threads(n)
+            got[n] = (cache_identity(bb.cfg, state_sha256(bb.model), bb), bb(torch.from_numpy(frames)).numpy())
+            assert torch.get_num_threads() == n  # restored after the encode
+    finally:
+        torch.set_num_threads(before)
+    assert got[1][0] == got[2][0] and got[1][0]["kernels"]["threads"] == ENCODE_THREADS
+    assert set(got[1][0]["kernels"]) == {"device", "cpu_capability", "torch", "timm", "threads"}
+    assert got[1][1].tobytes() == got[2][1].tobytes()
