@@ -4,6 +4,7 @@ reference folders are built by hand in tmp_path from the committed synthetic-sma
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -76,10 +77,15 @@ def _reference(tmp_path: Path, records: list[Any], o: sr.Options | None = None, 
     doc: dict[str, Any] = {"preset": o.preset, "settings": list(o.settings), "runs": records}
     if not complete:  # the folder of an earlier collect_partial
         doc["complete"] = False
-    (folder / "runs.json").write_text(json.dumps(doc))
     for r in records:
         if predictions and isinstance(r, dict):
-            _parquet(folder / sr.PREDICTIONS_DIR / r["variant"] / f"seed{r['seed']}.parquet", sr.run_name(r["variant"], r["seed"]))
+            f = folder / sr.PREDICTIONS_DIR / r["variant"] / f"seed{r['seed']}.parquet"
+            _parquet(f, sr.run_name(r["variant"], r["seed"]))
+            if r.get("predictions_sha256", "") is not None:  # None: a record without the sha256
+                r.setdefault("predictions_sha256", hashlib.sha256(f.read_bytes()).hexdigest())
+            else:
+                del r["predictions_sha256"]
+    (folder / "runs.json").write_text(json.dumps(doc))
     if interventions is not None:
         (folder / "interventions").mkdir(exist_ok=True)
         (folder / "interventions" / f"{IV}.json").write_text(json.dumps(interventions))
@@ -151,6 +157,36 @@ def test_one_broken_rule_is_enough_to_retrain(tmp_path: Path, change: dict[str, 
     if change.get("predictions") is False:
         (ref / "synthetic-small" / "spot" / sr.PREDICTIONS_DIR / "none" / "seed0.parquet").unlink()
     assert _reusable(o, ref) == {("none", 42): keep}, why
+
+
+@pytest.mark.parametrize("damage", ["truncated", "edited", "no-sha"])
+def test_a_committed_file_stands_for_a_run_only_while_it_is_the_one_recorded(tmp_path: Path, damage: str) -> None:
+    """runs.json records each committed predictions file's sha256: a truncated file, or a valid one edited since,
+    or a record that names no sha256, is retrained rather than reused."""
+    o = _options()
+    keep = _record(o, "none", 42)
+    other = _record(o, "none", 0, **({"predictions_sha256": None} if damage == "no-sha" else {}))
+    ref = _reference(tmp_path, [keep, other], o)
+    f = ref / "synthetic-small" / "spot" / sr.PREDICTIONS_DIR / "none" / "seed0.parquet"
+    if damage == "truncated":
+        f.write_bytes(f.read_bytes()[:100])
+    elif damage == "edited":  # still a valid file, other rows
+        _parquet(f, "forged")
+    assert _reusable(o, ref) == {("none", 42): keep}
+    names = _reuse(o, tmp_path / "w", ref)
+    assert names == ["none-s42"]
+
+
+def test_collect_records_the_sha256_of_each_committed_file(tmp_path: Path) -> None:
+    doc = {"runs": [{"variant": "none", "seed": 0}, {"policy": "act", "seed": 42}, {"variant": "bbox", "seed": 1}]}
+    _parquet(tmp_path / sr.PREDICTIONS_DIR / "none" / "seed0.parquet", "a")
+    _parquet(tmp_path / sr.PREDICTIONS_DIR / "act" / "seed42.parquet", "b")
+    got = sr._with_predictions_sha(doc, tmp_path)["runs"]
+    assert got[0]["predictions_sha256"] == hashlib.sha256(
+        (tmp_path / sr.PREDICTIONS_DIR / "none" / "seed0.parquet").read_bytes()).hexdigest()
+    assert got[1]["predictions_sha256"] == hashlib.sha256(
+        (tmp_path / sr.PREDICTIONS_DIR / "act" / "seed42.parquet").read_bytes()).hexdigest()
+    assert "predictions_sha256" not in got[2]  # no file committed
 
 
 @pytest.mark.parametrize("variant, rendering, reusable", [

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.io import atomic_path, atomic_write_json, canonical_json, sha256_bytes
+from spvtp_bench.io import atomic_path, atomic_write_json, canonical_json, sha256_bytes, sha256_file
 
 KEY_BYTES = 16
 FORMAT = 3
@@ -88,14 +88,6 @@ def default_feature_dir(identity: dict[str, Any]) -> Path:
     return default_cache_dir() / "spot-features" / identity_hash(identity)[:16]
 
 
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 class FeatureStore:
     """Tokens by frame key, from memory-mapped chunk files.
 
@@ -139,7 +131,7 @@ class FeatureStore:
             tokens_file = self.chunks_dir / f"{name}.npy"
             try:
                 want = (self.chunks_dir / f"{name}.sha256").read_text(encoding="ascii").strip()
-                if _file_sha256(tokens_file) != want:
+                if sha256_file(tokens_file) != want:
                     continue  # edited or damaged since it was written: a miss, rebuilt when needed
                 keys = np.load(keys_file, allow_pickle=False)
                 arr = np.load(tokens_file, mmap_mode="r", allow_pickle=False)
@@ -183,7 +175,7 @@ class FeatureStore:
             with open(tmp, "wb") as fh:
                 np.save(fh, arr, allow_pickle=False)
         with atomic_path(self.chunks_dir / f"{name}.sha256", suffix=".sha256") as tmp:
-            Path(tmp).write_text(_file_sha256(self.chunks_dir / f"{name}.npy") + "\n", encoding="ascii")
+            Path(tmp).write_text(sha256_file(self.chunks_dir / f"{name}.npy") + "\n", encoding="ascii")
         with atomic_path(self.chunks_dir / f"{name}.keys.npy", suffix=".npy") as tmp:
             with open(tmp, "wb") as fh:
                 np.save(fh, np.ascontiguousarray(keys, np.uint8), allow_pickle=False)

@@ -360,8 +360,9 @@ def reusable_runs(o: Options, shas: ConfigShas,
     """The planned runs the committed folder already holds, by (variant, seed): their records.
 
     A committed run stands for a planned one when its variant, seed, protocol id and configuration hash
-    (``shas[variant]``) are the plan's, its predictions file is committed, and, for a variant that draws boxes,
-    it was rendered by today's rule (``harness.prompts.RENDERING``; a record without one predates version 2)."""
+    (``shas[variant]``) are the plan's, its committed predictions file has the sha256 its record names
+    (``predictions_sha256``), and, for a variant that draws boxes, it was rendered by today's rule
+    (``harness.prompts.RENDERING``; a record without one predates version 2)."""
     from ..harness.prompts import RENDERING, VARIANTS
 
     folder = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
@@ -382,9 +383,21 @@ def reusable_runs(o: Options, shas: ConfigShas,
         draws = VARIANTS[key[0]][0] or VARIANTS[key[0]][1]
         if draws and r.get("rendering", 1) != RENDERING:
             continue
-        if (folder / PREDICTIONS_DIR / key[0] / f"seed{key[1]}.parquet").is_file():
+        if _committed_file_ok(folder / PREDICTIONS_DIR / key[0] / f"seed{key[1]}.parquet", r):
             out[key] = r
     return out
+
+
+def _committed_file_ok(path: Path, record: dict[str, Any]) -> bool:
+    """Whether ``path`` is the predictions file ``record`` was committed with: its sha256 is the record's
+    ``predictions_sha256`` (a record without one, or a truncated or edited file, stands for nothing)."""
+    from ..io import sha256_file
+
+    want = record.get("predictions_sha256")
+    try:
+        return isinstance(want, str) and path.is_file() and sha256_file(path) == want
+    except OSError:
+        return False
 
 
 def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_root: str | Path = REFERENCE_ROOT,
@@ -838,6 +851,8 @@ def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predic
             atomic_write_json(tmp / rel, _scrub(doc, roots))
         for rel, src in predictions.items():
             _copy_predictions(src, tmp / rel, roots)
+        if "runs.json" in files and predictions:  # each run's record names the sha256 of its committed file
+            atomic_write_json(tmp / "runs.json", _scrub(_with_predictions_sha(files["runs.json"], tmp), roots))
         for rel, src in (samples or {}).items():
             _copy_predictions(src, tmp / rel, roots, (*SAMPLE_KEYS, *VALUE_KEYS))
         for rel, text in texts.items():
@@ -849,6 +864,18 @@ def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predic
         shutil.rmtree(tmp, ignore_errors=True)
         shutil.rmtree(old, ignore_errors=True)
     return dest
+
+
+def _with_predictions_sha(doc: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """``runs.json``'s document with each run's ``predictions_sha256``: of the file it committed in ``folder``
+    (``predictions/<variant or policy>/seed<seed>.parquet``), so a later plan reuses it only while it is intact."""
+    from ..io import sha256_file
+
+    runs = []
+    for r in doc.get("runs") or []:
+        f = folder / PREDICTIONS_DIR / str(r.get("variant") or r.get("policy")) / f"seed{r.get('seed')}.parquet"
+        runs.append({**r, "predictions_sha256": sha256_file(f)} if f.is_file() else r)
+    return {**doc, "runs": runs}
 
 
 def regenerate(o: Options, work: str | Path, jobs: int = 1, reference_root: str | Path = REFERENCE_ROOT,
