@@ -198,6 +198,38 @@ def planned_config_shas(o: Any) -> dict[str, str]:
     return out
 
 
+def _verify(scale: str, work: str | None, runs: tuple[str, ...], text: str, root: Any, other: bool,
+            kw: dict[str, Any]) -> None:
+    """``spot reference --verify VARIANT:SEED``: see ``reference.verify``."""
+    from ..reference import spot as spot_reference
+    from ..reference import verify
+
+    if other or runs:
+        raise ConfigError("--verify retrains one run and writes nothing else: it goes with none of --run, --readme, "
+                          "--readme-only, --collect-only, --partial, --retrain, --dry-run", fix="drop them")
+    if work is None:
+        raise ConfigError("--verify needs a scratch folder", fix="pass --work /tmp/spot-verify (an empty folder)")
+    variant, seeds = _parse_run(text)
+    if len(seeds) != 1:
+        raise ConfigError(f"--verify {text!r} names {len(seeds)} seeds; it retrains one run",
+                          fix=f"pass --verify {variant}:{seeds[0]}")
+    settings = tuple(kw.pop("settings"))
+    probe = spot_reference.Options(scale=scale, preset=kw["preset"])
+    committed_runs, committed_settings = spot_reference.committed_plan(probe, root)
+    if (variant, seeds[0]) not in {(v, s) for v, ss in committed_runs for s in ss}:
+        verify.committed_record(  # the error naming the runs there are
+            spot_reference.scale_dir(scale, root) / spot_reference.reference_folder(kw["preset"]), "variant",
+            variant, seeds[0])
+    # the committed folder's plan and settings, as its commands.md ran them (unless --set says otherwise)
+    o = spot_reference.Options(scale=scale, runs=committed_runs, settings=settings or committed_settings, **kw)
+    spot_reference.check_options(o)
+    o = with_backbone_caching(o)
+    report = spot_reference.verify_run(o, variant, seeds[0], work, planned_config_shas(o), root, echo=click.echo)
+    click.echo(verify.verify_text(report))
+    if not verify.passed(report):
+        raise SystemExit(1)
+
+
 def with_backbone_caching(o: Any) -> Any:
     """``o`` with ``cached_features`` set from its preset's configuration: a trained backbone has no feature
     cache, so its plan has no ``features`` steps."""
@@ -241,14 +273,22 @@ def with_backbone_caching(o: Any) -> Any:
               help="Train every planned run, even those the committed folder already holds (by default those "
                    "with the plan's variant, seed, protocol, configuration and rendering are reused).")
 @click.option("--dry-run", is_flag=True, help="Print the commands and exit.")
+@click.option("--verify", "verify_run", default=None, metavar="VARIANT:SEED",
+              help="Retrain this one committed run from its commands in --work (an empty folder) and report how "
+                   "far it lands from the committed record: bit-identical, within the committed seeds' spread "
+                   "(exit 0), or outside it (exit 1).")
 def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, ...], readme: str | None,
                       readme_only: bool, collect_only: bool, partial: bool, retrain: bool, dry_run: bool,
-                      reference_root: str | None, **kw: Any) -> None:
+                      reference_root: str | None, verify_run: str | None, **kw: Any) -> None:
     """Run SPOT's reference runs (train, predict, score, compare, interventions) and write
     reference_results/synthetic-SCALE/spot/ with the exact commands."""
     from .. import reference
     from ..reference import spot as spot_reference
 
+    if verify_run is not None:
+        _verify(scale, work, runs, verify_run, reference_root or reference.REFERENCE_ROOT,
+                any((readme, readme_only, collect_only, partial, retrain, dry_run)), kw)
+        return
     o = spot_reference.Options(scale=scale, runs=tuple(_parse_run(r) for r in runs)
                                or spot_reference.default_runs(kw["preset"]),
                                settings=tuple(kw.pop("settings")), **kw)

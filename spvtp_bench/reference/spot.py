@@ -668,6 +668,10 @@ def _read(path: Path, what: str) -> Any:
         raise ConfigError(f"unreadable {what} ({exc})", where=str(path), fix="delete it and rerun") from None
 
 
+#: the steps between two losses of a run's record (its log.jsonl has one every 10 steps)
+LOSS_EVERY = 100
+
+
 def _run_record(run_dir: Path) -> dict[str, Any]:
     from ..harness.prompts import RENDERING
 
@@ -687,6 +691,13 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
             by_epoch[r["epoch"]] = r
     val = [by_epoch[e] for e in sorted(by_epoch)]
     conditions = run.get("conditions")
+    losses = {}  # the loss curve every LOSS_EVERY steps (and the last logged step), for `--verify`
+    log = run_dir / "log.jsonl"
+    for line in (log.read_text(encoding="utf-8").splitlines() if log.is_file() else []):
+        if line.strip():
+            r = json.loads(line)
+            losses[int(r["step"])] = r["loss"]
+    kept = [s for s in sorted(losses) if s % LOSS_EVERY == 0 or s == max(losses)]
     at_end = state.get("conditions")
     return {"variant": run["data"]["variant"], "seed": run["seed"], "protocol_id": run["data"]["protocol_id"],
             "config_sha256": config_sha(run["model"], run["train"]),
@@ -696,6 +707,7 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
             **({"conditions": conditions} if conditions else {}),
             **({"conditions_at_end": at_end} if at_end and at_end != conditions else {}),
             "global_step": state["global_step"], "final_loss": state.get("last_loss"),
+            "losses": [{"step": s, "loss": losses[s]} for s in kept],
             # for the record: run.json is written when the run starts, the final state when it ends (a resumed
             # run's pause included)
             "wall_s": round((ck / "state.json").stat().st_mtime - (run_dir / "run.json").stat().st_mtime, 1),
@@ -886,6 +898,70 @@ def regenerate(o: Options, work: str | Path, jobs: int = 1, reference_root: str 
         reuse_committed(o, work, reuse, reference_root, echo)
     timing = run_plan(o, work, jobs, echo)
     return collect(o, work, reference_root, timing)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# verifying one committed run on this machine
+
+#: the stages of the plan that remake one run's predictions
+VERIFY_STAGES = ("synth", "gt", "features", "train", "predict")
+
+
+def committed_plan(o: Options, reference_root: str | Path = REFERENCE_ROOT) -> tuple[Runs, tuple[str, ...]]:
+    """The runs (by variant, seeds in their order) and the ``--set`` settings of the committed folder of ``o``'s
+    preset, from its runs.json: the plan its commands.md ran."""
+    f = scale_dir(o.scale, reference_root) / reference_folder(o.preset) / "runs.json"
+    try:
+        doc = json.loads(f.read_text(encoding="utf-8"))
+        runs: dict[str, list[int]] = {}
+        for r in doc.get("runs") or []:
+            if isinstance(r, dict) and isinstance(r.get("variant"), str) and isinstance(r.get("seed"), int):
+                runs.setdefault(r["variant"], []).append(r["seed"])
+        return tuple((v, tuple(seeds)) for v, seeds in runs.items()), tuple(str(x) for x in doc.get("settings") or ())
+    except (OSError, ValueError, AttributeError) as exc:
+        raise ConfigError(f"no committed runs to verify against ({exc.__class__.__name__})", where=str(f),
+                          fix="pass --reference-root naming a reference folder with runs.json") from None
+
+
+def verify_steps(o: Options, variant: str, seed: int) -> list[Step]:
+    """The commands of ``o``'s plan that remake one run's predictions: data, ground truth, the variant's
+    features, the training and its prediction (no other run, baseline, score, compare or interventions)."""
+    keep = {f"{stage}-{o.tag}{run_name(variant, seed)}".replace("/", "-") for stage in ("train", "predict")}
+    return [x for x in plan(o) if x.stage in VERIFY_STAGES and x.option("--variant") in (None, variant)
+            and (x.stage not in ("train", "predict") or x.name in keep)]
+
+
+def verify_run(o: Options, variant: str, seed: int, work: str | Path, shas: ConfigShas,
+               reference_root: str | Path = REFERENCE_ROOT, echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Retrain run ``variant``:``seed`` of ``o``'s plan (the committed folder's, ``committed_plan``) from its
+    commands in ``work`` (nothing reused) and compare it with the committed record and predictions
+    (``reference.verify``); the report is also written to ``work/verify/<preset>/<run>.json``."""
+    from . import verify
+
+    v, s = variant, seed
+    folder = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
+    record = verify.committed_record(folder, "variant", v, s)
+    if record.get("config_sha256") != shas.get(v):
+        raise ConfigError(f"the committed run {v}:{s} was trained with another configuration than this plan's",
+                          where=str(folder / "runs.json"),
+                          fix="pass the --set settings of its commands.md (by default the folder's are used)")
+    committed = folder / PREDICTIONS_DIR / v / f"seed{s}.parquet"
+    if not _committed_file_ok(committed, record):
+        raise ConfigError(f"the committed predictions of {v}:{s} are missing or not the file runs.json records",
+                          where=str(committed), fix="restore reference_results/ from git")
+    work = Path(work).expanduser().resolve()
+    if (work / "runs" / f"{o.tag}{run_name(v, s)}" / REUSED).is_file():
+        raise ConfigError("the scratch folder holds a reused run, not a training", where=str(work),
+                          fix="pass an empty --work folder")
+    Runner(work, 1, echo).run(verify_steps(o, v, s))
+    new_record = _run_record(work / "runs" / f"{o.tag}{run_name(v, s)}")
+    spread_variant, spread = verify.spread_files(folder, v)
+    report = verify.verify(Path(_pred(o, v, s).replace(W, str(work))), committed, new_record, record, spread,
+                           work / "gt", work / "verify" / "scratch", o.resamples, o.allow_few_episodes,
+                           what=f"{reference_folder(o.preset)} {v}:{s}")
+    report["seed_spread_variant"] = spread_variant
+    verify.write_report(report, work / "verify" / f"{o.tag}{run_name(v, s)}.json")
+    return report
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -89,3 +89,21 @@ def test_reference_plan_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path,
     assert r.exit_code == 0, r.output
     after = {p.relative_to(dest): p.read_bytes() for p in dest.rglob("*") if p.is_file() and p.name != "timing.json"}
     assert after == before
+
+    # --verify retrains one committed run from its commands in an empty folder: on this machine, bit for bit
+    vw = tmp_path / "verify"
+    vw.mkdir()
+    (vw / "egospt-tiny").symlink_to(tiny_root)
+    r = CliRunner().invoke(main, ["spot", "reference", "--scale", "tiny", "--work", str(vw), "--verify", "none:42",
+                                  "--reference-root", str(ref), "--resamples", "1000", "--allow-few-episodes"])
+    assert r.exit_code == 0, r.output
+    assert "verify spot none:42: bit-identical" in r.output
+    assert "validation FDE epoch 1" in r.output and "conditions: the same as the committed run's" in r.output
+    report = json.loads((vw / "verify" / "none-s42.json").read_text())
+    assert report["bit_identical"] and report["training"]["loss"]["max_abs_difference"] == 0.0
+    assert report["training"]["loss"]["steps_compared"] >= 1
+    assert all(m["difference"] == 0.0 for m in report["metrics"].values())
+    assert not (vw / "eval").exists() and not (vw / "compare").exists()  # one run remade, nothing else
+    r = CliRunner().invoke(main, ["spot", "reference", "--scale", "tiny", "--work", str(vw), "--verify", "point:42",
+                                  "--reference-root", str(ref)])
+    assert r.exit_code == 2 and "holds no run point:42" in r.output and "none:42" in r.output
