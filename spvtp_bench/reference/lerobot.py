@@ -295,6 +295,7 @@ def _train_record(o: Options, work: Path, seed: int) -> dict[str, Any]:
     losses = [(int(m.group(1)), float(m.group(2)))
               for m in _LOSS.finditer(log.read_text(encoding="utf-8", errors="replace"))] if log.is_file() else []
     from ..io import sha256_bytes
+    from ..provenance import conditions
 
     return {"policy": config.get("type"), "seed": seed, "steps": train.get("steps"),
             "batch_size": train.get("batch_size"),
@@ -302,7 +303,10 @@ def _train_record(o: Options, work: Path, seed: int) -> dict[str, Any]:
             "final_logged_loss": losses[-1][1] if losses else None,
             "logged_losses": [{"step": s, "loss": v} for s, v in losses],
             "wall_s": _walls(work).get(f"train-{POLICY}-s{seed}"),
-            "policy_settings": {k: v for k, v in o.settings}}
+            "policy_settings": {k: v for k, v in o.settings},
+            # what decides the bits, as the collecting machine (the one that trained, in `regenerate`) has them:
+            # versions, CPU capability, lerobot-train's and the prediction's threads, the data-loader workers
+            "conditions": conditions("cpu", train=o.threads, predict=o.threads, data_workers=o.num_workers)}
 
 
 def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
@@ -347,6 +351,62 @@ def regenerate(o: Options, work: str | Path, reference_root: str | Path = REFERE
 
 # ----------------------------------------------------------------------------------------------------------
 # the README's LeRobot block
+
+
+# ----------------------------------------------------------------------------------------------------------
+# verifying one committed run on this machine
+
+def committed_options(o: Options, seed: int, reference_root: str | Path = REFERENCE_ROOT) -> Options:
+    """``o`` with the committed folder's run of ``seed``: its steps, batch size, lerobot-train settings and the
+    export's image side (from runs.json), one seed."""
+    from dataclasses import replace
+
+    from .verify import committed_record
+
+    folder = scale_dir(o.scale, reference_root) / "lerobot"
+    record = committed_record(folder, "policy", POLICY, seed)
+    doc = json.loads((folder / "runs.json").read_text(encoding="utf-8"))
+    settings = record.get("policy_settings")
+    return replace(o, seeds=(seed,), steps=int(record.get("steps") or o.steps),
+                   batch_size=int(record.get("batch_size") or o.batch_size),
+                   image_size=int(doc.get("image_size") or o.image_size),
+                   settings=tuple((str(k), str(v)) for k, v in settings.items()) if isinstance(settings, dict)
+                   else o.settings)
+
+
+def verify_steps(o: Options, seed: int, reference_root: str | Path = REFERENCE_ROOT) -> list[Step]:
+    """The commands of the round trip that remake one seed's predictions: data, ground truth, the export, its
+    lerobot-train run and its prediction."""
+    return [x for x in plan(o, reference_root) if x.stage in ("synth", "gt", "export")
+            or x.name in (f"train-{POLICY}-s{seed}", f"predict-{POLICY}-s{seed}")]
+
+
+def verify_run(o: Options, seed: int, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
+               echo: Callable[[str], None] = print) -> dict[str, Any]:
+    """Retrain the committed ACT run of ``seed`` from its commands in ``work`` and compare it with the committed
+    record and predictions (``reference.verify``); the report is also written to
+    ``work/lerobot/verify/act-s<seed>.json``."""
+    from . import verify
+    from .spot import _committed_file_ok
+
+    folder = scale_dir(o.scale, reference_root) / "lerobot"
+    record = verify.committed_record(folder, "policy", POLICY, seed)
+    committed = folder / PREDICTIONS_DIR / POLICY / f"seed{seed}.parquet"
+    if not _committed_file_ok(committed, record):
+        raise ConfigError(f"the committed predictions of {POLICY} seed {seed} are missing or not the file runs.json "
+                          "records", where=str(committed), fix="restore reference_results/ from git")
+    work = Path(work).expanduser().resolve()
+    runner = LeRobotRunner(work, 1, echo)
+    runner.threads = o.threads
+    runner.run(verify_steps(o, seed, reference_root))
+    new_record = _train_record(o, work, seed)
+    spread_name, spread = verify.spread_files(folder, POLICY)
+    report = verify.verify(Path(_pred(POLICY, seed).replace(W, str(work))), committed, new_record, record, spread,
+                           work / "gt", work / "lerobot" / "verify" / "scratch", o.resamples, o.allow_few_episodes,
+                           what=f"lerobot {POLICY}:{seed}")
+    report["seed_spread_variant"] = spread_name
+    verify.write_report(report, work / "lerobot" / "verify" / f"{POLICY}-s{seed}.json")
+    return report
 
 
 def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[str] = ("small",)) -> dict[str, str]:

@@ -106,7 +106,7 @@ def seed_spread(files: dict[int, Path], gt: Path, scratch: Path, resamples: int,
     largest bound of their 95% intervals (``bound``): how far two seeds of one configuration land apart."""
     if len(files) < 2:
         return None
-    pairs = []
+    pairs: list[dict[str, Any]] = []
     for i, j in itertools.combinations(sorted(files), 2):
         a = _relabelled(files[i], 0, scratch / "spread" / f"seed{i}.parquet")
         b = _relabelled(files[j], 0, scratch / "spread" / f"seed{j}.parquet")

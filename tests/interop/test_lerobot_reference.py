@@ -500,3 +500,21 @@ def test_the_round_trip_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path,
     r = CliRunner().invoke(main, [*args, "--collect-only"])
     assert r.exit_code == 0, r.output
     assert _tree(dest) == after
+    run = json.loads((dest / "runs.json").read_text())["runs"][0]
+    assert run["conditions"]["threads"] == {"data_workers": 0, "predict": 1, "train": 1}
+    assert run["predictions_sha256"] and "lerobot" in run["conditions"]["packages"]
+
+    # --verify retrains the committed run from its record in an empty folder and measures the difference
+    vw = tmp_path / "verify"
+    vw.mkdir()
+    (vw / "egospt-tiny").symlink_to(tiny_root)
+    r = CliRunner().invoke(main, ["lerobot", "reference", "--scale", "tiny", "--work", str(vw), "--verify", "0",
+                                  "--num-workers", "0", "--resamples", "1000", "--allow-few-episodes",
+                                  "--reference-root", str(ref)])
+    report = json.loads((vw / "lerobot" / "verify" / "act-s0.json").read_text())
+    assert report["run"] == "lerobot act:0" and report["training"]["loss"]["steps_compared"] == 4
+    # one committed seed: no spread to judge by, so only a bit-identical retrain passes
+    assert (r.exit_code == 0) == report["bit_identical"], r.output
+    assert report["verdict"] in ("bit-identical", "no seed spread")
+    assert f"verify lerobot act:0: {report['verdict']}" in r.output
+    assert not (vw / "lerobot" / "compare").exists()  # one run remade, nothing else

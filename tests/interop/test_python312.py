@@ -2,7 +2,7 @@
 
 lerobot 0.7 needs Python >= 3.12 and the suite runs on the system Python (3.11 here), where the tests of
 ``tests/interop`` that need lerobot skip. ``.ci/run`` builds ``.venv312`` (``.ci/lerobot --build-only``: Python
-3.12 with the ``[dev,lerobot]`` extras) before the README's test command; this test runs those files there and
+3.12 with the README's ``[lerobot]`` install line, then pytest) before the README's test command; this test runs those files there and
 fails with their output when they fail. Without that environment it skips, saying how to build it; on an
 interpreter that has lerobot itself it skips too (the files run directly).
 """
