@@ -79,6 +79,8 @@ def main() -> None:
         print(f"cache on disk: {store.bytes_on_disk() / len(store) / 1024:.1f} KiB per frame "
               f"({store.bytes_on_disk() / 2**20:.1f} MiB for {len(store)} frames)")
 
+        encode_threads_cost(model, weights, train_s)
+
         # 2. cached training steps (the val split is cached too, inside train)
         job = TrainJob(str(root), manifest, str(work / "run"), model, tc, seed=0, feature_cache=feats,
                        backbone_weights=weights,
@@ -118,6 +120,47 @@ def main() -> None:
             print(f"inference: {args.infer / dt:.1f} samples/s through `predict` ({label})")
     finally:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def encode_threads_cost(model: object, weights: str | None, samples: object, n: int = 128, repeats: int = 3) -> None:
+    """What the cache's fixed encode thread count (``backbone.ENCODE_THREADS``) costs: frames/s of the frozen
+    backbone as the cache encodes (the fixed count) against the naive encode at torch's thread count (the core
+    count, what ``--threads`` would give), the same frames in the same run, best of ``repeats``; and how far
+    the two encodes' tokens lie apart (why the count is fixed)."""
+    import os
+
+    import numpy as np
+    import torch
+
+    from spvtp_baselines.spot.backbone import ENCODE_THREADS, Backbone
+
+    bb = Backbone(model, weights)
+    frames = torch.from_numpy(samples.batch(list(range(min(n, len(samples))))).current_frame)  # type: ignore[attr-defined]
+    cores = os.cpu_count() or 1
+    before = torch.get_num_threads()
+
+    def best(fn: object) -> tuple[float, np.ndarray]:
+        times, out = [], None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            out = fn()  # type: ignore[operator]
+            times.append(time.perf_counter() - t0)
+        return min(times), out  # type: ignore[return-value]
+
+    def naive() -> np.ndarray:  # the tokens at torch's thread count, rounded as the cache rounds them
+        with torch.no_grad():
+            return bb.round(bb._tokens(bb.preprocess(frames))).numpy()
+
+    try:
+        torch.set_num_threads(cores)
+        t_fixed, fixed = best(lambda: bb(frames).numpy())
+        t_naive, free = best(naive)
+    finally:
+        torch.set_num_threads(before)
+    diff = float(np.abs(fixed.astype(np.float32) - free.astype(np.float32)).max())
+    print(f"encode threads: {len(frames) / t_fixed:.1f} frames/s at the cache's fixed {ENCODE_THREADS} thread(s) "
+          f"against {len(frames) / t_naive:.1f} at {cores} (the naive encode): {t_fixed / t_naive:.2f}x the time; "
+          f"the two encodes' tokens differ by up to {diff:.2g}")
 
 
 def finetune(args: argparse.Namespace, root: Path, manifest: object, model: object, tc: object, weights: str | None,
