@@ -9,6 +9,10 @@
 beside them. Everything is read from that folder as JSON and safetensors (never a pickle, never the Hub: a path
 that is not a local policy folder is refused before LeRobot sees it; a backbone's ``pretrained_backbone_weights``
 download is switched off, the trained backbone is in ``model.safetensors``; weights must match the model exactly).
+Before LeRobot reads the folder: a symbolic link in it that points outside it is refused, the processor pipelines
+may hold only the steps ACT and Diffusion Policy save (``ALLOWED_STEPS``, each by its registry name, with its state
+file in the folder), and the features' shapes are bounded (an image side at most ``MAX_IMAGE_SIDE``). The whole
+load runs with the Hugging Face Hub offline (``hub_offline``: ``HF_HUB_OFFLINE=1``), so no step can reach it.
 
 What the policy sees, per sample at step t (the export's features, ``spvtp_bench.interop.lerobot``):
 
@@ -44,16 +48,20 @@ batch, shard or order, another run seed draws other noise, and outputs are byte-
 
 from __future__ import annotations
 
-import json
+import contextlib
+import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from spvtp_bench.data.config import LIMITS
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import PredictorContext, SampleBatch, exception_line
-from spvtp_bench.io import stable_int
-from spvtp_bench.values import parse_bool, parse_device, parse_path, quote
+from spvtp_bench.io import loads_json, stable_int
+from spvtp_bench.values import parse_bool, parse_device, parse_path, quote, shown
 
 PRETRAINED_DIR = "pretrained_model"
 CONFIG = "config.json"
@@ -62,6 +70,44 @@ PREPROCESSOR = "policy_preprocessor.json"
 POSTPROCESSOR = "policy_postprocessor.json"
 FOLDER_FIX = ("pass the pretrained_model/ folder of a lerobot-train checkpoint "
               "(outputs/train/RUN/checkpoints/last/pretrained_model)")
+#: the processor steps (LeRobot registry names) the pipelines of a policy trained on the export may hold: what
+#: ACT's and Diffusion Policy's ``make_pre_post_processors`` save (rename, batch, device, normalize; unnormalize,
+#: device; some LeRobot versions add ACT's audio step, which reads no feature of the export). Any other step (one
+#: that loads a model from the Hub, say) is refused before LeRobot reads the pipeline.
+ALLOWED_STEPS = frozenset({"rename_observations_processor", "to_batch_processor", "device_processor",
+                           "normalizer_processor", "unnormalizer_processor", "audio_processor"})
+#: the largest image side a policy's input feature may have: the largest ``--image-size`` of a run
+MAX_IMAGE_SIDE = LIMITS["image_size"][1]
+#: the largest length of a vector feature (the export's are 2 to 10 long)
+MAX_VECTOR_LEN = 4096
+#: the environment variables that switch the Hugging Face libraries offline while a policy loads
+OFFLINE_ENV = {"HF_HUB_OFFLINE": "1", "TRANSFORMERS_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1"}
+
+
+@contextlib.contextmanager
+def hub_offline() -> Iterator[None]:
+    """Keep the Hugging Face Hub out of reach for the block: ``OFFLINE_ENV`` set before lerobot or huggingface_hub
+    is imported (they read it at import) and, when huggingface_hub is imported already, its constants patched;
+    both put back afterwards."""
+    saved = {k: os.environ.get(k) for k in OFFLINE_ENV}
+    os.environ.update(OFFLINE_ENV)
+    constants = sys.modules.get("huggingface_hub.constants")
+    patched = {}
+    if constants is not None:
+        for name in ("HF_HUB_OFFLINE",):
+            if hasattr(constants, name):
+                patched[name] = getattr(constants, name)
+                setattr(constants, name, True)
+    try:
+        yield
+    finally:
+        for name, value in patched.items():
+            setattr(constants, name, value)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def policy_folder(value: Any) -> Path:
@@ -76,6 +122,7 @@ def policy_folder(value: Any) -> Path:
     if not p.is_dir():
         raise ConfigError("the LeRobot policy folder does not exist" if not p.exists() else
                           "the LeRobot policy is not a folder", where=str(p), fix=FOLDER_FIX)
+    refuse_outside_links(p)
     if not (p / CONFIG).is_file():
         raise ConfigError(f"not a LeRobot policy folder (no {CONFIG})", where=str(p), fix=FOLDER_FIX)
     if (p / "adapter_config.json").is_file():
@@ -91,9 +138,89 @@ def policy_folder(value: Any) -> Path:
     return p
 
 
+def refuse_outside_links(folder: Path) -> None:
+    """Refuse a symbolic link under ``folder`` whose target lies outside it (a link inside it is fine).
+
+    Raises:
+        ConfigError: naming the link.
+    """
+    root = Path(os.path.realpath(folder))
+    for dirpath, dirnames, filenames in os.walk(folder):  # links to folders are listed, never descended
+        for name in [*dirnames, *filenames]:
+            link = Path(dirpath) / name
+            if not link.is_symlink():
+                continue
+            target = Path(os.path.realpath(link))
+            if target != root and not target.is_relative_to(root):
+                raise ConfigError(f"{shown(link.relative_to(folder).as_posix(), 120)} in the policy folder is a "
+                                  "symbolic link to a file outside it", where=str(folder),
+                                  fix="copy the file into the policy folder (everything is read from there)")
+
+
+def check_processor_steps(folder: Path) -> None:
+    """Refuse a processor pipeline that holds a step outside ``ALLOWED_STEPS``, names a step by its Python class
+    instead of a registry name, or points a step's state file outside the folder; read as JSON, before LeRobot.
+
+    Raises:
+        ConfigError: naming the pipeline file and the step.
+    """
+    for name in (PREPROCESSOR, POSTPROCESSOR):
+        path = folder / name
+        steps = _read_json(path).get("steps")
+        if not isinstance(steps, list):
+            raise ConfigError(f"{name} has no list of steps", where=str(path), fix=FOLDER_FIX)
+        for i, step in enumerate(steps):
+            reg = step.get("registry_name") if isinstance(step, dict) else None
+            if not isinstance(step, dict) or "class" in step or not isinstance(reg, str):
+                raise ConfigError(f"step {i} of {name} is not named by a LeRobot registry name", where=str(path),
+                                  fix="save the pipeline with LeRobot's registered processor steps")
+            if reg not in ALLOWED_STEPS:
+                raise ConfigError(f"step {i} of {name} is {quote(reg, 80)}, not a step of the policies trained on "
+                                  f"the export (allowed: {', '.join(sorted(ALLOWED_STEPS))})", where=str(path),
+                                  fix="serve a policy whose processors are the ones lerobot-train saves for ACT or "
+                                      "Diffusion Policy")
+            state = step.get("state_file")
+            if state is not None and (not isinstance(state, str) or Path(state).name != state
+                                      or state in ("", ".", "..") or not (folder / state).is_file()):
+                raise ConfigError(f"step {i} of {name} names the state file {quote(state, 80)}, which is not a file "
+                                  "of the policy folder", where=str(path),
+                                  fix="keep each step's state file (a .safetensors name) in the policy folder")
+
+
+def check_feature_shapes(doc: dict[str, Any], where: str) -> None:
+    """Bound the feature shapes of a policy's ``config.json`` before LeRobot builds anything from them: at most
+    three positive dimensions, an image side at most ``MAX_IMAGE_SIDE``, a vector at most ``MAX_VECTOR_LEN``.
+
+    Raises:
+        ConfigError: naming the feature and its shape.
+    """
+    for group in ("input_features", "output_features"):
+        feats = doc.get(group)
+        if feats is None:
+            continue
+        if not isinstance(feats, dict):
+            raise ConfigError(f"{CONFIG}'s {group} is not an object", where=where, fix=FOLDER_FIX)
+        for key, ft in feats.items():
+            shape = ft.get("shape") if isinstance(ft, dict) else None
+            ok = (isinstance(shape, list) and 1 <= len(shape) <= 3
+                  and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in shape))
+            if ok and len(shape) == 3:
+                ok = shape[0] <= 4 and max(shape[1:]) <= MAX_IMAGE_SIDE
+            elif ok:
+                ok = max(shape) <= MAX_VECTOR_LEN
+            if not ok:
+                raise ConfigError(f"the policy's feature {quote(key, 80)} has the shape {quote(shape, 80)} (images "
+                                  f"at most (3, {MAX_IMAGE_SIDE}, {MAX_IMAGE_SIDE}), vectors at most "
+                                  f"{MAX_VECTOR_LEN:,} long)", where=where,
+                                  fix="train the policy on `spvtp-bench export lerobot` with the export's features")
+
+
 def _read_json(path: Path) -> dict[str, Any]:
+    if path.is_symlink() and not Path(os.path.realpath(path)).is_relative_to(os.path.realpath(path.parent)):
+        raise ConfigError(f"{path.name} is a symbolic link to a file outside the policy folder", where=str(path),
+                          fix="copy the file into the policy folder (everything is read from there)")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = loads_json(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         raise ConfigError(f"cannot read {path.name} ({exception_line(exc, 120)})", where=str(path),
                           fix=FOLDER_FIX) from None
@@ -184,13 +311,21 @@ class LeRobotPolicy:
 
     def _open(self, policy: str) -> None:
         """Load the policy folder ``policy``: its config (checked against the export's features), weights and
-        processors."""
-        from spvtp_bench.interop.lerobot import require_lerobot_policies
-
+        processors, with the Hub offline (``hub_offline``) from before lerobot is imported to the end."""
         folder = policy_folder(policy)
         self.folder = str(folder)
         doc = _read_json(folder / CONFIG)
+        check_feature_shapes(doc, self.folder)
+        with hub_offline():
+            self._load_with_lerobot(folder, doc)
+
+    def _load_with_lerobot(self, folder: Path, doc: dict[str, Any]) -> None:
+        """The LeRobot part of ``_open``: the extra is required first, the pipelines checked before LeRobot reads
+        them (``check_processor_steps``)."""
+        from spvtp_bench.interop.lerobot import require_lerobot_policies
+
         policies = require_lerobot_policies()
+        check_processor_steps(folder)
         from lerobot.configs.policies import PreTrainedConfig
 
         known = sorted(PreTrainedConfig.get_known_choices())
@@ -204,18 +339,18 @@ class LeRobotPolicy:
                               where=self.template, fix="one policy type per template")
         self.type = kind
         self.config = self._load(lambda: PreTrainedConfig.from_pretrained(folder, local_files_only=True),
-                                 "its config")
+                                 "config")
         self.inputs = check_features(self.config, self.folder)
         self.config.device = self.device
         if getattr(self.config, "pretrained_backbone_weights", None) is not None:
             self.config.pretrained_backbone_weights = None  # the trained backbone is in model.safetensors
-        cls = self._load(lambda: policies.get_policy_class(kind), "its policy class")
+        cls = self._load(lambda: policies.get_policy_class(kind), "policy class")
         self.policy = self._load(lambda: cls.from_pretrained(folder, config=self.config, local_files_only=True,
                                                              strict=True), WEIGHTS)
         overrides = self._device_overrides(folder)
         self.preprocessor, self.postprocessor = self._load(
             lambda: policies.make_pre_post_processors(self.config, pretrained_path=folder,
-                                                      preprocessor_overrides=overrides), "its processors")
+                                                      preprocessor_overrides=overrides), "processors")
         images = [s[1] for k, s in self.inputs.items() if len(s) == 3]
         self.image_side = images[0] if images else None
         if len(set(images)) > 1:

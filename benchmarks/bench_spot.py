@@ -131,7 +131,6 @@ def encode_threads_cost(model: object, weights: str | None, samples: object, n: 
 
     import numpy as np
     import torch
-
     from spvtp_baselines.spot.backbone import ENCODE_THREADS, Backbone
 
     bb = Backbone(model, weights)

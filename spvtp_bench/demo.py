@@ -28,9 +28,13 @@ def _reusable(root: Path, scale: str, seed: int, width: int | None = None, heigh
             and meta.get("frames", "rendered") == frames)
 
 
-#: the committed reference models whose predictions ``demo`` scores: (row label, folder under synthetic-small/)
-REFERENCE_MODELS = (("SPOT", "spot"), ("SPOT pretrained", "spot-cpu-pretrained"),
-                    ("SPOT fine-tuned", "spot-cpu-finetune"), ("LeRobot", "lerobot"))
+#: the committed reference models whose predictions ``demo`` scores: (row label, folder under synthetic-small/).
+#: SPOT's label names its encoder: each stands in for the paper's DINOv2 ViT-B/14, which no package ships
+REFERENCE_MODELS = (("SPOT random ViT-S", "spot"), ("SPOT EfficientNet-Lite0 frozen", "spot-cpu-pretrained"),
+                    ("SPOT EfficientNet-Lite0 fine-tuned", "spot-cpu-finetune"), ("LeRobot", "lerobot"))
+#: said under the demo's table when SPOT rows are shown
+ENCODER_NOTE = ("SPOT's encoders are substitutes: a randomly initialised ViT-S/14 and ImageNet EfficientNet-Lite0 "
+                "(frozen or fine-tuned) stand in for the paper's DINOv2 ViT-B/14, whose weights no package ships")
 
 
 def reference_model_rows(gt_dir: Path, eval_dir: Path, protocol_id: str, echo: Any = click.echo,
@@ -139,9 +143,12 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
     manifest = synthetic_manifest(scale, data_seed=seed)
     frozen = Path(__file__).resolve().parents[1] / "protocols" / f"synthetic-{scale}" / "split_manifest.json"
     if seed == 0 and frozen.is_file():
-        from .protocol import load_manifest
+        from .protocol import UNHASHED_FIELDS, load_manifest
 
-        if load_manifest(frozen).content != manifest.content:
+        def split_of(content: dict[str, Any]) -> dict[str, Any]:  # the tool version that wrote it aside
+            return {k: v for k, v in content.items() if k not in UNHASHED_FIELDS}
+
+        if split_of(load_manifest(frozen).content) != split_of(manifest.content):
             raise DataError("split differs from the frozen protocol manifest", where=str(frozen),
                             fix="regenerate protocols/ (see CONTRIBUTING.md)")
     write_manifest(manifest, out / "split_manifest.json")
@@ -171,8 +178,11 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
     timing["baselines_s"] = time.perf_counter() - t2
     spot = {} if variant != "vision_bbox_and_bbox" else reference_model_rows(out / "gt", out / "eval",
                                                                             str(protocol["protocol_id"]), echo)
-    echo("[6/6] leaderboard (validation, correct prompt, " + variant + ")")
+    echo(f"[6/6] leaderboard (validation, correct prompt; the baselines with {variant}'s prompts, each reference "
+         "model's row names its prompt variant)" if spot else f"[6/6] leaderboard (validation, correct prompt, {variant})")
     echo(leaderboard_table({**summaries, **spot}))
+    if any(name.startswith("SPOT") for name in spot):
+        echo(f"note: {ENCODER_NOTE}")
     echo(f"outputs in {out}/ (eval/<baseline>/all/summary.json, stats/, gt/)")
     if reference_dir is not None:
         from .io import atomic_write_json

@@ -1,10 +1,17 @@
-"""Atomic writes, output folders, canonical JSON and content hashes.
+"""Atomic writes, output folders, canonical JSON, JSON a user hands us, and content hashes.
 
 Every file a user keeps is written to a temporary file in the same folder and renamed into place, so a
 crash never leaves half a file behind. The file gets the mode a plain ``open(path, "w")`` would give it
 (``0o666`` less the umask), not ``mkstemp``'s private ``0o600``. A folder that cannot be created or written
 (read-only, or a path that runs through a file) raises ``OutputError`` with the path and the fix, so every
 command that writes reports it as one line.
+
+JSON a user hands us (a model card, predictor options, annotations) is read with ``loads_json``: lists and objects
+nested deeper than ``MAX_JSON_DEPTH`` levels are refused before anything recursive (the parser, a schema check)
+sees them, and an object that repeats a key can be refused instead of keeping the last value.
+
+Paths are judged as written and as resolved (``os.path.realpath``): a link never carries an output or a cache
+into a ground-truth bundle, a data root or an input folder.
 """
 
 from __future__ import annotations
@@ -14,6 +21,7 @@ import errno
 import hashlib
 import json
 import os
+import re
 import tempfile
 import threading
 from collections.abc import Iterator, Sequence
@@ -171,6 +179,70 @@ def canonical_json(obj: Any) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False).encode("utf-8")
 
 
+#: the deepest nesting of lists and objects accepted in JSON a user hands us (every file spvtp-bench writes
+#: nests fewer than 10 levels)
+MAX_JSON_DEPTH = 32
+
+_JSON_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"', re.DOTALL)
+_NOT_BRACKET = re.compile(r"[^\[\]{}]+")
+
+
+class JSONShapeError(ValueError):
+    """JSON text that is refused: nested deeper than allowed, or an object that repeats a key (``key``)."""
+
+    def __init__(self, message: str, key: str | None = None) -> None:
+        super().__init__(message)
+        self.key = key
+
+
+def json_depth(text: str | bytes, stop_above: int | None = None) -> int:
+    """How deeply lists and objects nest in JSON ``text`` (0 for a scalar), counted without recursion or parsing.
+
+    Brackets inside strings do not count. ``stop_above``: return as soon as the depth exceeds it.
+    """
+    if isinstance(text, (bytes, bytearray)):
+        text = bytes(text).decode("utf-8", errors="replace")
+    brackets = _NOT_BRACKET.sub("", _JSON_STRING.sub("", text))
+    depth = deepest = 0
+    for c in brackets:
+        if c in "[{":
+            depth += 1
+            if depth > deepest:
+                deepest = depth
+                if stop_above is not None and deepest > stop_above:
+                    break
+        else:
+            depth -= 1
+    return deepest
+
+
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            name = repr(k) if len(repr(k)) <= 80 else f"{repr(k)[:80]}... ({len(k):,} characters)"
+            raise JSONShapeError(f"the key {name} appears twice in one object (JSON would keep only the last value)",
+                                 key=k)
+        out[k] = v
+    return out
+
+
+def loads_json(text: str | bytes, max_depth: int = MAX_JSON_DEPTH, unique_keys: bool = False) -> Any:
+    """Parse JSON a user handed us; refuse lists and objects nested deeper than ``max_depth`` before parsing.
+
+    Args:
+        unique_keys: also refuse an object that repeats a key (``json`` would keep the last value silently).
+
+    Raises:
+        JSONShapeError: nested too deeply, or (``unique_keys``) a repeated key; a ``ValueError``, like the
+            ``json.JSONDecodeError`` of text that is not JSON.
+    """
+    depth = json_depth(text, stop_above=max_depth)
+    if depth > max_depth:
+        raise JSONShapeError(f"lists and objects nested more than {max_depth} levels deep")
+    return json.loads(text, object_pairs_hook=_unique_pairs if unique_keys else None)
+
+
 def sha256_bytes(data: bytes) -> str:
     """Hex sha256 of `data`."""
     return hashlib.sha256(data).hexdigest()
@@ -194,46 +266,98 @@ def stable_int(*parts: object) -> int:
     return int.from_bytes(digest[:8], "little")
 
 
+def path_forms(path: str | os.PathLike[str]) -> list[Path]:
+    """``path`` as written (absolute, ``~`` expanded) and resolved through every link (``os.path.realpath``).
+
+    A check of where a path lies runs on both: the written form catches a link inside a protected folder that
+    points out of it (writing replaces the link, in the folder), the resolved form a link that points into one.
+    """
+    p = Path(os.path.abspath(Path(path).expanduser()))
+    return list(dict.fromkeys([p, Path(os.path.realpath(p))]))
+
+
+def _is_protected(d: Path) -> bool:
+    return d.is_dir() and (((d / "protocol.json").is_file() and (d / "samples.parquet").is_file())
+                           or (d / "annotations_merged.json").is_file())
+
+
 def protected_root(path: str | os.PathLike[str]) -> Path | None:
     """The ground-truth bundle or EgoSPT data root that ``path`` lies in (or is), else None.
 
     No command writes there: a bundle is hashed as a whole and a data root is the user's recording.
     A ground-truth bundle is a folder holding ``protocol.json`` and ``samples.parquet``; a data root holds
-    ``annotations_merged.json``.
+    ``annotations_merged.json``. ``path`` is judged as written and with every link resolved (``path_forms``).
     """
-    p = Path(os.path.abspath(Path(path).expanduser()))
-    for d in [p, *p.parents]:
-        if d.is_dir() and (((d / "protocol.json").is_file() and (d / "samples.parquet").is_file())
-                           or (d / "annotations_merged.json").is_file()):
-            return d
+    for p in path_forms(path):
+        for d in [p, *p.parents]:
+            if _is_protected(d):
+                return d
     return None
 
 
+def _protected_kind(root: Path) -> str:
+    return "an EgoSPT data root" if (root / "annotations_merged.json").is_file() else "a ground-truth bundle"
+
+
 def refuse_protected_output(path: str | os.PathLike[str], what: str = "output") -> None:
-    """Raise ``OutputError`` when ``path`` would write into a ground-truth bundle or a data root."""
+    """Raise ``OutputError`` when ``path`` would write into a ground-truth bundle or a data root (through a link
+    too)."""
     root = protected_root(path)
     if root is not None:
-        kind = "an EgoSPT data root" if (root / "annotations_merged.json").is_file() else "a ground-truth bundle"
-        raise OutputError(f"refusing to write the {what} into {kind} ({root})", where=str(Path(path).expanduser()),
-                          fix="choose an output path outside it")
+        raise OutputError(f"refusing to write the {what} into {_protected_kind(root)} ({root})",
+                          where=str(Path(path).expanduser()), fix="choose an output path outside it")
+
+
+def refuse_cache_location(path: str | os.PathLike[str] | None, what: str, option: str = "--cache-dir",
+                          inside_of: Sequence[tuple[str | os.PathLike[str], str]] = ()) -> None:
+    """Raise ``OutputError`` when a cache folder ``path`` lies in (or is) a ground-truth bundle, a data root or one
+    of ``inside_of``: (folder, what it is) pairs such as the submissions a leaderboard reads.
+
+    A cache is written to as an output is (``refuse_protected_output``), so it may go only where an ``--out`` may
+    go; links are resolved before every check. ``path`` None (a default location the caller does not name) is
+    not checked.
+
+    Raises:
+        OutputError: naming the folder and the option to change.
+    """
+    if path is None:
+        return
+    shown_path = str(Path(path).expanduser())
+    fix = f"choose a {option} outside it"
+    root = protected_root(path)
+    if root is not None:
+        raise OutputError(f"refusing to put the {what} into {_protected_kind(root)} ({root})", where=shown_path,
+                          fix=fix)
+    forms = path_forms(path)
+    for folder, kind in inside_of:
+        for f in path_forms(folder):
+            if any(c == f or c.is_relative_to(f) for c in forms):
+                raise OutputError(f"refusing to put the {what} into {kind} ({folder})", where=shown_path, fix=fix)
 
 
 def refuse_output_over_inputs(out: str | Path, inputs: Sequence[str | Path | None], what: str,
-                              option: str = "--out") -> None:
+                              option: str = "--out", replaces_folder: bool = False) -> None:
     """Raise ``OutputError`` when ``out`` is one of ``inputs`` (the same file, through any link) or lies in (or
     is) an input folder: no command writes over what it reads.
 
+    ``replaces_folder``: the command replaces the folder ``out`` as a whole (``export --overwrite``), so an input
+    that lies inside ``out`` is refused too. Both sides are judged as written and resolved (``path_forms``).
     Inputs that do not exist (or are None) are skipped; the command reports them itself.
     """
-    o = Path(out).expanduser().resolve()
+    outs = path_forms(out)
+    o = outs[-1]
     for raw in inputs:
         if raw is None:
             continue
         p = Path(raw).expanduser()
         if not p.exists():
             continue
+        ins = path_forms(p)
+        if replaces_folder and any(i == f or i.is_relative_to(f) for i in ins for f in outs):
+            raise OutputError(f"refusing to replace the folder {out}: the input {p} lies inside it", where=str(out),
+                              fix=f"choose an {option} that does not hold the data the command reads")
         if p.is_dir():
-            if o == p.resolve() or o.is_relative_to(p.resolve()):
+            if any(f == i or f.is_relative_to(i) for f in outs for i in ins):
                 raise OutputError(f"refusing to write the {what} into the input folder {p}", where=str(out),
                                   fix=f"choose an {option} outside the folders the command reads")
         elif o.exists() and o.samefile(p):

@@ -38,6 +38,7 @@ from .data.manifest import (
 )
 from .errors import ConfigError
 from .io import stable_int
+from .values import quote
 
 __all__ = [
     "MANIFEST_FORMAT", "MANIFEST_VERSION", "SPLIT_RULE", "UNHASHED_FIELDS", "SplitManifest", "build_manifest",
@@ -66,7 +67,7 @@ def split_tasks(keys: list[EpisodeKey], seed: int, val_ratio: float) -> dict[str
         names = sorted(tasks[scene])
         if len(names) < 2:
             raise ConfigError(
-                f"scene {scene!r} has {len(names)} task(s); a scene-task split needs at least 2 per scene",
+                f"scene {quote(scene, 80)} has {len(names)} task(s); a scene-task split needs at least 2 per scene",
                 fix="add tasks to this scene or leave it out of the data root",
             )
         rng = np.random.default_rng(np.random.SeedSequence([seed, stable_int("scene", scene) % (2**63)]))

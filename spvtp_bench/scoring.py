@@ -26,6 +26,7 @@ from .io import (
     atomic_write_json,
     check_output_path,
     ensure_dir,
+    loads_json,
     refuse_output_over_inputs,
     refuse_protected_output,
 )
@@ -141,8 +142,8 @@ def _file_rules(path: Path) -> dict[str, str]:
 
     try:
         raw = (pq.read_schema(path).metadata or {}).get(META_NOTES.encode())
-        notes = json.loads(raw) if raw else {}
-    except (OSError, ValueError):
+        notes = loads_json(raw) if raw else {}
+    except (OSError, ValueError, ConfigError):
         return {}
     if not isinstance(notes, dict):
         return {}

@@ -110,10 +110,15 @@ def test_overlap_refused_even_with_matching_hash(tmp_path: Path, tiny_manifest_p
 
 def test_frozen_synthetic_manifests_are_current(tiny_manifest_path: Path) -> None:
     """Regenerate with: spvtp-bench reference --scale <scale> ... (or spvtp_bench.reference.freeze_manifest(scale))"""
+    def split_of(content: dict) -> dict:  # everything but the version of the tool that froze it
+        return {k: v for k, v in content.items() if k != "created_with"}
+
     for scale in ("tiny", "small", "full"):
         frozen = load_manifest(PROTOCOLS / f"synthetic-{scale}" / "split_manifest.json")
-        assert frozen.content == synthetic_manifest(scale).content
-    assert load_manifest(tiny_manifest_path).content == load_manifest(PROTOCOLS / "synthetic-tiny" / "split_manifest.json").content
+        assert split_of(frozen.content) == split_of(synthetic_manifest(scale).content)
+        assert frozen.content["sha256"] == synthetic_manifest(scale).content["sha256"]
+    assert split_of(load_manifest(tiny_manifest_path).content) == split_of(
+        load_manifest(PROTOCOLS / "synthetic-tiny" / "split_manifest.json").content)
 
 
 def test_split_cli(tiny_root: Path, tmp_path: Path) -> None:

@@ -67,8 +67,8 @@ TWO_MODELS = {"spot/predictions/none/seed0.parquet": "mean-chunk-seed0",
 def test_the_models_list_names_each_committed_folder_and_its_label() -> None:
     from spvtp_bench.demo import REFERENCE_MODELS
 
-    assert REFERENCE_MODELS == (("SPOT", "spot"), ("SPOT pretrained", "spot-cpu-pretrained"),
-                                ("SPOT fine-tuned", "spot-cpu-finetune"), ("LeRobot", "lerobot"))
+    assert REFERENCE_MODELS == (("SPOT random ViT-S", "spot"), ("SPOT EfficientNet-Lite0 frozen", "spot-cpu-pretrained"),
+                                ("SPOT EfficientNet-Lite0 fine-tuned", "spot-cpu-finetune"), ("LeRobot", "lerobot"))
 
 
 def test_each_model_with_predictions_gets_its_rows_scored_as_score_scores_them(
@@ -79,17 +79,17 @@ def test_each_model_with_predictions_gets_its_rows_scored_as_score_scores_them(
     root = put(prediction_files, tmp_path / "synthetic-small", TWO_MODELS)
     lines: list[str] = []
     rows = reference_model_rows(tiny_gt, tmp_path / "eval", protocol_id, echo=lines.append, root=root)
-    assert sorted(rows) == ["LeRobot act", "SPOT none"]
-    for name, sub in (("SPOT none", "spot/predictions/none"), ("LeRobot act", "lerobot/predictions/act")):
+    assert sorted(rows) == ["LeRobot act", "SPOT random ViT-S none"]
+    for name, sub in (("SPOT random ViT-S none", "spot/predictions/none"), ("LeRobot act", "lerobot/predictions/act")):
         want = score(sorted((root / sub).glob("seed*.parquet")), gt_dir=tiny_gt)["all"]
         assert rows[name]["metrics"] == want["metrics"], name
         assert rows[name]["seeds"] == want["seeds"], name
-    assert rows["LeRobot act"]["seeds"] == [0, 1] and rows["SPOT none"]["seeds"] == [0]
-    assert rows["LeRobot act"]["metrics"] != rows["SPOT none"]["metrics"]  # two predictors: each row its own files
+    assert rows["LeRobot act"]["seeds"] == [0, 1] and rows["SPOT random ViT-S none"]["seeds"] == [0]
+    assert rows["LeRobot act"]["metrics"] != rows["SPOT random ViT-S none"]["metrics"]  # two predictors: each row its own files
     assert sorted(p.name for p in (tmp_path / "eval").iterdir()) == ["lerobot-act", "spot-none"]
     for folder in ("lerobot-act", "spot-none"):
         assert (tmp_path / "eval" / folder / "all" / "summary.json").is_file()
-    assert "[5/6] score SPOT's reference predictions: none, 1 seed(s)" in lines
+    assert "[5/6] score SPOT random ViT-S's reference predictions: none, 1 seed(s)" in lines
     assert "[5/6] score LeRobot's reference predictions: act, 2 seed(s)" in lines
 
 
@@ -101,7 +101,7 @@ def test_the_encoder_folders_are_labelled_by_their_encoder(
                {"spot-cpu-pretrained/predictions/none/seed0.parquet": "mean-chunk-seed0",
                 "spot-cpu-finetune/predictions/vision_bbox_and_bbox/seed0.parquet": "mean-chunk-seed0"})
     rows = reference_model_rows(tiny_gt, tmp_path / "eval", protocol_id, echo=lambda _: None, root=root)
-    assert sorted(rows) == ["SPOT fine-tuned vision_bbox_and_bbox", "SPOT pretrained none"]
+    assert sorted(rows) == ["SPOT EfficientNet-Lite0 fine-tuned vision_bbox_and_bbox", "SPOT EfficientNet-Lite0 frozen none"]
     assert sorted(p.name for p in (tmp_path / "eval").iterdir()) == [
         "spot-cpu-finetune-vision_bbox_and_bbox", "spot-cpu-pretrained-none"]
 
@@ -117,7 +117,7 @@ def test_a_model_whose_predictions_are_for_another_protocol_is_left_out_with_a_n
     rows = reference_model_rows(tiny_gt, tmp_path / "eval", protocol_id, echo=lines.append, root=root)
     assert sorted(rows) == ["LeRobot act"]
     (note,) = [line for line in lines if "not shown" in line]
-    assert note.strip().startswith(f"SPOT's reference predictions ({root / 'spot' / 'predictions'})")
+    assert note.strip().startswith(f"SPOT random ViT-S's reference predictions ({root / 'spot' / 'predictions'})")
     assert "0000000000000000" in note and protocol_id[:16] in note and "`spvtp-bench spot reference`" in note
     assert not (tmp_path / "eval" / "spot-none").exists()
 
@@ -172,10 +172,10 @@ def test_an_unfinished_plans_predictions_are_not_shown(
                 "spot/predictions/none/seed0.parquet": "mean-chunk-seed0"})
     (root / "spot-cpu-pretrained" / "runs.json").write_text(json.dumps({"complete": False, "runs": []}))
     rows = reference_model_rows(tiny_gt, tmp_path / "eval", protocol_id, echo=lambda _: None, root=root)
-    assert sorted(rows) == ["SPOT none"]
+    assert sorted(rows) == ["SPOT random ViT-S none"]
     (root / "spot-cpu-pretrained" / "runs.json").write_text(json.dumps({"complete": True, "runs": []}))
     rows = reference_model_rows(tiny_gt, tmp_path / "eval2", protocol_id, echo=lambda _: None, root=root)
-    assert sorted(rows) == ["SPOT none", "SPOT pretrained none"]
+    assert sorted(rows) == ["SPOT EfficientNet-Lite0 frozen none", "SPOT random ViT-S none"]
 
 
 def test_no_reference_predictions_no_rows(tiny_gt: Path, protocol_id: str, tmp_path: Path) -> None:

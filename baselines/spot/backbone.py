@@ -45,7 +45,7 @@ def create_timm_model(cfg: SpotConfig) -> nn.Module:
 
         close = difflib.get_close_matches(cfg.backbone, timm.list_models(), n=1)
         hint = f"did you mean {close[0]!r}? " if close else ""
-        raise ConfigError(f"timm does not know the backbone {cfg.backbone!r}",
+        raise ConfigError(f"timm does not know the backbone {quote(cfg.backbone, 80)}",
                           fix=f"{hint}use a timm model name such as vit_base_patch14_dinov2")
     kwargs: dict[str, Any] = {"pretrained": False, "num_classes": 0, **cfg.backbone_kwargs}
     kwargs.setdefault("img_size", cfg.backbone_image_size)
@@ -58,7 +58,7 @@ def create_timm_model(cfg: SpotConfig) -> nn.Module:
             kwargs.pop("img_size")
             model = timm.create_model(cfg.backbone, **kwargs)
     except TypeError as exc:
-        raise ConfigError(f"timm model {cfg.backbone!r} does not take these backbone_kwargs ({quote(str(exc), 120)})",
+        raise ConfigError(f"timm model {quote(cfg.backbone, 80)} does not take these backbone_kwargs ({quote(str(exc), 120)})",
                           fix="remove the setting it names from backbone_kwargs") from None
     finally:
         torch.random.set_rng_state(state)
@@ -125,13 +125,13 @@ def map_efficientnet_pytorch_keys(sd: dict[str, torch.Tensor], model: nn.Module)
                                   fix="pass weights of the same EfficientNet size")
             table = inner_exp if i in expanded else inner_ds
             if parts[2] not in table:
-                raise ConfigError(f"unknown efficientnet-pytorch key {key!r}", fix="pass an efficientnet-pytorch checkpoint")
+                raise ConfigError(f"unknown efficientnet-pytorch key {quote(key, 80)}", fix="pass an efficientnet-pytorch checkpoint")
             s_, j = where[i]
             new = ".".join(["blocks", str(s_), str(j), table[parts[2]], *parts[3:]])
         elif parts[0] in top:
             new = ".".join([top[parts[0]], *parts[1:]])
         else:
-            raise ConfigError(f"unknown efficientnet-pytorch key {key!r}", fix="pass an efficientnet-pytorch checkpoint")
+            raise ConfigError(f"unknown efficientnet-pytorch key {quote(key, 80)}", fix="pass an efficientnet-pytorch checkpoint")
         out[new] = value
     return out
 
@@ -143,7 +143,7 @@ def read_state_dict(path: str | Path, backbone_name: str = "the backbone") -> di
     """Tensors of a local checkpoint file (safetensors or a torch pickle of tensors; nested ``model``/``state_dict``)."""
     p = Path(path)
     if not p.is_file():
-        raise ConfigError(f"weights file for timm model {backbone_name!r} not found", where=str(p),
+        raise ConfigError(f"weights file for timm model {quote(backbone_name, 80)} not found", where=str(p),
                           fix="pass an existing local file to --backbone-weights (nothing is downloaded)")
     try:
         if p.suffix == ".safetensors":
@@ -157,13 +157,13 @@ def read_state_dict(path: str | Path, backbone_name: str = "the backbone") -> di
                 warnings.simplefilter("ignore")
                 sd = torch.load(str(p), map_location="cpu", weights_only=True)
     except Exception as exc:
-        raise ConfigError(f"cannot read the weights for timm model {backbone_name!r} ({type(exc).__name__})", where=str(p),
+        raise ConfigError(f"cannot read the weights for timm model {quote(backbone_name, 80)} ({type(exc).__name__})", where=str(p),
                           fix="the file is damaged or not a checkpoint; copy it again") from None
     for key in ("model", "state_dict", "teacher"):
         if isinstance(sd, dict) and key in sd and isinstance(sd[key], dict):
             sd = sd[key]
     if not isinstance(sd, dict) or not all(isinstance(v, torch.Tensor) for v in sd.values()):
-        raise ConfigError(f"the weights file holds no state dict of tensors for timm model {backbone_name!r}",
+        raise ConfigError(f"the weights file holds no state dict of tensors for timm model {quote(backbone_name, 80)}",
                           where=str(p), fix="pass Meta's or timm's checkpoint file")
     return {k.removeprefix("backbone.").removeprefix("module."): v for k, v in sd.items()}
 
@@ -176,7 +176,7 @@ def load_backbone_weights(model: nn.Module, weights: str | Path, backbone_name: 
     path, key_map = resolve_weights(weights)
     if key_map is not None and PACKAGED_WEIGHTS[str(weights)][2] != backbone_name:
         raise ConfigError(f"the {weights} weights fit timm model {PACKAGED_WEIGHTS[str(weights)][2]!r}, not "
-                          f"{backbone_name!r}", fix=f"add --set backbone={PACKAGED_WEIGHTS[str(weights)][2]}")
+                          f"{quote(backbone_name, 80)}", fix=f"add --set backbone={PACKAGED_WEIGHTS[str(weights)][2]}")
     sd = read_state_dict(path, backbone_name)
     filter_fn = getattr(sys.modules.get(type(model).__module__), "checkpoint_filter_fn", None)
     if key_map is not None:
@@ -185,7 +185,7 @@ def load_backbone_weights(model: nn.Module, weights: str | Path, backbone_name: 
         try:
             sd = filter_fn(sd, model)
         except Exception as exc:
-            raise ConfigError(f"the weights do not fit timm model {backbone_name!r} ({type(exc).__name__}: {exc})",
+            raise ConfigError(f"the weights do not fit timm model {quote(backbone_name, 80)} ({type(exc).__name__}: {exc})",
                               where=str(path), fix=f"pass a checkpoint of {backbone_name}") from None
     own = model.state_dict()
     sd = {k: v for k, v in sd.items() if k in own or not k.startswith(("head", "classifier"))}
@@ -195,8 +195,8 @@ def load_backbone_weights(model: nn.Module, weights: str | Path, backbone_name: 
     if missing or unexpected or wrong:
         first = (missing or unexpected or wrong)[0]
         kind = "missing" if missing else ("unexpected" if unexpected else "of another shape")
-        raise ConfigError(f"the weights do not fit timm model {backbone_name!r}: {len(missing)} missing, "
-                          f"{len(unexpected)} unexpected, {len(wrong)} mis-shaped tensors (first {kind}: {first})",
+        raise ConfigError(f"the weights do not fit timm model {quote(backbone_name, 80)}: {len(missing)} missing, "
+                          f"{len(unexpected)} unexpected, {len(wrong)} mis-shaped tensors (first {kind}: {quote(first, 80)})",
                           where=str(path), fix=f"pass a checkpoint of {backbone_name}")
     model.load_state_dict(sd, strict=True)
 

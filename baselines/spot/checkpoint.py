@@ -32,7 +32,14 @@ from pathlib import Path
 from typing import Any
 
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.io import atomic_write_json, atomic_write_text, default_file_mode, sha256_file
+from spvtp_bench.io import (
+    JSONShapeError,
+    atomic_write_json,
+    atomic_write_text,
+    default_file_mode,
+    loads_json,
+    sha256_file,
+)
 from spvtp_bench.values import quote
 
 RUN_FORMAT = "spot-run"
@@ -105,9 +112,84 @@ def _schema_error(doc: Any, schema: dict[str, Any], what: str, where: Path) -> N
 
 def _read_json(p: Path, what: str, fix: str) -> Any:
     try:
-        return json.loads(p.read_text(encoding="utf-8"))
+        return loads_json(p.read_text(encoding="utf-8"))
+    except JSONShapeError as exc:
+        raise ConfigError(f"{what}: {exc}", where=str(p), fix=fix) from None
     except (OSError, ValueError, UnicodeDecodeError):
         raise ConfigError(f"{what} is unreadable or damaged", where=str(p), fix=fix) from None
+
+
+#: the most parameters (and buffer values) a SPOT model may have: about 8 GB in float32, ten times the paper's
+#: model (183 M); a larger configuration is refused before anything is allocated
+MAX_PARAMETERS = 2_000_000_000
+#: the longest safetensors header read (safetensors' own limit is 100 MB)
+MAX_HEADER_BYTES = 100_000_000
+#: safetensors dtype names -> torch dtype names
+_DTYPES = {"F64": "float64", "F32": "float32", "F16": "float16", "BF16": "bfloat16", "I64": "int64", "I32": "int32",
+           "I16": "int16", "I8": "int8", "U8": "uint8", "BOOL": "bool"}
+
+
+class TensorSpec:
+    """A tensor's name-free description, as a checkpoint's header or a model built on the meta device gives it."""
+
+    def __init__(self, shape: tuple[int, ...], dtype: Any) -> None:
+        self.shape, self.dtype = shape, dtype
+
+
+def model_layout(cfg: Any, where: str | Path) -> dict[str, TensorSpec]:
+    """The names, shapes and dtypes of ``SpotPolicy(cfg)``'s state, built on the meta device (no memory, no RNG).
+
+    Raises:
+        ConfigError: the model would hold more than ``MAX_PARAMETERS`` values.
+    """
+    import torch
+
+    from .modeling import SpotPolicy
+
+    with torch.device("meta"), torch.random.fork_rng(devices=[]):
+        sd = SpotPolicy(cfg).state_dict()
+    layout = {k: TensorSpec(tuple(int(n) for n in v.shape), v.dtype) for k, v in sd.items()}
+    n = sum(math.prod(t.shape) for t in layout.values())
+    if n > MAX_PARAMETERS:
+        raise ConfigError(f"the SPOT configuration builds a model of {n:,} parameters (at most {MAX_PARAMETERS:,}): "
+                          f"dim {cfg.dim}, {cfg.fusion_layers} fusion and {cfg.decoder_layers} decoder layers, "
+                          f"ffn_mult {cfg.ffn_mult}", where=str(where),
+                          fix="use a smaller configuration (dim, layers, ffn_mult)")
+    return layout
+
+
+def safetensors_layout(path: Path) -> dict[str, TensorSpec]:
+    """The tensors a safetensors file holds (name -> shape, dtype), read from its header only.
+
+    Raises:
+        ConfigError: the file is missing, shorter than its header says, or its header is not a safetensors header.
+    """
+    import torch
+
+    fix = "the file is truncated or damaged; retrain or restore it"
+    try:
+        with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            n = int.from_bytes(fh.read(8), "little")
+            if size < 8 or n > min(MAX_HEADER_BYTES, size - 8):
+                raise ValueError("header length")
+            header = loads_json(fh.read(n))
+    except (OSError, ValueError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read {path.name} ({type(exc).__name__})", where=str(path), fix=fix) from None
+    if not isinstance(header, dict):
+        raise ConfigError(f"{path.name} has no safetensors header", where=str(path), fix=fix)
+    out = {}
+    for name, entry in header.items():
+        if name == "__metadata__":
+            continue
+        shape = entry.get("shape") if isinstance(entry, dict) else None
+        dtype = _DTYPES.get(entry.get("dtype")) if isinstance(entry, dict) else None
+        if (dtype is None or not isinstance(shape, list)
+                or not all(isinstance(d, int) and not isinstance(d, bool) and d >= 0 for d in shape)):
+            raise ConfigError(f"{path.name} describes the tensor {quote(name, 80)} in a way safetensors does not",
+                              where=str(path), fix=fix)
+        out[name] = TensorSpec(tuple(shape), getattr(torch, dtype))
+    return out
 
 
 def read_run(run_dir: str | Path) -> dict[str, Any]:
@@ -131,7 +213,7 @@ def read_run(run_dir: str | Path) -> dict[str, Any]:
     sc = run["data"]["sample_config"]
     if run["data"]["variant"] != cfg.variant:
         raise ConfigError(f"run.json is inconsistent: data.variant {quote(run['data']['variant'])} but the model is "
-                          f"built for {cfg.variant!r}", where=str(p), fix="restore run.json, or retrain")
+                          f"built for {quote(cfg.variant, 80)}", where=str(p), fix="restore run.json, or retrain")
     if sc.get("horizon") != cfg.horizon or not isinstance(sc.get("history"), int) or sc["history"] < cfg.history:
         raise ConfigError(f"run.json is inconsistent: the samples (horizon {quote(sc.get('horizon'))}, history "
                           f"{quote(sc.get('history'))}) do not fit the model (H = {cfg.horizon}, K = {cfg.history})",
@@ -290,6 +372,35 @@ def read_training_state(ck: Path) -> dict[str, Any]:
     return out
 
 
+def training_state_problem(ts: Any) -> str | None:
+    """What makes ``ts`` no SPOT training state (None when it is one): an ``optimizer`` with ``state`` and
+    ``param_groups``, a ``scheduler`` dict, an ``rng_cpu`` that torch accepts as its CPU generator state, and
+    ``rng_cuda`` (optional) a list of byte tensors."""
+    import torch
+
+    if not isinstance(ts, dict) or not {"optimizer", "scheduler", "rng_cpu"} <= set(ts):
+        return "no optimizer, scheduler and rng_cpu"
+    opt = ts["optimizer"]
+    if not isinstance(opt, dict) or not isinstance(opt.get("state"), dict) or not isinstance(opt.get("param_groups"), list):
+        return "optimizer is not an optimiser state (state and param_groups)"
+    if not isinstance(ts["scheduler"], dict):
+        return "scheduler is not a scheduler state (a dict)"
+    rng = ts["rng_cpu"]
+    if not isinstance(rng, torch.Tensor) or rng.dtype != torch.uint8 or rng.dim() != 1:
+        return f"rng_cpu is {quote(rng, 60) if not isinstance(rng, torch.Tensor) else f'a {rng.dtype} tensor'}, " \
+               "not the byte tensor of a generator state"
+    try:
+        with torch.random.fork_rng(devices=[]):
+            torch.random.set_rng_state(rng)
+    except (RuntimeError, ValueError, TypeError):
+        return f"rng_cpu ({rng.numel()} bytes) is not a CPU generator state"
+    cuda = ts.get("rng_cuda", [])
+    if not isinstance(cuda, (list, tuple)) or not all(isinstance(t, torch.Tensor) and t.dtype == torch.uint8
+                                                      for t in cuda):
+        return "rng_cuda is not a list of generator states"
+    return None
+
+
 def migrate_run(run_dir: str | Path) -> list[Path]:
     """Re-save every 0.2-format checkpoint of a run (pickled ``training_state.pt``) in the safetensors + JSON format.
 
@@ -319,9 +430,10 @@ def migrate_run(run_dir: str | Path) -> list[Path]:
         state = _read_json(ck / "state.json", "checkpoint state.json", "retrain")
         if not isinstance(state, dict) or not isinstance(state.get("files"), dict):
             raise ConfigError("checkpoint state.json is not valid", where=str(ck / "state.json"), fix="retrain")
-        if not isinstance(ts, dict) or not {"optimizer", "scheduler", "rng_cpu"} <= set(ts):
-            raise ConfigError(f"{LEGACY_STATE_FILE} is not a SPOT training state (no optimizer, scheduler and rng_cpu)",
-                              where=str(legacy), fix="delete this checkpoint and resume from an earlier one, or retrain")
+        problem = training_state_problem(ts)
+        if problem is not None:  # checked before anything is rewritten
+            raise ConfigError(f"{LEGACY_STATE_FILE} is not a SPOT training state: {problem}", where=str(legacy),
+                              fix="delete this checkpoint and resume from an earlier one, or retrain")
         files = {k: v for k, v in state["files"].items() if k != LEGACY_STATE_FILE}
         try:
             files.update(write_training_state(ck, ts))
@@ -435,6 +547,13 @@ def load_policy(run_or_checkpoint: str | Path, device: str = "cpu") -> tuple[Any
     run = read_run(run_dir)
     state = verify_checkpoint(ck)
     cfg = SpotConfig.from_dict(run["model"])
+    # the shapes first, from the meta device and the files' headers: a run.json edited to a huge model (or a
+    # header that names huge tensors) is one line before any memory is taken
+    header = safetensors_layout(ck / MODEL_FILE)
+    if cfg.freeze_backbone:
+        bb_layout = safetensors_layout(run_dir / "backbone.safetensors")
+        header.update({_backbone_prefix() + "model." + k: v for k, v in bb_layout.items()})
+    check_tensors(model_layout(cfg, run_dir / "run.json"), header, ck, strict=True)
     with torch.random.fork_rng(devices=[]):
         model = SpotPolicy(cfg)
     sd = _load_tensors(ck / MODEL_FILE)

@@ -31,6 +31,7 @@ from typing import Any
 
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.prompts import VARIANTS
+from spvtp_bench.values import quote
 
 HEADS = ("flow", "diffusion")
 DIFFUSION_PREDICTIONS = ("epsilon", "sample")
@@ -171,10 +172,10 @@ class SpotConfig:
 
     def __post_init__(self) -> None:
         _check_types(self)
-        _check(self.variant in VARIANTS, f"unknown prompt variant {self.variant!r}", f"use one of {', '.join(VARIANTS)}")
-        _check(self.head in HEADS, f"unknown head {self.head!r}", f"use one of {', '.join(HEADS)}")
+        _check(self.variant in VARIANTS, f"unknown prompt variant {quote(self.variant, 80)}", f"use one of {', '.join(VARIANTS)}")
+        _check(self.head in HEADS, f"unknown head {quote(self.head, 80)}", f"use one of {', '.join(HEADS)}")
         _check(self.diffusion_prediction in DIFFUSION_PREDICTIONS,
-               f"unknown diffusion prediction {self.diffusion_prediction!r}", "use epsilon or sample")
+               f"unknown diffusion prediction {quote(self.diffusion_prediction, 80)}", "use epsilon or sample")
         for name in ("dim", "fusion_layers", "fusion_heads", "decoder_layers", "decoder_heads", "ffn_mult", "horizon",
                      "flow_steps", "diffusion_train_steps", "diffusion_inference_steps", "fourier_bands",
                      "backbone_image_size"):
@@ -189,7 +190,7 @@ class SpotConfig:
         _check(0.0 <= self.dropout < 1.0, f"dropout must be in [0, 1), got {self.dropout}", "use 0.0")
         _check(self.diffusion_inference_steps <= self.diffusion_train_steps,
                "diffusion_inference_steps exceeds diffusion_train_steps", "use fewer DDIM steps")
-        _check(self.feature_dtype in ("float16", "float32"), f"unknown feature dtype {self.feature_dtype!r}",
+        _check(self.feature_dtype in ("float16", "float32"), f"unknown feature dtype {quote(self.feature_dtype, 80)}",
                "use float16 or float32")
         _check_backbone_kwargs(self.backbone_kwargs)
 
@@ -255,8 +256,8 @@ class TrainConfig:
         _check_types(self)
         _check(self.lr > 0, f"lr must be > 0, got {self.lr}", "use e.g. 2e-4")
         _check(self.global_batch >= 1 and self.epochs >= 1, "global_batch and epochs must be >= 1", "use positive values")
-        _check(self.scheduler in SCHEDULERS, f"unknown scheduler {self.scheduler!r}", f"use one of {', '.join(SCHEDULERS)}")
-        _check(self.mixed_precision in MIXED_PRECISION, f"unknown mixed precision {self.mixed_precision!r}",
+        _check(self.scheduler in SCHEDULERS, f"unknown scheduler {quote(self.scheduler, 80)}", f"use one of {', '.join(SCHEDULERS)}")
+        _check(self.mixed_precision in MIXED_PRECISION, f"unknown mixed precision {quote(self.mixed_precision, 80)}",
                f"use one of {', '.join(MIXED_PRECISION)}")
         _check(self.val_every >= 1 and self.checkpoint_every >= 1 and self.keep_checkpoints >= 1,
                "val_every, checkpoint_every and keep_checkpoints must be >= 1", "use positive values")
@@ -335,7 +336,7 @@ def parse_overrides(pairs: list[str] | tuple[str, ...]) -> dict[str, Any]:
     for p in pairs:
         key, sep, value = p.partition("=")
         if not sep or not key:
-            raise ConfigError(f"setting {p!r} is not key=value", fix="write --set head=diffusion")
+            raise ConfigError(f"setting {quote(p, 80)} is not key=value", fix="write --set head=diffusion")
         try:
             out[key.replace("-", "_")] = json.loads(value)
         except ValueError:
@@ -350,7 +351,7 @@ def preset(name: str, variant: str | None = None, overrides: dict[str, Any] | No
 
         close = difflib.get_close_matches(name, list(PRESETS), n=1)
         hint = f"did you mean {close[0]!r}? " if close else ""
-        raise ConfigError(f"unknown preset {name!r}", fix=f"{hint}use one of {', '.join(PRESETS)}")
+        raise ConfigError(f"unknown preset {quote(name, 80)}", fix=f"{hint}use one of {', '.join(PRESETS)}")
     model_d, train_d = (dict(x) for x in PRESETS[name])
     if variant is not None:
         model_d["variant"] = variant
@@ -366,5 +367,5 @@ def preset(name: str, variant: str | None = None, overrides: dict[str, Any] | No
 
             close = difflib.get_close_matches(key, sorted(model_names | train_names), n=1)
             hint = f"did you mean {close[0]!r}? " if close else ""
-            raise ConfigError(f"unknown setting {key!r}", fix=f"{hint}see `spvtp-bench spot presets`")
+            raise ConfigError(f"unknown setting {quote(key, 80)}", fix=f"{hint}see `spvtp-bench spot presets`")
     return SpotConfig.from_dict(model_d), TrainConfig.from_dict(train_d)

@@ -20,7 +20,7 @@ import numpy as np
 
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import PredictorContext, SampleBatch
-from spvtp_bench.values import parse_bool, parse_device, parse_float, parse_int, parse_path
+from spvtp_bench.values import parse_bool, parse_device, parse_float, parse_int, parse_path, quote
 
 _LOADED: dict[tuple[str, str], tuple[Any, dict[str, Any], dict[str, Any]]] = {}
 #: checkpoint loads per process (the tests check that a run loads the model once)
@@ -162,7 +162,7 @@ class SpotPredictor:
 
     def _mismatch(self, what: str, trained: str, asked: str, fix: str) -> None:
         if not self.allow_mismatch:
-            raise ConfigError(f"checkpoint was trained on {what} {trained!r}, this run uses {asked!r}",
+            raise ConfigError(f"checkpoint was trained on {what} {quote(trained, 80)}, this run uses {quote(asked, 80)}",
                               where=self.checkpoint, fix=f"{fix}, or pass --predictor-arg allow_mismatch=true")
 
     def setup(self, context: PredictorContext) -> None:

@@ -25,12 +25,13 @@ import torch
 from spvtp_bench import __version__
 from spvtp_bench.data.config import SampleConfig
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.io import sha256_bytes, stable_int
+from spvtp_bench.io import refuse_cache_location, sha256_bytes, stable_int
 
 from .checkpoint import (
     MODEL_FILE,
     check_tensors,
     latest_checkpoint,
+    model_layout,
     policy_state,
     read_training_state,
     save_backbone,
@@ -145,9 +146,28 @@ def validate(policy: Any, samples: HarnessSamples, batch_size: int, max_batches:
     return out
 
 
+def _json_safe(value: Any) -> Any:
+    """``value`` with every non-finite float (NaN, Inf) as None, so the JSON written is JSON (``null``)."""
+    if isinstance(value, float):
+        return value if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value
+
+
 def _append_jsonl(path: Path, row: dict[str, Any]) -> None:
+    """Append one JSON line (non-finite numbers written as ``null``: JSON has no NaN)."""
     with open(path, "a", encoding="utf-8") as fh:
-        fh.write(json.dumps(row, sort_keys=True) + "\n")
+        fh.write(json.dumps(_json_safe(row), sort_keys=True, allow_nan=False) + "\n")
+
+
+def diverged(step: int, what: str, run_dir: Path) -> ConfigError:
+    """The one-line stop of a training whose loss or validation metrics are no longer finite."""
+    return ConfigError(f"training diverged at step {step}: {what}; no checkpoint holds this step", where=str(run_dir),
+                       fix="lower the learning rate with --set lr=..., or check the backbone weights for NaN, and train "
+                           "into a new --out")
 
 
 def run_conditions(device: torch.device, cfg: SpotConfig) -> dict[str, Any]:
@@ -177,6 +197,7 @@ def train(job: TrainJob) -> TrainResult:
     from .modeling import SpotPolicy
 
     cfg, tc, sc = job.model, job.train, job.sample_config
+    refuse_cache_location(job.feature_cache, "SPOT feature cache", option="--feature-cache")  # before any write
     if job.threads:
         torch.set_num_threads(job.threads)
     if cfg.history > sc.history:
@@ -196,6 +217,7 @@ def train(job: TrainJob) -> TrainResult:
     protocol_id = dataset_protocol_id(val.ds)
     data = HarnessSamples(str(job.data_root), manifest, "train", cfg.variant, sc, frame_cache, protocol_id)
 
+    model_layout(cfg, "SPOT config")  # a configuration too large to build is one line, before any allocation
     torch.manual_seed(job.seed)
     model = SpotPolicy(cfg, job.backbone_weights)
     weights_sha = state_sha256(model.backbone.model)
@@ -331,6 +353,12 @@ def train(job: TrainJob) -> TrainResult:
             last_loss = float(acc.reduce(loss.detach(), reduction="mean").item())
             global_step += 1
             step_in_epoch += 1
+            if not np.isfinite(last_loss):  # every process sees the same reduced loss, so all stop here
+                if main:
+                    _append_jsonl(run_dir / "log.jsonl", {"step": global_step, "epoch": epoch, "loss": last_loss,
+                                                          "lr": scheduler.get_last_lr()[0]})
+                bar.close()
+                raise diverged(global_step, f"the training loss is {last_loss}", run_dir)
             t_done = time.perf_counter()
             result.seconds_data += t_got - t_wait
             result.seconds_compute += t_done - t_got
@@ -357,6 +385,12 @@ def train(job: TrainJob) -> TrainResult:
             metrics = validate(model, val, max(1, G // world), tc.val_batches, memo, acc.autocast)
             _append_jsonl(run_dir / "val.jsonl", {"epoch": epoch, "step": global_step, **metrics})
             a = metrics["all"]
+            bad = [k for k in ("fde_cm", "pos_l2_cm", "s10_pct") if not isinstance(a.get(k), (int, float))
+                   or not np.isfinite(a[k])]
+            if bad:
+                bar.close()
+                raise diverged(global_step, f"the validation {', '.join(bad)} is not a finite number "
+                                            "(the model predicts NaN or Inf)", run_dir)
             bar.write(f"epoch {epoch}: val FDE {a['fde_cm']:.2f} cm, Pos.L2 {a['pos_l2_cm']:.2f} cm, "
                       f"S@10 {a['s10_pct']:.1f}% ({metrics['n_samples']} samples)")
         acc.wait_for_everyone()
@@ -381,6 +415,7 @@ def build_feature_cache(data_root: str, manifest: Any, cfg: SpotConfig, sample_c
 
     if not cfg.freeze_backbone:
         raise ConfigError("a trainable backbone has no feature cache", fix="use --set freeze_backbone=true")
+    refuse_cache_location(feature_cache, "SPOT feature cache", option="--feature-cache")
     sc = sample_config or SampleConfig()
     manifest = _load_manifest(manifest)
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))

@@ -19,6 +19,7 @@ from .. import __version__
 from ..errors import SubmissionError
 from ..io import canonical_json
 from ..types import BoolArray, IntArray
+from ..values import quote
 from .five_phase import (
     DEFAULT_FIVE_PHASE,
     FIVE_PHASE_VERSION,
@@ -194,7 +195,7 @@ class BundleSegmentation:
 def _check_bundle(gt: Any) -> None:
     version = gt.protocol.get("version")
     if not isinstance(version, int) or version < MIN_GT_VERSION:
-        raise SubmissionError(f"ground-truth bundle format version {version!r} predates phase analysis",
+        raise SubmissionError(f"ground-truth bundle format version {quote(version, 80)} predates phase analysis",
                               where=str(gt.directory), fix="rebuild it with `spvtp-bench gt DATA_ROOT --manifest M --out GT_DIR`")
     for key, e in gt.episodes.items():
         m = len(e.get("frame_index", ()))

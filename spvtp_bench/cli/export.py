@@ -37,6 +37,11 @@ def lerobot_command(data_root: str, manifest: str, out: str, split: str, variant
     """
     info = export_lerobot(data_root, manifest, out, split=split, variant=variant, config=config_from(kw),
                           repo_id=repo_id, overwrite=overwrite, progress=not no_progress)
+    for folder in info.get("removed_partials", []):
+        click.echo(f"removed {folder}: the partial export of an interrupted run", err=True)
+    for folder in info.get("other_partials", []):
+        click.echo(f"note: {folder} is a partial export of another run that may still be writing (remove it by "
+                   "hand if none is)", err=True)
     splits = ", ".join(f"{k} episodes {v}" for k, v in info["splits"].items())
     verb = "unchanged" if info.get("unchanged") else "wrote"
     click.echo(f"{verb} {out}: {info['n_episodes']} episodes, {info['n_frames']} frames at {info['fps']} fps ({splits})")

@@ -7,6 +7,7 @@ from typing import Any
 import click
 
 from ..errors import ConfigError
+from ..io import refuse_output_over_inputs
 from ..protocol import load_manifest
 from ..submission import build_gt, register_gt, registry_path, write_gt
 from ..submission.bundle import check_gt_output
@@ -53,6 +54,7 @@ def command(data_root: str | None, manifest: str, out: str, no_register: bool, o
         raise ConfigError("--data-seed, --width and --height describe a synthetic dataset", fix="add --synthetic SCALE")
     m = load_manifest(manifest)
     check_gt_output(out)  # a folder it may never write fails before the work
+    refuse_output_over_inputs(out, [data_root, manifest], "ground-truth bundle", replaces_folder=True)
     if synthetic is not None:
         p = _write_synthetic_gt(synthetic, data_seed, m, out, cfg, width, height, overwrite)
     else:

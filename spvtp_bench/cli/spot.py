@@ -78,9 +78,10 @@ def command() -> None:
 def train_command(seed: int, out: str, resume: bool, no_feature_cache: bool, stop_after_steps: int | None,
                   **kw: Any) -> None:
     """Train SPOT on the training split (one process, or under `accelerate launch` / `torchrun`)."""
-    from ..io import refuse_protected_output
+    from ..io import refuse_cache_location, refuse_protected_output
 
     refuse_protected_output(out, "SPOT run folder")
+    refuse_cache_location(kw["feature_cache"], "SPOT feature cache", option="--feature-cache")
     training = _spot()
     model, train = _configs(kw["preset"], kw["variant"], kw["settings"])
     job = training.TrainJob(
@@ -102,7 +103,9 @@ def train_command(seed: int, out: str, resume: bool, no_feature_cache: bool, sto
 def features_command(splits: tuple[str, ...], shard: str, **kw: Any) -> None:
     """Compute frozen-backbone tokens once per unique frame (resumable; split across processes with --shard)."""
     from ..harness.runner import parse_shard
+    from ..io import refuse_cache_location
 
+    refuse_cache_location(kw["feature_cache"], "SPOT feature cache", option="--feature-cache")
     training = _spot()
     if kw["threads"]:
         import torch

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..types import BoolArray, Float32Array, UInt8Array
+from ..values import quote
 from .config import SampleConfig
 from .episodes import Episode, EpisodeIndex, scan_data_root
 from .frames import FrameCache, FrameSource
@@ -90,7 +91,7 @@ class EgoSPTDataset:
                 manifest = Path(manifest).expanduser()
             self.manifest = manifest if isinstance(manifest, SplitManifest) else load_manifest(manifest)  # type: ignore[arg-type]
             if split not in SPLITS:
-                raise DataError(f"unknown split {split!r}", fix=f"use one of {', '.join(SPLITS)}")
+                raise DataError(f"unknown split {quote(split, 80)}", fix=f"use one of {', '.join(SPLITS)}")
             keys = self.manifest.keys(split)
         self.split = split if manifest is not None else "all"
         self._attach(scan_data_root(self.root, self.config, keys=keys), frames, cache_dir)

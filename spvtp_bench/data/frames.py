@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io import atomic_path, atomic_write_text, ensure_dir, sha256_bytes, sha256_file
+from ..io import atomic_path, atomic_write_text, ensure_dir, refuse_cache_location, sha256_bytes, sha256_file
 from ..types import IntArray, UInt8Array
 from .video import decode_frames
 
@@ -80,7 +80,9 @@ def cache_info(directory: str | Path | None = None) -> dict[str, Any]:
 
 
 def clear_cache(directory: str | Path | None = None) -> dict[str, Any]:
-    """Delete every frame cache entry (and the content-hash memo); other files are left alone."""
+    """Delete every frame cache entry (and the content-hash memo); other files are left alone. Never inside a data
+    root or a ground-truth bundle (``OutputError``)."""
+    refuse_cache_location(directory, "frame cache", option=f"--cache-dir or ${CACHE_ENV}")
     info = cache_info(directory)
     frames = Path(info["frames_directory"])
     removed = 0
@@ -98,6 +100,9 @@ class FrameCache:
     """Predecoded frames on disk, keyed by video content, frame indices, size and resize mode."""
 
     def __init__(self, directory: str | Path) -> None:
+        """Raises ``OutputError`` when ``directory`` lies in a ground-truth bundle or a data root (as an ``--out``
+        would), before anything is created."""
+        refuse_cache_location(directory, "frame cache", option=f"--cache-dir or ${CACHE_ENV}")
         self.directory = ensure_dir(Path(directory).expanduser() / "frames")
         self._hash_index_path = self.directory / HASH_INDEX
         try:

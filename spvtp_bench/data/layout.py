@@ -13,6 +13,7 @@ from pathlib import Path, PurePosixPath
 from typing import Any
 
 from ..errors import DataError
+from ..io import JSONShapeError, loads_json
 from ..values import QUOTE_LIMIT, quote
 
 ANNOTATIONS_FILE = "annotations_merged.json"
@@ -50,7 +51,7 @@ class EpisodeKey:
         parts = key.split("/")
         if len(parts) != 3 or not all(parts):
             raise DataError(
-                f"episode key {key!r} is not '<scene>/<task>/<episode>'",
+                f"episode key {quote(key, 80)} is not '<scene>/<task>/<episode>'",
                 fix="use keys like 'scene1/put_fork1_to_plate1/episode_000'",
             )
         return cls(*parts)
@@ -72,14 +73,14 @@ def normalise_episode_key(raw: str) -> EpisodeKey:
         if i >= 2 and i + 1 < len(parts):
             return EpisodeKey(parts[i - 2], parts[i - 1], parts[i + 1])
         raise DataError(
-            f"annotation key {raw!r} has '{PROCESSED_DIR}' but not '<scene>/<task>/{PROCESSED_DIR}/<episode>'",
+            f"annotation key {quote(raw, 80)} has '{PROCESSED_DIR}' but not '<scene>/<task>/{PROCESSED_DIR}/<episode>'",
             where=ANNOTATIONS_FILE,
             fix="key entries by '<scene>/<task>/<episode>'",
         )
     if len(parts) >= 3:
         return EpisodeKey(parts[-3], parts[-2], parts[-1])
     raise DataError(
-        f"annotation key {raw!r} does not name '<scene>/<task>/<episode>'",
+        f"annotation key {quote(raw, 80)} does not name '<scene>/<task>/<episode>'",
         where=ANNOTATIONS_FILE,
         fix="key entries by '<scene>/<task>/<episode>' or by the relative camera_1.mp4 path",
     )
@@ -189,8 +190,12 @@ def read_annotations(root: str | Path) -> AnnotationSet:
             where=str(path),
             fix=f"put {ANNOTATIONS_FILE} at the data root (see protocols/egospt-format.md)",
         )
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+    try:  # a repeated key is refused (JSON would keep its last value silently), as is a deep nesting
+        data = loads_json(path.read_text(encoding="utf-8"), unique_keys=True)
+    except JSONShapeError as exc:
+        fix = ("keep one entry per key: delete or merge the other" if exc.key is not None
+               else "write the annotations as protocols/annotations.schema.json gives them")
+        raise DataError(str(exc), where=str(path), fix=fix) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DataError(f"not valid JSON ({exc})", where=str(path), fix="repair or regenerate the file") from None
     if not isinstance(data, dict):

@@ -6,7 +6,6 @@ import difflib
 import importlib
 import importlib.util
 import inspect
-import json
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +30,18 @@ def register_predictor(name: str, target: str) -> None:
 
 
 def parse_value(text: str) -> Any:
-    """``--predictor-arg`` values: JSON when it parses (numbers, true/false, lists), else the string."""
+    """``--predictor-arg`` values: JSON when it parses (numbers, true/false, lists), else the string.
+
+    Raises:
+        ConfigError: the value nests lists and objects deeper than ``io.MAX_JSON_DEPTH`` levels.
+    """
+    from ..io import MAX_JSON_DEPTH, JSONShapeError, loads_json
+
     try:
-        return json.loads(text)
+        return loads_json(text)
+    except JSONShapeError:
+        raise ConfigError(f"a --predictor-arg value nests lists and objects more than {MAX_JSON_DEPTH} levels deep",
+                          fix=f"pass options nested at most {MAX_JSON_DEPTH} levels deep") from None
     except ValueError:
         return text
 
@@ -56,7 +64,7 @@ def parse_args(pairs: list[str] | tuple[str, ...]) -> dict[str, Any]:
             raise ConfigError(f"predictor argument name {quote(key)} is not a Python identifier",
                               fix="write --predictor-arg name=value with a name such as batch_size")
         if name in out:
-            raise ConfigError(f"predictor argument {name!r} is given twice", fix="pass each --predictor-arg once")
+            raise ConfigError(f"predictor argument {quote(name, 80)} is given twice", fix="pass each --predictor-arg once")
         out[name] = parse_value(value)
     return out
 
@@ -86,6 +94,8 @@ def _resolve(spec: str) -> Any:
         module = importlib.util.module_from_spec(mod_spec)
         try:
             mod_spec.loader.exec_module(module)
+        except SpvtpError:
+            raise  # the file's own one-line refusal (wrapping it would repeat its fix)
         except (Exception, SystemExit) as exc:  # a syntax error, an exception or exit() at import: one line
             raise _load_failed("importing the predictor file", str(path), exc) from exc
     else:
@@ -94,6 +104,8 @@ def _resolve(spec: str) -> Any:
         except ImportError as exc:
             raise ConfigError(f"cannot import {quote(target)} ({exception_line(exc)})",
                               fix="install the package or use file.py:Class") from exc
+        except SpvtpError:
+            raise
         except (Exception, SystemExit) as exc:
             raise _load_failed(f"importing {target}", target, exc) from exc
     try:

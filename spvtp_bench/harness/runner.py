@@ -73,9 +73,9 @@ def parse_shard(text: str) -> tuple[int, int]:
     try:
         i, n = (int(x) for x in text.split("/"))
     except ValueError:
-        raise ConfigError(f"shard {text!r} is not i/n", fix="write e.g. --shard 0/4") from None
+        raise ConfigError(f"shard {quote(text, 80)} is not i/n", fix="write e.g. --shard 0/4") from None
     if not 0 <= i < n:
-        raise ConfigError(f"shard {text!r} needs 0 <= i < n", fix="shards are numbered from 0")
+        raise ConfigError(f"shard {quote(text, 80)} needs 0 <= i < n", fix="shards are numbered from 0")
     return i, n
 
 
@@ -284,8 +284,10 @@ def _describe_difference(found: dict[bytes, bytes | None], want: dict[bytes, byt
 
 def _notes_dict(raw: bytes | None) -> dict[str, Any] | None:
     """A file's ``spvtp.notes`` as a dict (None when absent or not a JSON object)."""
+    from ..io import loads_json
+
     try:
-        value = json.loads(raw) if raw else {}
+        value = loads_json(raw) if raw else {}
     except ValueError:
         return None
     return value if isinstance(value, dict) else None

@@ -82,6 +82,7 @@ from ..io import (
 )
 from ..submission.bundle import source_sha256
 from ..types import Float32Array, FloatArray
+from ..values import check_text, quote
 
 EXPORT_FORMAT = "spvtp-lerobot-export"
 EXPORT_VERSION = 1
@@ -90,6 +91,8 @@ EXPORT_INFO = Path("meta") / "spvtp_export.json"
 MIN_LEROBOT = (0, 7)
 EXTRA_FIX = "pip install 'spvtp-bench[lerobot]' (the extra needs Python >= 3.12)"
 DEFAULT_REPO_ID = "spvtp/egospt"
+#: the longest --repo-id (a Hub repository id is at most 96 characters per part)
+MAX_REPO_ID = 200
 DEFAULT_VARIANT = "vision_bbox_and_bbox"
 #: the relative tolerance on ``source fps / stride`` being a whole number (29.97 fps / 3 gives 10 steps/s)
 FPS_TOLERANCE = 0.01
@@ -375,11 +378,11 @@ def check_export_output(out: str | Path, inputs: Sequence[str | Path | None]) ->
     """Check that the export may write to ``out``; return (path, state, the info of an export already there).
 
     Raises:
-        OutputError: ``out`` lies in a data root or a ground-truth bundle, in (or is) an input, cannot be
-            written, or is a non-empty folder that is not a LeRobot export of spvtp-bench.
+        OutputError: ``out`` lies in a data root or a ground-truth bundle, in (or is, or holds) an input, cannot
+            be written, or is a non-empty folder that is not a LeRobot export of spvtp-bench.
     """
     refuse_protected_output(out, "LeRobot dataset")
-    refuse_output_over_inputs(out, inputs, "LeRobot dataset")
+    refuse_output_over_inputs(out, inputs, "LeRobot dataset", replaces_folder=True)  # neither inside the other
     p = check_output_path(out, folder=True)
     state, info = _existing_output(p)
     if state == "other":
@@ -409,10 +412,11 @@ def plan_lerobot_export(
     """
     config = config or SampleConfig()
     if split not in SPLITS:
-        raise ConfigError(f"unknown split {split!r}", fix=f"use one of {', '.join(SPLITS)}")
+        raise ConfigError(f"unknown split {quote(split, 80)}", fix=f"use one of {', '.join(SPLITS)}")
     variant = check_variant(variant)
+    check_text("repo id", repo_id, max_len=MAX_REPO_ID)
     if repo_id.count("/") != 1 or not all(repo_id.split("/")) or any(c.isspace() for c in repo_id):
-        raise ConfigError(f"repo id {repo_id!r} is not '<owner>/<name>'", fix=f"e.g. --repo-id {DEFAULT_REPO_ID}")
+        raise ConfigError(f"repo id {quote(repo_id, 80)} is not '<owner>/<name>'", fix=f"e.g. --repo-id {DEFAULT_REPO_ID}")
     manifest_path = None if isinstance(manifest, SplitManifest) else Path(manifest).expanduser()
     m = manifest if isinstance(manifest, SplitManifest) else load_manifest(manifest_path)  # type: ignore[arg-type]
     out_path, state, info = check_export_output(out, [data_root, manifest_path])
@@ -421,11 +425,12 @@ def plan_lerobot_export(
     have = {str(e.key) for e in ds.episodes}
     missing = [k for k in m.keys(split) if k not in have]
     if missing:
-        reasons = [p.line() for p in ds.index.problems if p.key == missing[0]]
+        first = next((p for p in ds.index.problems if p.key == missing[0]), None)
+        # the problem's own fix joins the fix, so the line holds one "(fix: ...)" only
         raise DataError(f"{len(missing)} episode(s) of the {split} split are unusable, first {missing[0]}"
-                        + (f": {reasons[0]}" if reasons else ""), where=str(ds.root),
-                        fix="run `spvtp-bench check DATA_ROOT` and repair the data, or rebuild the manifest "
-                            "(with the same --horizon/--history/--stride)")
+                        + (f": [{first.code}] {first.what}" if first else ""), where=str(ds.root),
+                        fix=(f"{first.fix}; " if first else "") + "run `spvtp-bench check DATA_ROOT` and repair the "
+                            "data, or rebuild the manifest with the same --horizon/--history/--stride")
     if not ds.episodes:
         raise DataError(f"the {split} split has no episodes", where=str(ds.root), fix="use another --split or manifest")
 
@@ -485,15 +490,72 @@ def export_lerobot(
     """
     dataset_cls = require_lerobot()
     plan = plan_lerobot_export(data_root, manifest, out, split, variant, config, repo_id, overwrite)
+    removed, kept = remove_stale_partials(plan.out)
+    said = {"removed_partials": [str(p) for p in removed], "other_partials": [str(p) for p in kept]}
     if plan.up_to_date:
-        return {**(read_export_info(plan.out) or {}), "unchanged": True}
-    return write_export(plan, dataset_cls, progress=progress)
+        return {**(read_export_info(plan.out) or {}), "unchanged": True, **said}
+    return {**write_export(plan, dataset_cls, progress=progress), **said}
+
+
+#: the file in a partial export folder that names the process writing it (``<host> <pid>``)
+PARTIAL_OWNER = "owner"
+
+
+def _partial_prefix(out: Path) -> str:
+    return f".{out.name}.partial-"
+
+
+def _owner_alive(folder: Path) -> bool | None:
+    """Whether the process that writes the partial export ``folder`` still runs (None: cannot tell)."""
+    import socket
+
+    try:
+        host, pid_text = (folder / PARTIAL_OWNER).read_text(encoding="ascii").split()
+        pid = int(pid_text)
+    except (OSError, ValueError, UnicodeDecodeError):
+        return None
+    if host != socket.gethostname() or pid <= 0:
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # it runs, as another user
+        return True
+    return True
+
+
+def remove_stale_partials(out: str | Path) -> tuple[list[Path], list[Path]]:
+    """Remove the hidden partial folders an interrupted export of ``out`` left beside it (``.OUT.partial-*``).
+
+    A partial folder is stale when the process named in its ``owner`` file ran on this machine and is gone.
+    Returns (the folders removed, the partial folders left alone because their writer may still run or is
+    unknown: the export says so, so they can be removed by hand).
+    """
+    out = Path(out)
+    removed: list[Path] = []
+    kept: list[Path] = []
+    try:
+        siblings = sorted(out.parent.glob(_partial_prefix(out) + "*"))
+    except OSError:
+        return removed, kept
+    for d in siblings:
+        if not d.is_dir() or d.is_symlink():
+            continue
+        if _owner_alive(d) is False:
+            shutil.rmtree(d, ignore_errors=True)
+            (removed if not d.exists() else kept).append(d)
+        else:
+            kept.append(d)
+    return removed, kept
 
 
 def write_export(plan: LeRobotExportPlan, dataset_cls: Any, progress: bool = False) -> dict[str, Any]:
     """Write ``plan`` with LeRobot's ``LeRobotDataset`` class into a hidden sibling of ``plan.out``, then rename.
 
-    On any failure (or an interrupt) the sibling is removed and ``plan.out`` is left as it was.
+    On any failure (or an interrupt) the sibling is removed and ``plan.out`` is left as it was; a sibling a killed
+    process left behind names that process (``PARTIAL_OWNER``) and the next export removes it
+    (``remove_stale_partials``).
     """
     from lerobot.datasets.io_utils import write_info
     from tqdm import tqdm
@@ -501,11 +563,14 @@ def write_export(plan: LeRobotExportPlan, dataset_cls: Any, progress: bool = Fal
     out = plan.out
     ensure_dir(out.parent)
     try:
-        work = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+        work = Path(tempfile.mkdtemp(prefix=_partial_prefix(out), dir=out.parent))
     except OSError as exc:
         raise OutputError(f"cannot write here ({exc.strerror or type(exc).__name__})", where=str(out.parent),
                           fix="choose another --out") from None
     try:
+        import socket
+
+        (work / PARTIAL_OWNER).write_text(f"{socket.gethostname()} {os.getpid()}\n", encoding="ascii")
         root = work / "dataset"
         ds = plan.dataset
         first_frames = FirstFrames(ds, plan.variant)

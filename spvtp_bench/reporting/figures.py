@@ -22,6 +22,7 @@ import numpy as np
 from ..errors import ConfigError, SubmissionError
 from ..io import atomic_path, ensure_dir, refuse_protected_output
 from ..types import FloatArray, IntArray
+from ..values import quote
 
 #: bump when a figure's content changes (the leaderboard caches figures by it)
 PLOTS_VERSION = 1
@@ -442,12 +443,12 @@ def load_model(path: str | Path, gt: Any) -> Any:
 def pick_group(preds: Any, condition: str, seed: int | None) -> tuple[int | None, np.ndarray, np.ndarray]:
     """(seed, GT rows (n,), actions (n, H, 10)) of one condition and seed (default: the first seed)."""
     if condition not in preds.conditions:
-        raise SubmissionError(f"the predictions have no rows under condition {condition!r} "
+        raise SubmissionError(f"the predictions have no rows under condition {quote(condition, 80)} "
                               f"(they have {', '.join(preds.conditions)})", fix="pass --condition naming one they have")
     seeds = preds.seeds(condition)
     s = seeds[0] if seed is None else seed
     if s not in seeds:
-        raise SubmissionError(f"the predictions have no seed {s} under {condition!r} (they have {seeds})",
+        raise SubmissionError(f"the predictions have no seed {s} under {quote(condition, 80)} (they have {seeds})",
                               fix="pass --seed naming one they have")
     rows, acts = preds.groups[(condition, s)]
     return s, np.asarray(rows), np.asarray(acts)
@@ -461,7 +462,7 @@ def episode_arrays(gt: Any, key: str | None) -> tuple[str, dict[str, Any]]:
         import difflib
 
         close = difflib.get_close_matches(key, keys, 1)
-        raise SubmissionError(f"episode {key!r} is not a validation episode of the bundle",
+        raise SubmissionError(f"episode {quote(key, 80)} is not a validation episode of the bundle",
                               fix=(f"did you mean {close[0]!r}? " if close else "") + "pass one of its episode keys")
     return key, gt.episodes[key]
 
@@ -569,7 +570,7 @@ def plot_chunk(predictions: Sequence[str | Path], out: str | Path, gt_dir: str |
         cand = np.flatnonzero(gt.episode_keys == key)
         sample_id = str(gt.sample_ids[cand[np.argmin(gt.t[cand])]])
     if sample_id not in index:
-        raise SubmissionError(f"sample {sample_id!r} is not in the ground truth", fix="pass a sample id of samples.parquet")
+        raise SubmissionError(f"sample {quote(sample_id, 80)} is not in the ground truth", fix="pass a sample id of samples.parquet")
     row = index[sample_id]
     hit = np.flatnonzero(rows == row)
     if not len(hit):
@@ -654,7 +655,7 @@ def plot_interventions(models: Sequence[str | Path], out: str | Path, gt_dir: st
                                   "change", where=str(m), fix="add the correct condition (spvtp-bench interventions)")
         per = model_effects(preds, gt, resamples, seed)
         if not per:
-            raise SubmissionError(f"model {preds.label!r} has no prompt conditions besides 'correct': nothing to draw",
+            raise SubmissionError(f"model {quote(preds.label, 80)} has no prompt conditions besides 'correct': nothing to draw",
                                   where=str(m), fix="add its intervention files (spvtp-bench interventions), or "
                                   "leave it out")
         effects[preds.label if preds.label not in effects else f"{preds.label} [{Path(m).name}]"] = per
@@ -708,7 +709,7 @@ def plot_prompts(data_root: str | Path, manifest: str | Path, out: str | Path, e
     keys = [str(e.key) for e in ds.episodes]
     key = episode or (sorted(keys)[0] if keys else None)
     if key not in keys:
-        raise SubmissionError(f"episode {key!r} is not a usable validation episode", fix="pass --episode KEY")
+        raise SubmissionError(f"episode {quote(key, 80)} is not a usable validation episode", fix="pass --episode KEY")
     boxes = {str(e.key): e.annotation.normalised() for e in ds.episodes}
     cond = PromptConditioner(boxes, dataset_protocol_id(ds), seed)  # type: ignore[arg-type]
     frame = EpisodeReader(ds.episodes[keys.index(key)], ds.config).first_frame_source_resolution()

@@ -10,7 +10,6 @@ folder are refused, never followed.
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -19,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io import canonical_json
+from ..io import MAX_JSON_DEPTH, JSONShapeError, canonical_json, loads_json
 from ..submission import (
     DEFAULT_CONDITION,
     META_MODEL,
@@ -49,6 +48,7 @@ CODES = {
     "seed_mismatch": "the predictions' seeds differ from the card's training_seeds",
     "score_failed": "scoring refused the predictions",
     "outside_link": "a symbolic link whose target lies outside the submission folder",
+    "linked_submission": "the submission folder is a symbolic link (never followed)",
 }
 
 
@@ -207,7 +207,11 @@ def read_card(directory: Path) -> tuple[dict[str, Any] | None, list[Issue]]:
         if size > MAX_CARD_BYTES:
             return None, [_issue("invalid_card", f"{SUBMISSION_FILE} is {size:,} bytes (at most {MAX_CARD_BYTES:,})",
                                  "keep the card to its fields (see protocols/submission.schema.json)", path)]
-        card = json.loads(path.read_text(encoding="utf-8"))
+        card = loads_json(path.read_text(encoding="utf-8"))
+    except JSONShapeError as exc:  # refused before the parser and the schema recurse into it
+        return None, [_issue("invalid_card", f"{SUBMISSION_FILE}: {exc}",
+                             "write the card's fields as protocols/submission.schema.json gives them, nested at most "
+                             f"{MAX_JSON_DEPTH} levels deep", path)]
     except (OSError, ValueError) as exc:
         return None, [_issue("invalid_card", f"not valid JSON ({type(exc).__name__}: {exc})",
                              "write the card as a JSON object (see protocols/submission.schema.json)", path)]

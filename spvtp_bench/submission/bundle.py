@@ -29,10 +29,11 @@ from ..io import (
     check_output_path,
     ensure_dir,
     output_error,
+    path_forms,
     sha256_bytes,
 )
 from ..metrics.core import DEFAULT_THRESHOLDS
-from ..values import shown
+from ..values import quote, shown
 from .contract import ACTION_DIM, META_PROTOCOL
 
 GT_FORMAT = "spvtp-gt-bundle"
@@ -274,12 +275,14 @@ def _missing_validation_episodes(ds: Any) -> None:
     have = {str(e.key) for e in ds.episodes}
     missing = [k for k in wanted if k not in have]
     if missing:
-        reasons = [p.line() for p in ds.index.problems if p.key in missing]
+        first = next((p for p in ds.index.problems if p.key == missing[0]), None)
+        # the problem's own fix joins the fix, so the line holds one "(fix: ...)" only
         raise DataError(
             f"{len(missing)} validation episode(s) are unusable, first {missing[0]}"
-            + (f": {reasons[0]}" if reasons else ""),
+            + (f": [{first.code}] {first.what}" if first else ""),
             where=str(ds.root),
-            fix="run `spvtp-bench check DATA_ROOT` and repair the data, or rebuild the manifest",
+            fix=(f"{first.fix}; " if first else "") + "run `spvtp-bench check DATA_ROOT` and repair the data, or "
+                "rebuild the manifest",
         )
 
 
@@ -388,14 +391,14 @@ def check_gt_output(out: str | Path, protocol_id: str | None = None, overwrite: 
         OutputError: one of the above, or ``out`` cannot be written.
     """
     path = Path(out).expanduser()
-    absolute = Path(os.path.abspath(path))
-    for d in [absolute, *absolute.parents]:
-        if (d / "annotations_merged.json").is_file():
-            raise OutputError(f"refusing to write the ground-truth bundle into an EgoSPT data root ({d})",
-                              where=str(path), fix="choose a --out folder outside the data root")
-        if d != absolute and (d / "protocol.json").is_file() and (d / "samples.parquet").is_file():
-            raise OutputError(f"refusing to write a ground-truth bundle inside another bundle ({d})", where=str(path),
-                              fix="choose a --out folder outside it")
+    for absolute in path_forms(path):  # as written and through every link
+        for d in [absolute, *absolute.parents]:
+            if (d / "annotations_merged.json").is_file():
+                raise OutputError(f"refusing to write the ground-truth bundle into an EgoSPT data root ({d})",
+                                  where=str(path), fix="choose a --out folder outside the data root")
+            if d != absolute and (d / "protocol.json").is_file() and (d / "samples.parquet").is_file():
+                raise OutputError(f"refusing to write a ground-truth bundle inside another bundle ({d})",
+                                  where=str(path), fix="choose a --out folder outside it")
     check_output_path(path, folder=True)
     try:
         entries = sorted(path.iterdir()) if path.is_dir() else []
@@ -477,7 +480,7 @@ def load_gt(gt_dir: str | Path, verify: bool = True) -> GroundTruth:
         raise SubmissionError("protocol.json is not a spvtp ground-truth bundle", where=str(d / "protocol.json"),
                               fix="point --gt at the folder written by `spvtp-bench gt`")
     if protocol.get("version") != GT_VERSION:
-        raise _bundle_error(f"bundle format version {protocol.get('version')!r}; this spvtp-bench reads version "
+        raise _bundle_error(f"bundle format version {quote(protocol.get('version'), 80)}; this spvtp-bench reads version "
                             f"{GT_VERSION}", d)
     lacking = [k for k in PROTOCOL_FIELDS if k not in protocol]
     if lacking:

@@ -17,7 +17,7 @@ import numpy as np
 from .. import __version__
 from ..errors import ConfigError, SubmissionError
 from ..geometry import rot6d_is_degenerate
-from ..io import atomic_path, canonical_json
+from ..io import MAX_JSON_DEPTH, atomic_path, canonical_json, json_depth
 from ..values import QUOTE_LIMIT, check_text, control_characters
 
 ACTION_DIM = 10
@@ -135,7 +135,8 @@ def _strings_of(obj: Any) -> Iterator[str]:
 
 
 def check_meta_text(key: str, text: str, decoded: Any = None) -> None:
-    """Refuse a metadata value that is too long for its key or holds a control character.
+    """Refuse a metadata value that is too long for its key, holds a control character or (predictor options,
+    notes: read as JSON) nests brackets deeper than ``io.MAX_JSON_DEPTH``.
 
     ``decoded``: the JSON value ``text`` encodes (predictor options), whose strings are checked too.
 
@@ -144,6 +145,9 @@ def check_meta_text(key: str, text: str, decoded: Any = None) -> None:
     """
     limit = META_TEXT_LIMITS.get(key, QUOTE_LIMIT)
     check_text(key, text, max_len=limit)
+    if key in (META_PREDICTOR_OPTIONS, META_NOTES) and json_depth(text, stop_above=MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
+        raise ConfigError(f"{key} nests brackets more than {MAX_JSON_DEPTH} levels deep",
+                          fix=f"write {key} with lists and objects nested at most {MAX_JSON_DEPTH} levels deep")
     for part in _strings_of(decoded):
         if control_characters(part):
             check_text(f"a string of {key}", part, max_len=limit)

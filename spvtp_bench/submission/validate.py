@@ -7,7 +7,6 @@ exactly what ``score`` scores.
 
 from __future__ import annotations
 
-import contextlib
 import difflib
 import json
 from collections.abc import Sequence
@@ -18,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..io import canonical_json
+from ..io import MAX_JSON_DEPTH, JSONShapeError, canonical_json, loads_json
 from ..values import QUOTE_LIMIT, quote, shown
 from .bundle import GroundTruth
 from .contract import (
@@ -27,6 +26,7 @@ from .contract import (
     DEFAULT_CONDITION,
     KNOWN_CONDITIONS,
     META_MODEL,
+    META_NOTES,
     META_PREDICTOR_OPTIONS,
     META_PROTOCOL,
     META_TEXT_LIMITS,
@@ -134,15 +134,24 @@ def _examples(ids: np.ndarray | list[str], k: int = 5) -> list[str]:
 
 
 def _text_issue(meta: dict[str, str], f: str) -> tuple[str, Issue] | None:
-    """``bad_text``: the first spvtp text metadata value that is too long or holds a control character, and its
-    key."""
+    """``bad_text``: the first spvtp text metadata value that is too long, holds a control character or (predictor
+    options, notes) nests brackets deeper than ``io.MAX_JSON_DEPTH``, and its key."""
     for key in META_TEXT_LIMITS:
         if key not in meta:
             continue
         decoded = None
-        if key == META_PREDICTOR_OPTIONS:
-            with contextlib.suppress(ValueError):
-                decoded = json.loads(meta[key])
+        if key in (META_PREDICTOR_OPTIONS, META_NOTES):  # both are read as JSON (notes: the run's settings)
+            try:
+                decoded = loads_json(meta[key])
+            except JSONShapeError as exc:
+                what = "a JSON object of the predictor's options" if key == META_PREDICTOR_OPTIONS else "one line"
+                return key, Issue("bad_text", f"schema metadata: {key}: {exc}",
+                                  f"write {key} as {what} with brackets nested at most {MAX_JSON_DEPTH} levels deep",
+                                  f)
+            except ValueError:
+                decoded = None
+            if key == META_NOTES:
+                decoded = None  # notes are free text: only their nesting is checked here
         try:
             check_meta_text(key, meta[key], decoded)
         except ConfigError as exc:
@@ -317,12 +326,13 @@ def _metadata_issues(table: Any, gt: GroundTruth, f: str) -> tuple[dict[str, str
                             _metadata_fix(meta_errors[0], meta, gt), f))
     if META_PREDICTOR_OPTIONS in meta:
         try:
-            opts = json.loads(meta[META_PREDICTOR_OPTIONS])
-        except ValueError:
+            opts = loads_json(meta[META_PREDICTOR_OPTIONS])
+        except ValueError:  # too deep: bad_text already; not JSON: said below
             opts = None
         if isinstance(opts, dict):
             meta[META_PREDICTOR_OPTIONS] = canonical_json(opts).decode()  # compared as canonical JSON
-        elif not meta_errors:  # the schema's own message is enough when it already objected
+        elif not meta_errors and (text_issue is None or text_issue[0] != META_PREDICTOR_OPTIONS):
+            # the schema's own message (or bad_text) is enough when it already objected
             issues.append(Issue("missing_metadata", f"{META_PREDICTOR_OPTIONS} is not a JSON object",
                                 f"write {META_PREDICTOR_OPTIONS} as a JSON object of the predictor's options, "
                                 "or leave it out", f))

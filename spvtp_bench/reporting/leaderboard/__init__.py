@@ -52,7 +52,9 @@ from .build import (
     RANKING_RULE,
     RELIANCE_CONDITIONS,
     Leaderboard,
+    SubmissionEntries,
     build_leaderboard,
+    check_cache_dir,
     check_folder,
     check_metric,
     check_submission,
@@ -61,6 +63,7 @@ from .build import (
     list_submissions,
     named_protocols,
     read_phase_views,
+    submission_entries,
 )
 from .cache import (
     CACHE_VERSION,
@@ -80,10 +83,11 @@ __all__ = [
     "CACHE_VERSION", "CODES", "DEFAULT_METRIC", "ENTRY_FILE", "FIGURES_DIR", "LEADERBOARD_SCHEMA", "LEADERBOARD_VERSION",
     "MAX_CARD_BYTES", "MAX_EPOCH", "MAX_MESSAGE", "METRICS", "MULTILINE_FIELDS", "N_MAIN_METRICS", "PHASE_GROUPS",
     "RANKING_RULE", "RELIANCE_CONDITIONS", "SUBMISSION_FILE", "Leaderboard", "PairResult", "SeedValues",
-    "SubmissionCheck", "VariantScore", "_entry_content", "build_leaderboard", "cache_key", "check_folder",
+    "SubmissionCheck", "SubmissionEntries", "VariantScore", "_entry_content", "build_leaderboard", "cache_key",
+    "check_cache_dir", "check_folder",
     "check_metric", "check_site_out", "check_submission", "condition_effects", "default_build_time", "default_cache_dir",
     "drop_identical_duplicates", "embed_json", "fill_template", "find_gt", "group_by_variant", "higher_is_better",
     "inspect_submission", "list_submissions", "metric_label", "named_protocols", "paired_differences", "predictions_files",
     "public_data", "rank_view", "read_card", "read_entry", "read_phase_views", "render_page", "rows_digest",
-    "scan_folder", "score_cached", "strict_json", "tier_ranks", "tiers", "verify_entry", "write_site",
+    "scan_folder", "score_cached", "strict_json", "submission_entries", "tier_ranks", "tiers", "verify_entry", "write_site",
 ]

@@ -18,7 +18,7 @@ import numpy as np
 
 from ... import __version__
 from ...errors import ConfigError, SubmissionError
-from ...io import atomic_write_text, canonical_json, ensure_dir, sha256_bytes
+from ...io import atomic_write_text, canonical_json, ensure_dir, refuse_cache_location, sha256_bytes
 from ...metrics.core import VALUE_KEYS
 from ...submission import DEFAULT_CONDITION, GroundTruth, Issue
 from ...values import parse_int, quote
@@ -28,6 +28,7 @@ from ..submissions import (
     SubmissionCheck,
     VariantScore,
     _clip,
+    _display_name,
     _file_keys,
     _issue,
     _relative,
@@ -70,7 +71,7 @@ def check_metric(metric: str) -> str:
 
         close = difflib.get_close_matches(metric, VALUE_KEYS, 1)
         hint = f"did you mean {close[0]!r}? " if close else ""
-        raise SubmissionError(f"unknown primary metric {metric!r}", fix=f"{hint}use one of {', '.join(VALUE_KEYS)}")
+        raise SubmissionError(f"unknown primary metric {quote(metric, 80)}", fix=f"{hint}use one of {', '.join(VALUE_KEYS)}")
     return metric
 
 
@@ -187,6 +188,7 @@ def check_folder(directory: str | Path, gt_dir: str | Path | None = None,
     if not d.is_dir():
         raise SubmissionError("submission folder not found", where=str(d),
                               fix="point at a folder holding submission.json and the predictions files")
+    check_cache_dir(cache_dir, d, "the submission folder")
     inspected = inspect_submission(d)
     if gt_dir is None and inspected.issues and not named_protocols([d]):
         inspected.notes.append("not validated against a ground truth: no readable predictions file names a "
@@ -195,6 +197,18 @@ def check_folder(directory: str | Path, gt_dir: str | Path | None = None,
     gt = find_gt([d], gt_dir)  # several protocol ids named in the folder: refused, as by the leaderboard
     cache = ensure_dir(Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir())
     return check_submission(d, gt, cache, inspected=inspected)
+
+
+def check_cache_dir(cache_dir: str | Path | None, submissions: str | Path,
+                    kind: str = "the submissions folder") -> None:
+    """Refuse a scoring cache inside a ground-truth bundle, a data root, or the submissions (or the one submission)
+    the build reads (cache files there would become part of a submission), or one that holds them.
+
+    Raises:
+        OutputError: naming the folder and ``--cache-dir``.
+    """
+    refuse_cache_location(cache_dir if cache_dir is not None else default_cache_dir(), "scoring cache",
+                          inside_of=[(Path(submissions).expanduser(), kind)])
 
 
 @dataclass
@@ -211,17 +225,48 @@ class Leaderboard:
         return sum(c.cached for c in self.checks)
 
 
-def list_submissions(submissions_dir: str | Path) -> list[Path]:
-    """The submission folders (every non-hidden sub-folder), sorted by name."""
+@dataclass
+class SubmissionEntries:
+    """What a submissions folder holds: submission folders, symbolic links (refused, never followed) and other
+    entries that are no submission (plain files: skipped, said). Hidden entries are left out. Each sorted."""
+
+    folders: list[Path]
+    links: list[Path]
+    others: list[Path]
+
+
+def submission_entries(submissions_dir: str | Path) -> SubmissionEntries:
+    """The entries of a submissions folder, sorted by name (see ``SubmissionEntries``).
+
+    Raises:
+        SubmissionError: the folder does not exist, or holds neither a submission folder nor a link.
+    """
     d = Path(submissions_dir).expanduser()
     if not d.is_dir():
         raise SubmissionError("submissions folder not found", where=str(d),
                               fix="point at a folder holding one sub-folder per submission")
-    subs = sorted(p for p in d.iterdir() if p.is_dir() and not p.name.startswith("."))
-    if not subs:
+    entries = sorted(p for p in d.iterdir() if not p.name.startswith("."))
+    out = SubmissionEntries([p for p in entries if p.is_dir() and not p.is_symlink()],
+                            [p for p in entries if p.is_symlink()],
+                            [p for p in entries if not p.is_symlink() and not p.is_dir()])
+    if not out.folders and not out.links:
         raise SubmissionError("the folder holds no submission folders", where=str(d),
                               fix="put each submission (submission.json and its predictions files) in its own sub-folder")
-    return subs
+    return out
+
+
+def list_submissions(submissions_dir: str | Path) -> list[Path]:
+    """The submission folders (every non-hidden sub-folder that is not a symbolic link), sorted by name."""
+    return submission_entries(submissions_dir).folders
+
+
+def linked_submission(link: Path) -> SubmissionCheck:
+    """The refusal of an entry of the submissions folder that is a symbolic link: it is never followed (a link to
+    ``/`` would have the build walk the file system), so nothing of it is read."""
+    chk = SubmissionCheck(_display_name(link.name), link, None, [_issue(
+        "linked_submission", "the submission is a symbolic link, which the leaderboard does not follow",
+        "put the submission folder itself into the submissions folder (copy it, do not link it)", link)])
+    return _finish(chk)
 
 
 #: how many protocol ids the "several protocols" refusal quotes
@@ -295,16 +340,25 @@ def build_leaderboard(submissions_dir: str | Path, gt_dir: str | Path | None = N
 
     check_metric(metric)
     check_bootstrap_options(resamples, seed)
-    subs = list_submissions(submissions_dir)
+    found = submission_entries(submissions_dir)
+    subs = found.folders
+    check_cache_dir(cache_dir, submissions_dir)
+    if not subs:
+        raise SubmissionError("the folder holds no submission folders (only symbolic links, which are not followed)",
+                              where=str(Path(submissions_dir).expanduser()),
+                              fix="put each submission folder itself into the submissions folder")
     gt = find_gt(subs, gt_dir)
     cache = ensure_dir(Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir())
     if figures and not _plots_available():
         figures = False
         if progress is not None:
             progress("figures left out: matplotlib is not installed (pip install \"spvtp-bench[plots]\")")
+    if progress is not None:
+        for other in found.others:
+            progress(f"skipped {_display_name(other.name)}: not a folder (each submission is a sub-folder)")
     checks = []
-    for sub in subs:
-        chk = check_submission(sub, gt, cache, keys=(metric,))
+    for sub in sorted([*subs, *found.links], key=lambda p: p.name):
+        chk = check_submission(sub, gt, cache, keys=(metric,)) if sub in subs else linked_submission(sub)
         checks.append(chk)
         if progress is not None:
             progress(f"{chk.name}: {'ranked' if chk.ok else f'{len(chk.issues)} problem(s)'}"

@@ -35,7 +35,8 @@ def _e(x: Any) -> str:
 
 
 def _params(n: Any) -> str:
-    if not isinstance(n, int):
+    """A card's parameter count as shown; the schema bounds it (at most 10^15), this never converts a bigger one."""
+    if not isinstance(n, int) or isinstance(n, bool) or not 0 <= n <= 10**15:
         return "not stated"
     for div, unit in ((1e9, "B"), (1e6, "M"), (1e3, "k")):
         if n >= div:
