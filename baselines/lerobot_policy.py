@@ -61,7 +61,7 @@ from spvtp_bench.data.config import LIMITS
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.api import PredictorContext, SampleBatch, exception_line
 from spvtp_bench.io import loads_json, stable_int
-from spvtp_bench.values import parse_bool, parse_device, parse_path, quote, shown
+from spvtp_bench.values import parse_bool, parse_device, parse_int, parse_path, quote, shown
 
 PRETRAINED_DIR = "pretrained_model"
 CONFIG = "config.json"
@@ -273,6 +273,10 @@ def check_features(config: Any, where: str) -> dict[str, tuple[int, ...]]:
     return out
 
 
+#: the most denoising steps ``inference_steps`` takes
+MAX_INFERENCE_STEPS = 1000
+
+
 class LeRobotPolicy:
     """Predicts with a LeRobot policy trained on the LeRobot export of EgoSPT (see the module docstring).
 
@@ -284,13 +288,19 @@ class LeRobotPolicy:
         device: ``auto`` (CUDA when available), ``cpu``, ``cuda`` or ``cuda:N``.
         resize_images: resize the frames to the policy's image side when the run's ``--image-size`` differs
             (off by default: the mismatch is refused, naming the side to pass).
+        inference_steps: the denoising steps of a diffusion policy at prediction (default: the policy's own,
+            ``num_inference_steps`` or its training timesteps, 100 for LeRobot's default); fewer are faster and
+            usually coarser. Refused for a policy that does not denoise.
     """
 
     wants_source_first_frame = False
 
-    def __init__(self, policy: str, device: str = "auto", resize_images: bool = False) -> None:
+    def __init__(self, policy: str, device: str = "auto", resize_images: bool = False,
+                 inference_steps: int | str | None = None) -> None:
         self.template = str(policy)
         self.resize_images = parse_bool("resize_images", resize_images)
+        self.inference_steps = None if inference_steps in (None, "", "default") else \
+            parse_int("inference_steps", inference_steps, 1, MAX_INFERENCE_STEPS)
         self.device = parse_device(device)
         if "{seed}" in self.template:  # one policy per training seed: the run seed picks it (in reset)
             import glob
@@ -305,6 +315,8 @@ class LeRobotPolicy:
         self._open(first)
         self.name = f"lerobot-{self.type}"
         self.run_notes: dict[str, Any] = {"lerobot_policy": self.template, "lerobot_policy_type": self.type}
+        if self.inference_steps is not None:
+            self.run_notes["lerobot_inference_steps"] = self.inference_steps
         self.seed = 0
         self.horizon: int | None = None
         self.states: dict[str, np.ndarray] = {}
@@ -351,11 +363,24 @@ class LeRobotPolicy:
         self.preprocessor, self.postprocessor = self._load(
             lambda: policies.make_pre_post_processors(self.config, pretrained_path=folder,
                                                       preprocessor_overrides=overrides), "processors")
+        self._set_inference_steps()
         images = [s[1] for k, s in self.inputs.items() if len(s) == 3]
         self.image_side = images[0] if images else None
         if len(set(images)) > 1:
             raise ConfigError(f"the policy's images have different sides {sorted(set(images))}", where=self.folder,
                               fix="train on one export (one --image-size)")
+
+    def _set_inference_steps(self) -> None:
+        """Apply ``inference_steps`` to a denoising policy (LeRobot's diffusion model reads
+        ``num_inference_steps`` at every sample); refuse it for a policy that does not denoise."""
+        if self.inference_steps is None:
+            return
+        model = getattr(self.policy, "diffusion", None)
+        if model is None or not hasattr(model, "num_inference_steps"):
+            raise ConfigError(f"inference_steps is for a denoising policy; this one is {self.type}",
+                              where=self.folder, fix="drop --predictor-arg inference_steps")
+        model.num_inference_steps = self.inference_steps
+        self.config.num_inference_steps = self.inference_steps
 
     def _load(self, fn: Any, what: str) -> Any:
         """``fn()``, with LeRobot's exception as one line naming the folder."""

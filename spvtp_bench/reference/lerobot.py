@@ -409,11 +409,109 @@ def verify_run(o: Options, seed: int, work: str | Path, reference_root: str | Pa
     return report
 
 
+# ----------------------------------------------------------------------------------------------------------
+# the README's recipe: the commands a user types, as the reference runs them
+
+#: Diffusion Policy as it trains and predicts on the protocol: one observation step (the predictor serves one),
+#: a 16-step horizon and chunk (the protocol's), a crop that fits the 64 px export, no download, and a U-Net a
+#: quarter of LeRobot's default width (``down_dims`` 512-1024-2048) so that a CPU trains it in minutes
+DIFFUSION_SETTINGS: tuple[tuple[str, str], ...] = (
+    ("policy.type", "diffusion"), ("policy.device", "cpu"), ("policy.push_to_hub", "false"),
+    ("policy.n_obs_steps", "1"), ("policy.horizon", "16"), ("policy.n_action_steps", "16"),
+    ("policy.drop_n_last_frames", "0"), ("policy.crop_shape", "[56,56]"),
+    ("policy.pretrained_backbone_weights", "null"), ("policy.down_dims", "[128,256,512]"),
+)
+#: the denoising steps the recipe predicts with (LeRobot's default is its 100 training timesteps: about 20 s a
+#: sample on a CPU)
+DIFFUSION_INFERENCE_STEPS = 10
+#: the placeholders of the recipe: the data root, its manifest and the export folder
+RECIPE_ROOT, RECIPE_MANIFEST, RECIPE_EXPORT = "R", "M", "egospt-lerobot"
+
+
+def recipe_commands(o: Options = Options(), policy: str = "act", seed: int = 42,
+                    python_bin: str = ".venv312/bin/") -> list[list[str]]:
+    """The README's commands from an EgoSPT root to a scored LeRobot policy (``act``, as the reference trains
+    it, or ``diffusion``): export, ``lerobot-train``, predict, ground truth, score. Paths are the placeholders
+    ``R`` (data root), ``M`` (manifest) and ``egospt-lerobot``; ``o`` gives the schedule."""
+    settings = dict(o.settings) if policy == "act" else dict(DIFFUSION_SETTINGS)
+    run = f"runs/{policy}-s{seed}"
+    pred = f"preds/{policy}/seed{seed}.parquet"
+    train = [f"{python_bin}lerobot-train", f"--dataset.repo_id=spvtp/egospt", f"--dataset.root={RECIPE_EXPORT}",
+             *(f"--{k}={v}" for k, v in settings.items()), f"--batch_size={o.batch_size}", f"--steps={o.steps}",
+             f"--save_freq={o.steps}", f"--num_workers={o.num_workers}", "--trackio.enable=false", f"--seed={seed}",
+             f"--output_dir={run}"]
+    predict = [f"{python_bin}spvtp-bench", "predict", "--predictor", "lerobot", "--predictor-arg",
+               f"policy={final_checkpoint(run, o.steps)}", "--predictor-arg", "resize_images=true",
+               *(("--predictor-arg", f"inference_steps={DIFFUSION_INFERENCE_STEPS}", "--batch-size", "1")
+                 if policy == "diffusion" else ()),
+               "--data-root", RECIPE_ROOT, "--manifest", RECIPE_MANIFEST, "--variant", VARIANT, "--seed", str(seed),
+               "--out", pred]
+    return [[f"{python_bin}spvtp-bench", "export", "lerobot", RECIPE_ROOT, "--manifest", RECIPE_MANIFEST, "--split",
+             "train", "--variant", VARIANT, "--image-size", str(o.image_size), "--out", RECIPE_EXPORT],
+            train, predict,
+            [f"{python_bin}spvtp-bench", "gt", RECIPE_ROOT, "--manifest", RECIPE_MANIFEST, "--out", "gt"],
+            [f"{python_bin}spvtp-bench", "score", pred, "--gt", "gt"]]
+
+
+def _shell(argv: Sequence[str], width: int = 110) -> str:
+    """One command as the README prints it: wrapped with ``\\`` at ``width``."""
+    units: list[str] = []  # an option and its value stay on one line
+    quoted = [shlex.quote(x) for x in argv]
+    i = 0
+    while i < len(quoted):
+        a = quoted[i]
+        if a.startswith("--") and "=" not in a and i + 1 < len(quoted) and not quoted[i + 1].startswith("-"):
+            a, i = f"{a} {quoted[i + 1]}", i + 1
+        units.append(a)
+        i += 1
+    lines, line = [], ""
+    for a in units:
+        if line and len(line) + 1 + len(a) > width - 2:
+            lines.append(line + " \\")
+            line = "    " + a
+        else:
+            line = f"{line} {a}" if line else a
+    return "\n".join([*lines, line])
+
+
+def recipe_block(o: Options = Options()) -> str:
+    """The README's ``lerobot-recipe`` block: ACT as ``lerobot reference`` trains it, then Diffusion Policy."""
+    act, diffusion = recipe_commands(o, "act"), recipe_commands(o, "diffusion")
+    return "\n".join(["```bash", "python3.12 -m venv .venv312 && .venv312/bin/pip install -e \".[lerobot]\"",
+                      *(_shell(c) for c in act), "# Diffusion Policy on the same export:",
+                      *(_shell(c) for c in diffusion[1:3]), _shell(diffusion[4]), "```"])
+
+
+def _timing_sentence(runs: dict[str, Any], timing_file: Path) -> str:
+    """How long the plan's steps took, from the committed runs.json (each training) and timing.json (the other
+    stages, and each step where the plan recorded it)."""
+    try:
+        timing = json.loads(timing_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        timing = {}
+    parts = [", ".join(f"seed {r['seed']} {r['wall_s'] / 60:.1f} min" for r in runs.get("runs") or []
+                       if isinstance(r.get("wall_s"), (int, float)))]
+    parts = [f"each {runs['runs'][0]['steps']}-step `lerobot-train` (`runs.json`): {parts[0]}"] if parts[0] else []
+    steps = {k.removeprefix("step:"): v for k, v in timing.items() if k.startswith("step:")}
+    if "export" in steps:
+        parts.append(f"the export {steps['export'] / 60:.1f} min")
+    act = [v for k, v in steps.items() if k.startswith(f"predict-{POLICY}-")]
+    if act:
+        parts.append(f"predicting the validation samples with ACT {sum(act) / len(act):.0f} s a seed")
+    elif isinstance(timing.get("predict"), (int, float)):
+        parts.append(f"every prediction (ACT's and {BASELINE}'s, each seed) {timing['predict']:.0f} s in all")
+    if not parts:
+        return ""
+    return ("Wall-clock time on the machine that ran the plan (other jobs may have shared its cores): "
+            + "; ".join(parts) + ".")
+
+
 def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[str] = ("small",)) -> dict[str, str]:
-    """The README's LeRobot blocks, by name, from the committed JSON (none before the folder exists)."""
+    """The README's LeRobot blocks, by name, from the committed JSON (none before the folder exists), and the
+    recipe (``lerobot-recipe``) from the code."""
     from .spot import COLUMNS, _cell, _delta
 
-    blocks = {}
+    blocks = {"lerobot-recipe": recipe_block()}
     for scale in scales:
         folder = scale_dir(scale, reference_root)
         lr = folder / "lerobot"
@@ -443,5 +541,8 @@ def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence
         if sentences:
             text += ("\n\nHierarchical paired bootstrap over the seeds and the validation episodes (95% intervals): "
                      + "; ".join(sentences) + ".")
+        timing = _timing_sentence(runs, lr / "timing.json")
+        if timing:
+            text += "\n\n" + timing
         blocks[f"lerobot-{scale}"] = text
     return blocks

@@ -519,7 +519,10 @@ class Runner:
         with open(log, "w", encoding="utf-8") as fh:
             proc = subprocess.run([sys.executable, "-m", step.module, *argv], cwd=self.cwd, env=self.env(),
                                   stdout=fh, stderr=subprocess.STDOUT, check=False)
-        self.timing[step.stage] = self.timing.get(step.stage, 0.0) + time.perf_counter() - t0
+        dt = time.perf_counter() - t0
+        self.timing[step.stage] = self.timing.get(step.stage, 0.0) + dt
+        key = f"step:{step.name or step.stage}"  # each step too, for the record (summed over resumed runs)
+        self.timing[key] = self.timing.get(key, 0.0) + dt
         if proc.returncode != 0:
             tail = [x.strip() for x in log.read_text(encoding="utf-8", errors="replace").splitlines() if x.strip()][-2:]
             raise ConfigError(f"`{step.shown()}` failed (exit {proc.returncode}): {' | '.join(tail)}",

@@ -295,7 +295,42 @@ def test_collect_refuses_an_unfinished_training(tmp_path: Path) -> None:
 
 def test_no_block_before_the_folder_exists(tmp_path: Path) -> None:
     (tmp_path / "synthetic-small").mkdir()
-    assert lr.lerobot_blocks(tmp_path) == {}
+    assert list(lr.lerobot_blocks(tmp_path)) == ["lerobot-recipe"]  # the recipe comes from the code
+
+
+def test_the_recipe_is_the_reference_plan_for_act() -> None:
+    """The README's ACT lines train and predict exactly as the reference plan does (its ACT_SETTINGS, batch,
+    steps, workers, seed, variant and predictor options), with the README's placeholders for the paths."""
+    o = lr.Options()
+    export, train, predict, gt, score = lr.recipe_commands(o, "act", seed=42, python_bin="")
+    step = next(s for s in lr.plan(o) if s.name == "train-act-s42")
+    plan_args = {a for a in step.args if not a.startswith(("--dataset.", "--output_dir=", "--log_freq="))}
+    assert plan_args == {a for a in train[1:] if not a.startswith(("--dataset.", "--output_dir="))}
+    pstep = next(s for s in lr.plan(o) if s.name == "predict-act-s42")
+    assert pstep.option("--variant") == predict[predict.index("--variant") + 1] == lr.VARIANT
+    assert predict.count("--predictor-arg") == 2 and "resize_images=true" in predict
+    assert export[export.index("--image-size") + 1] == str(o.image_size) and export[-1] == lr.RECIPE_EXPORT
+    assert score[-3:] == ["preds/act/seed42.parquet", "--gt", "gt"]
+
+
+def test_the_diffusion_recipe_fits_the_predictor() -> None:
+    """Diffusion Policy's flags give one observation step, a 16-step chunk and horizon, no download, a crop
+    within the export's image, and predict with few denoising steps one sample at a time."""
+    o = lr.Options()
+    _, train, predict, _, _ = lr.recipe_commands(o, "diffusion", python_bin="")
+    flags = dict(a[2:].split("=", 1) for a in train[1:] if a.startswith("--policy."))
+    assert flags["policy.type"] == "diffusion" and flags["policy.n_obs_steps"] == "1"
+    assert flags["policy.horizon"] == flags["policy.n_action_steps"] == "16"
+    assert flags["policy.pretrained_backbone_weights"] == "null"
+    side = json.loads(flags["policy.crop_shape"])
+    assert max(side) <= o.image_size
+    assert f"inference_steps={lr.DIFFUSION_INFERENCE_STEPS}" in predict
+    assert predict[predict.index("--batch-size") + 1] == "1"
+
+
+def test_the_readme_prints_the_recipe_block() -> None:
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    assert "<!-- generated:lerobot-recipe -->\n" + lr.recipe_block() + "\n<!-- /generated -->" in text
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -19,7 +19,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 VENV = Path(os.environ.get("SPVTP_LEROBOT_VENV", REPO / ".venv312"))
 FILES = ("tests/interop/test_lerobot_export.py", "tests/interop/test_lerobot_predictor.py",
-         "tests/interop/test_lerobot_reference.py")
+         "tests/interop/test_lerobot_reference.py", "tests/interop/test_lerobot_recipe.py")
 
 
 def test_the_lerobot_tests_pass_on_python312() -> None:
