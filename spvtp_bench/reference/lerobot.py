@@ -436,7 +436,7 @@ def recipe_commands(o: Options = Options(), policy: str = "act", seed: int = 42,
     settings = dict(o.settings) if policy == "act" else dict(DIFFUSION_SETTINGS)
     run = f"runs/{policy}-s{seed}"
     pred = f"preds/{policy}/seed{seed}.parquet"
-    train = [f"{python_bin}lerobot-train", f"--dataset.repo_id=spvtp/egospt", f"--dataset.root={RECIPE_EXPORT}",
+    train = [f"{python_bin}lerobot-train", "--dataset.repo_id=spvtp/egospt", f"--dataset.root={RECIPE_EXPORT}",
              *(f"--{k}={v}" for k, v in settings.items()), f"--batch_size={o.batch_size}", f"--steps={o.steps}",
              f"--save_freq={o.steps}", f"--num_workers={o.num_workers}", "--trackio.enable=false", f"--seed={seed}",
              f"--output_dir={run}"]
