@@ -182,6 +182,17 @@ class ConditionValues:
     errors: list[dict[str, np.ndarray]]
 
 
+def _seed_list(seeds: Sequence[int | None]) -> str:
+    return ", ".join(str(s) for s in sorted(seeds, key=lambda s: (s is None, s)))
+
+
+def _at_seeds(cv: ConditionValues, keep: set[int | None]) -> ConditionValues:
+    """``cv`` restricted to the seeds in ``keep`` (on the rows all its seeds covered)."""
+    idx = [i for i, s in enumerate(cv.seeds) if s in keep]
+    return ConditionValues(cv.condition, [cv.seeds[i] for i in idx], cv.rows, cv.values[idx],
+                           [cv.errors[i] for i in idx])
+
+
 def condition_values(preds: Predictions, gt: GroundTruth, condition: str) -> ConditionValues:
     """Score every seed of one condition on the samples all its seeds cover (``rows``, sorted)."""
     seeds = preds.seeds(condition)
@@ -460,7 +471,8 @@ def _unsigned_zero(x: Any) -> float:
 def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resamples: int = 10_000, seed: int = 0,
             condition: str | None = None, condition_b: str | None = None, allow_partial: bool = False,
             allow_few_episodes: bool = False, out: str | Path | None = None,
-            groups: Callable[[GroundTruth], dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
+            groups: Callable[[GroundTruth], dict[str, np.ndarray]] | None = None,
+            common_seeds: bool = False) -> dict[str, Any]:
     """Bootstrap every metric's A - B difference over seeds and validation episodes.
 
     Args:
@@ -473,6 +485,8 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
         out: also write the result as JSON to this file.
         groups: given the bundle, named (N,) masks over its rows (the phase groups of ``analysis``): each gets
             its own bootstrap on the shared samples in it, under ``result["groups"]``.
+        common_seeds: where A and B were run at different seeds, compare them at the seeds both have (named in
+            a warning) instead of refusing them as unpaired.
     """
     check_bootstrap_options(resamples, seed)
     if out is not None:
@@ -491,11 +505,20 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
                               where=str(a), fix="compare two models, or two conditions with --condition-b")
     cva, cvb = condition_values(pa_, gt, cond_a), condition_values(pb_, gt, cond_b)
     rules = rule_notes([*files_a, *files_b])
+    seed_note = []
     if set(cva.seeds) != set(cvb.seeds):
-        raise SubmissionError(
-            f"seeds are unpaired: A has {cva.seeds}, B has {cvb.seeds}",
-            fix="give both models predictions for the same seed values (the seed column or one file per seed)",
-        )
+        both = set(cva.seeds) & set(cvb.seeds)
+        if not common_seeds or not both:
+            raise SubmissionError(
+                f"seeds are unpaired: A has {_seed_list(cva.seeds)}, B has {_seed_list(cvb.seeds)}"
+                + (" and they share none" if common_seeds else ""),
+                fix="give both models predictions for the same seed values (the seed column or one file per seed)"
+                    + ("" if common_seeds or not both else
+                       f", or pass --common-seeds to compare at {_seed_list(list(both))} only"))
+        seed_note = [f"compared at the seeds both have, {_seed_list(list(both))} (A also has "
+                     f"{_seed_list(list(set(cva.seeds) - both)) or 'none'}, B also has "
+                     f"{_seed_list(list(set(cvb.seeds) - both)) or 'none'})"]
+        cva, cvb = _at_seeds(cva, both), _at_seeds(cvb, both)
     common = np.intersect1d(cva.rows, cvb.rows)
     if len(common) == 0:
         raise SubmissionError("A and B share no scored samples", fix="score both on the same protocol")
@@ -547,7 +570,7 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     if flat:
         warnings.append(f"zero-width interval for {', '.join(flat)}: every resample gave the same difference (e.g. one "
                         "episode under one seed), so it is never marked as excluding zero")
-    warnings += rules
+    warnings += seed_note + rules
     result = {
         "tool_version": __version__, "protocol_id": gt.protocol_id,
         "model_a": pa_.model, "model_b": pb_.model, "variant_a": pa_.variant, "variant_b": pb_.variant,

@@ -556,3 +556,31 @@ def test_a_visual_file_without_a_rendering_version_is_told_apart_from_one_with(t
     assert rule_notes([a, b]) == []  # bbox draws nothing: no rendering to compare
     (line,) = rule_notes([a, b, c])
     assert "'3' in b.parquet" in line and "'unrecorded (before 3)' in c.parquet" in line
+
+
+def test_common_seeds_compares_at_the_seeds_both_have_and_says_so(tiny_gt: Path, tmp_path: Path) -> None:
+    """A over seeds 0-2 and B at 0, 1, 42: refused as unpaired (naming --common-seeds), or with --common-seeds the
+    bootstrap of seeds 0 and 1 alone, equal to the comparison of just those files."""
+    gt = load_gt(tiny_gt)
+    for name, seeds, scale in (("a", (0, 1, 2), 0.01), ("b", (0, 1, 42), 0.05), ("a01", (0, 1), 0.01),
+                               ("b01", (0, 1), 0.05)):
+        (tmp_path / name).mkdir()
+        for s in seeds:
+            write_predictions(tmp_path / name / f"s{s}.parquet", gt.sample_ids, noisy(tiny_gt, s, scale),
+                              gt.protocol_id, name[0], seed=s)
+    base = ["--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes", "--json", "--no-phases"]
+    code, out = run("compare", str(tmp_path / "a"), str(tmp_path / "b"), *base)
+    assert code == 2 and "seeds are unpaired: A has 0, 1, 2, B has 0, 1, 42" in out and "--common-seeds" in out
+    code, out = run("compare", str(tmp_path / "a"), str(tmp_path / "b"), *base, "--common-seeds")
+    assert code == 0, out
+    res = json.loads(out)
+    assert res["seeds"] == [0, 1]
+    assert "compared at the seeds both have, 0, 1 (A also has 2, B also has 42)" in res["warnings"]
+    code, out2 = run("compare", str(tmp_path / "a01"), str(tmp_path / "b01"), *base)
+    ref = json.loads(out2)
+    for k in ("fde_cm", "pos_l2_cm", "s10_pct"):
+        assert res["metrics"][k] == ref["metrics"][k]
+    (tmp_path / "c").mkdir()
+    write_predictions(tmp_path / "c" / "s7.parquet", gt.sample_ids, noisy(tiny_gt, 7), gt.protocol_id, "c", seed=7)
+    code, out = run("compare", str(tmp_path / "a"), str(tmp_path / "c"), *base, "--common-seeds")
+    assert code == 2 and "share none" in out

@@ -24,13 +24,16 @@ from ..scoring import MIN_EPISODES, MIN_RESAMPLES, check_compare_output, compare
 @click.option("--allow-partial", is_flag=True, help="Compare on the samples both cover; the coverage is stated.")
 @click.option("--allow-few-episodes", is_flag=True,
               help=f"Give a flagged interval over fewer than {MIN_EPISODES} validation episodes instead of refusing.")
+@click.option("--common-seeds", is_flag=True,
+              help="Where A and B were run at different seeds, compare at the seeds both have (named in a warning) "
+                   "instead of refusing them as unpaired.")
 @click.option("--out", type=click.Path(dir_okay=False), default=None, help="Also save the report as JSON here.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--phases/--no-phases", default=True, show_default=True,
               help="Also bootstrap each five-phase and pick/place group (chunks by endpoint, labels from the ground truth).")
 def command(a: str, b: str, gt_dir: str | None, resamples: int, seed: int, condition: str | None,
             condition_b: str | None, allow_partial: bool, allow_few_episodes: bool, out: str | None,
-            as_json: bool, phases: bool) -> None:
+            as_json: bool, phases: bool, common_seeds: bool) -> None:
     """Hierarchical paired bootstrap of A - B over seeds and validation episodes.
 
     OUT must not be A, B or the bundle (nor lie in their folders, a ground-truth bundle or a data root); an
@@ -40,7 +43,7 @@ def command(a: str, b: str, gt_dir: str | None, resamples: int, seed: int, condi
         check_compare_output(out, (a, b, gt_dir))  # before the bootstrap
     run = compare_with_phases if phases else compare
     result = run(a, b, gt_dir=gt_dir, resamples=resamples, seed=seed, condition=condition, condition_b=condition_b,
-                 allow_partial=allow_partial, allow_few_episodes=allow_few_episodes, out=out)
+                 allow_partial=allow_partial, allow_few_episodes=allow_few_episodes, out=out, common_seeds=common_seeds)
     click.echo(json.dumps(result, indent=2, sort_keys=True) if as_json else compare_table(result))
     if phases and not as_json:
         click.echo("\n" + compare_groups_table(result))
