@@ -294,8 +294,10 @@ def plan(o: Options = Options()) -> list[Step]:
                       name=f"score-interventions-{o.tag}{run_name(v, s)}"))
     # the paper's claims on these results: each variant's folder stands for its row, the interventions for theirs
     results = [x for v in _variants(o) for x in ("--results", f"{W}/eval/{o.tag}{v}")]
-    steps.append(Step("claims", ("claims", *results, "--results", f"{iv}-eval", "--resamples", str(o.resamples),
-                                 "--format", "markdown", "--out", f"{W}/{o.tag}claims.md"), name=f"{o.tag}claims"))
+    # the ground truth too: a phase claim counts its groups' episodes on it
+    steps.append(Step("claims", ("claims", *results, "--results", f"{iv}-eval", "--gt", f"{W}/gt", "--resamples",
+                                 str(o.resamples), "--format", "markdown", "--out", f"{W}/{o.tag}claims.md"),
+                      name=f"{o.tag}claims"))
     return [Step(x.stage, x.args, x.done_when, x.name.replace("/", "-"), x.module) for x in steps]
 
 
@@ -820,6 +822,10 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         f = work / "compare" / f"{o.tag}{a}-vs-{b}.json"
         files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, a), f)
     samples = _intervention_files(o, work, files)
+    for v, _ in o.runs:  # each sample's metric values: the claims and compares of the folders get intervals
+        f = work / "eval" / f"{o.tag}{v}" / "per_sample.parquet"
+        if f.is_file():
+            samples[f"{v}/per_sample.parquet"] = f
     files["runs.json"] = {"preset": o.preset, "settings": list(o.settings), "runs": runs}
     predictions = {f"{PREDICTIONS_DIR}/{v}/seed{s}.parquet": _prediction_file(work, f"{o.tag}{v}", s)
                    for v, seeds in o.runs for s in seeds}

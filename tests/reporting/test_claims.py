@@ -188,9 +188,10 @@ def test_results_are_matched_by_name_before_variant(tmp_path: Path) -> None:
 
 
 def test_best_claims_use_the_rows_given(tmp_path: Path) -> None:
+    """A "best" claim holds among the rows given; with rows missing it is only partly checked, never reproduced."""
     f = folders(tmp_path, offset=3.0)
     r = check([str(f["bbv"][0]), str(f["none"][0])], "pb-bbv-highest-s10")
-    assert r["verdict"] == cl.REPRODUCED and "2 of 5 cells" in r["detail"]
+    assert r["verdict"] == cl.PARTLY and "2 of 5 cells" in r["detail"]
     r = check([str(f["bbv"][0])], "pb-bbv-highest-s10")
     assert r["verdict"] == cl.MISSING
 
@@ -218,8 +219,8 @@ def test_a_condition_row_prefers_the_results_that_hold_its_condition(tmp_path: P
     assert m.for_row(t, None, "Object/target swap").path == str(iv) and not m.notes
     assert m.for_row(t, None, "Correct BBox + visual").path == str(iv)
     assert m.for_row(cl.load_paper_table("baseline-results"), None, "BBox + visual").path == str(seeds)
-    assert m.notes == [f"several results have variant vision_bbox_and_bbox: used {Path(iv).name}",
-                       f"several results have variant vision_bbox_and_bbox: used {Path(seeds).name}"]
+    assert m.notes == [f"several results have variant vision_bbox_and_bbox: used {iv}",  # the folder, not a label
+                       f"several results have variant vision_bbox_and_bbox: used {seeds}"]
 
 
 PHASE_KEYS = ("approach", "pre_grasp", "grasp", "transport", "placement")
@@ -273,7 +274,7 @@ def test_mixed_protocols_are_refused(tmp_path: Path) -> None:
         cl.check_results([load_results(str(a)), load_results(str(b))])
     rows, _ = cl.check_results([load_results(str(a)), load_results(str(b))], resamples=1000,
                                allow_mixed_protocols=True)
-    assert {r["verdict"] for r in rows} <= {cl.REPRODUCED, cl.NOT_REPRODUCED, cl.NOT_ENOUGH, cl.MISSING}
+    assert {r["verdict"] for r in rows} <= set(cl.Verdict)
     assert not any(r["kind"] != "sentence" for r in rows)  # the paper's own consistency checks are not run
 
 
@@ -314,19 +315,20 @@ def test_the_protocol_document_lists_every_claim_and_table() -> None:
 
 
 def test_without_intervals_the_verdict_is_not_enough_data(tmp_path: Path) -> None:
-    """Unpaired seeds give no interval: the direction alone is "not enough data", never "reproduced"."""
+    """Without per-sample values there is no interval: the direction alone is "not enough data", never
+    "reproduced" (rows without a seed in common are not compared at all: ``test_claims_seeds.py``)."""
     bbv, _ = fake_score_folder(tmp_path / "bbv", "vision_bbox_and_bbox", seed=1)
-    none, _ = fake_score_folder(tmp_path / "none", "none", {"correct": 3.0}, seeds=(3, 4, 5), seed=1)
-    r = check([str(bbv), str(none)], "pb-bbv-lowers-pos-fde")
-    assert all("note" in iv and "unpaired seeds" in iv["note"] for iv in r["intervals"])
-    assert r["verdict"] == cl.NOT_ENOUGH and "has no interval" in r["detail"]
     nops, _ = fake_score_folder(tmp_path / "nops", "none", {"correct": 3.0}, seed=1, per_sample=False)
     r = check([str(bbv), str(nops)], "pb-bbv-lowers-pos-fde")
     assert r["verdict"] == cl.NOT_ENOUGH and "per_sample.parquet missing" in r["intervals"][0]["note"]
+    assert "has no interval" in r["detail"] and r["seeds"] == [0, 1, 2]
 
 
 def test_details_name_the_users_results_not_the_papers_model(tmp_path: Path) -> None:
-    path, _ = fake_score_folder(tmp_path / "mine", "vision_bbox_and_bbox", seeds=(0,), per_sample=False)
+    """A user's own SPOT run stands for SPOT's row under its own name (another model does not: see
+    ``test_claims_seeds.py``)."""
+    path, _ = fake_score_folder(tmp_path / "mine", "vision_bbox_and_bbox", seeds=(0,), per_sample=False,
+                                model="spot-vision_bbox_and_bbox")
     code, out = run("claims", "--results", f"eval/mine={path}", "--claim", "ext-scene-hierarchy",
                     "--claim", "ext-spot-best-translation", "--resamples", "1000", "--format", "json")
     assert code == 0, out
@@ -335,7 +337,7 @@ def test_details_name_the_users_results_not_the_papers_model(tmp_path: Path) -> 
     assert r["verdict"] != cl.MISSING and "eval/mine (as SPOT) Pos. (cm)" in r["detail"]
     assert not re.search(r"(?<!as )SPOT", r["detail"] + " ".join(r["values"]))
     assert all(k.startswith("external-baselines: eval/mine (as SPOT), ") for k in r["values"])
-    named, _ = fake_score_folder(tmp_path / "spot", "vision_bbox_and_bbox", seeds=(0,), per_sample=False)
+    named, _ = fake_score_folder(tmp_path / "spot", "vision_bbox_and_bbox", seeds=(0,), per_sample=False)  # any model
     r = check([f"SPOT={named}"], "ext-scene-hierarchy")
     assert "(as SPOT)" not in r["detail"] and "SPOT Pos." in r["detail"]  # named after the row: its own name
 

@@ -245,3 +245,39 @@ def test_phase_view_order_follows_the_metric_direction(page: tuple[Any, dict[str
         assert checked  # some view where the direction matters
     finally:
         driver.get((site / "index.html").resolve().as_uri())
+
+
+@pytest.fixture(scope="module")
+def mixed_seeds_page(browser: Any, tiny_gt: Path, tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """One submission: the correct prompt at seeds 42, 0 and 1, the swap intervention at seed 0 only."""
+    import numpy as np
+
+    from spvtp_bench.reporting.leaderboard import build_leaderboard, write_site
+    from spvtp_bench.submission import load_gt, write_predictions
+    from tests.reporting.fake_submissions import card, noisy
+
+    gt = load_gt(tiny_gt)
+    base = tmp_path_factory.mktemp("lbseeds")
+    d = base / "submissions" / "solo"
+    d.mkdir(parents=True)
+    (d / "submission.json").write_text(json.dumps(card("solo")))
+    n = len(gt.sample_ids)
+    for s in (42, 0, 1):
+        conds = ["correct"] * n + (["swap"] * n if s == 0 else [])
+        acts = np.concatenate([noisy(gt, s, 0.01)] + ([noisy(gt, 100 + s, 0.03)] if s == 0 else []))
+        write_predictions(d / f"seed{s}.parquet", np.concatenate([gt.sample_ids] * (2 if s == 0 else 1)), acts,
+                          gt.protocol_id, "solo", seed=s, condition=conds, variant="bbox")
+    board = build_leaderboard(base / "submissions", gt_dir=tiny_gt, resamples=1000, cache_dir=base / "cache")
+    write_site(board, base / "site")
+    browser.get((base / "site" / "index.html").resolve().as_uri())
+    return browser
+
+
+def test_the_seeds_column_counts_the_views_seeds(mixed_seeds_page: Any) -> None:
+    driver = mixed_seeds_page
+    (row,) = _rows(driver)
+    assert _cell(row, "seeds") == "3"
+    _select(driver, "condition", "swap")
+    (row,) = _rows(driver)
+    assert _cell(row, "seeds") == "1"  # the view's seeds, not the entry's three
+    _select(driver, "condition", "correct")

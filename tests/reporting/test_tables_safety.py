@@ -155,7 +155,7 @@ def test_markdown_output_escapes_cells_rows_and_caption(folder: Path) -> None:
     view = build_table(load_paper_table("baseline-results"), results=[hostile(folder)])
     md = render(view, "markdown")
     row = next(line for line in md.splitlines() if line.startswith("| m"))
-    assert row.startswith(r"| m\_1 &amp; \*\*b\*\* \| &lt;script&gt;\$x\$ \\input{y} \~#% | ")
+    assert row.startswith(r"| m\_1 &amp; \*\*b\*\* \| &lt;script&gt;\$x\$ \\input{y} \~\#% | ")
     assert row.count(" | ") == 7  # eight cells: the name did not add one
     assert "<script>" not in md and "**x**" not in md and "\n\\input" not in md
     assert all(line.startswith(("|", "**Table", "Rows:", "- ", "Notes:")) or not line for line in md.splitlines())
@@ -182,3 +182,12 @@ def test_no_table_claims_or_report_output_goes_into_a_ground_truth_bundle(folder
         code, out = run(*args)
         assert code == 2 and "into a ground-truth bundle" in out, (args, out)
     assert sorted(p.name for p in gt.iterdir()) == ["protocol.json", "samples.parquet"]
+
+
+def test_a_bracket_after_a_latex_row_end_and_a_hash_in_markdown_are_plain_text() -> None:
+    """`\\\\[20cm]` would be a row's vertical space and `# h` a heading: both stay the text they are."""
+    from spvtp_bench.reporting.paper.tables import _latex_escape
+
+    assert _latex_escape("[20cm] x") == "{[}20cm{]} x"
+    assert "\\\\" + _latex_escape("[20cm] x") != "\\\\[20cm] x"
+    assert md_escape("# h") == "\\# h" and not md_escape("## h").startswith("#")

@@ -45,7 +45,13 @@ def test_reference_plan_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path,
         s = json.loads((dest / v / "all" / "summary.json").read_text())
         assert s["variant"] == v and s["seeds"] == [42] and s["predictor_options"] == {
             "checkpoint": f"$W/runs/{v}-s{{seed}}"}
-        assert (dest / v / "phases" / "summary.json").is_file() and not list((dest / v).rglob("*.parquet"))
+        assert (dest / v / "phases" / "summary.json").is_file()
+        # each sample's scalar metric values (what the claims resample), not the per-step arrays
+        import pyarrow.parquet as pq
+
+        cols = pq.read_schema(dest / v / "per_sample.parquet").names
+        assert {"seed", "sample_id", "episode_key", "fde_cm"} <= set(cols) and not any("step" in c for c in cols)
+        assert [p.name for p in (dest / v).rglob("*.parquet")] == ["per_sample.parquet"]
     c = json.loads((dest / "compare" / "vision_bbox_and_bbox-vs-none.json").read_text())
     assert c["difference"] == "A - B" and c["seeds"] == [42] and c["few_episodes"]
     claims = (dest / "claims.md").read_text()

@@ -9,8 +9,10 @@ them from the cells (``compute``) and its qualitative form (``holds``: a directi
   sentence is computed from), so an inconsistency in the paper is a row, not silence. It also checks the paper's
   tables against each other (rows printed twice, the derived columns, what bold marks).
 - ``check_results`` evaluates each claim's qualitative form on the user's results (score outputs found for the
-  table rows by name, or by prompt variant), with the hierarchical paired bootstrap interval where the claim is
-  a difference, and says reproduced / not reproduced / not enough data / inputs missing.
+  table rows by name, or by prompt variant), at the seeds all the claim's rows share (each cell the mean of its
+  per-seed values over them), with the hierarchical paired bootstrap interval where the claim is a difference,
+  and says reproduced / partly checked / not reproduced / not enough data / inputs missing (``Verdict``) and on
+  which seeds.
 
 Claims on the architecture ablations are stated on figures, whose numbers are not in the paper: ``check_paper``
 lists them without a recomputed value, ``check_results`` checks them on results named after the figure's roles
@@ -23,6 +25,7 @@ import itertools
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import StrEnum
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -30,15 +33,39 @@ from typing import Any
 import numpy as np
 
 from ...errors import ConfigError
-from .results import Results
-from .rows import cell_for, compared_settings
+from .episodes import EpisodeCounter
+from .results import Results, block_seeds
+from .rows import cell_for, compared_settings, metric_block
 from .tables import TABLE_LABELS, PaperTable, bold_mismatches, fmt, load_paper_table, md_escape
 
 V = Mapping[str, Any]  # ref name -> value (None where a partial claim lacks it)
 Holds = Callable[[V], "bool | None | tuple[bool | None, str]"]
 
-#: verdicts on the user's results
-REPRODUCED, NOT_REPRODUCED, NOT_ENOUGH, MISSING = "reproduced", "not reproduced", "not enough data", "inputs missing"
+
+class Verdict(StrEnum):
+    """A claim's verdict on the user's results (``check_claim_on_results``; ``VERDICT_MEANING`` says each)."""
+
+    REPRODUCED = "reproduced"
+    PARTLY = "partly checked"
+    NOT_REPRODUCED = "not reproduced"
+    NOT_ENOUGH = "not enough data"
+    MISSING = "inputs missing"
+
+
+REPRODUCED, PARTLY, NOT_REPRODUCED = Verdict.REPRODUCED, Verdict.PARTLY, Verdict.NOT_REPRODUCED
+NOT_ENOUGH, MISSING = Verdict.NOT_ENOUGH, Verdict.MISSING
+#: the legend of every results report
+VERDICT_MEANING: dict[Verdict, str] = {
+    REPRODUCED: "the form holds on every cell of the claim, at the seeds all its rows share, and every difference "
+                "it makes has a paired interval that agrees",
+    PARTLY: "the form holds (with every interval it has) on the cells these results fill, but they fill only N of "
+            "the claim's M cells",
+    NOT_REPRODUCED: "the form fails, or a \"no difference\" interval excludes zero",
+    NOT_ENOUGH: "the rows share no seed; a difference has no interval, or one that includes zero or rests on too "
+                "few episodes; a phase or pick/place group has too few episodes; a cell has no samples; or a "
+                "claim on the spread over seeds has fewer than two seeds in common",
+    MISSING: "no results were given for a row the claim needs",
+}
 #: agreement of a stated value with the one recomputed from the paper's cells
 AGREES, WITHIN_ROUNDING, DISAGREES = "agrees", "agrees within the cells' rounding", "disagrees"
 NO_TABLE, QUALITATIVE = "no table data", "qualitative"
@@ -1226,10 +1253,19 @@ def _norm(text: str) -> str:
 _SETTINGS = ("inputs", "observation_encoder", "encoder", "history", "instruction")
 
 
+def is_spot(res: Results) -> bool:
+    """Results of SPOT itself: the model its summary records is ``spot`` or ``spot-<variant>`` (the SPOT
+    predictor's name)."""
+    model = res.model.lower()
+    return model == "spot" or model.startswith("spot-")
+
+
 @dataclass
 class Matcher:
     """Finds the results for a table row: a results named after the row (``--results "Visual=DIR"``, also
-    ``GROUP/ROW`` and a non-SPOT row's model), else SPOT rows by the prompt variant the results record."""
+    ``GROUP/ROW`` and a non-SPOT row's model), else SPOT rows by the prompt variant the results record; in a
+    table of models (SPOT against other models), only SPOT's own results (``is_spot``) stand for SPOT's row by
+    its variant, so no other model is filed as SPOT. Notes name results by the path given."""
 
     results: Sequence[Results]
     notes: list[str] = field(default_factory=list)
@@ -1250,6 +1286,13 @@ class Matcher:
                 return res
         if model == "SPOT" and "variant" in r.source and not any(k in r.source for k in _SETTINGS):
             hits = [res for res in self.results if res.variant == r.source["variant"] and res.compare is None]
+            if "model" in compared_settings(table):  # SPOT against other models: SPOT's own results only
+                for res in hits:
+                    if not is_spot(res):
+                        self.notes.append(f"{res.path}: model {res.model} is not SPOT, so it does not stand for "
+                                          f"SPOT's row of {table.label}, a table of models (pass --results "
+                                          f"'SPOT={res.path}' to check SPOT's claims there on it all the same)")
+                hits = [res for res in hits if is_spot(res)]
             cond = str(r.source.get("condition", "correct"))
             if self.paired is not None and cond in self.paired.conditions \
                     and any(res is self.paired for res in hits):  # the claim's interventions' own folder
@@ -1261,7 +1304,7 @@ class Matcher:
                                        -sum(c in res.conditions for c in table.user_conditions) if one_checkpoint
                                        else 0))
             if len(hits) > 1 and cond in hits[1].conditions:
-                self.notes.append(f"several results have variant {r.source['variant']}: used {hits[0].name}")
+                self.notes.append(f"several results have variant {r.source['variant']}: used {hits[0].path}")
             if hits:
                 return hits[0]
         return None
@@ -1300,7 +1343,8 @@ def paired_matcher(claim: Claim, m: Matcher) -> Matcher:
 
 @dataclass(frozen=True)
 class Located:
-    """Where a ref's value sits in the user's results."""
+    """Where a ref's value sits in the user's results: ``seeds`` it averages over, and for a phase or pick/place
+    cell its ``group`` (``Approach``, ``Task half pick``) with the samples and (where recorded) episodes of it."""
 
     results: Results
     table: PaperTable | None
@@ -1309,6 +1353,15 @@ class Located:
     scope: str
     value: float | None
     std: float | None
+    seeds: tuple[Any, ...] = ()
+    where: Mapping[str, str] = field(default_factory=dict)
+    group: str | None = None
+    n_samples: int | None = None
+    n_episodes: int | None = None
+
+    @property
+    def inputs(self) -> str | None:
+        return None if self.table is None else self.table.inputs
 
 
 def locate(ref: Ref, m: Matcher) -> Located | str:
@@ -1317,20 +1370,30 @@ def locate(ref: Ref, m: Matcher) -> Located | str:
         res = m.for_role(ref.row)
         if res is None:
             return f"no results named {ref.row!r} (pass --results '{ref.row}=DIR')"
-        s = res.summary("all")
-        block = None if s is None else s.get("per_condition", {}).get("correct")
-        if block is None:
-            return f"{res.name}: no correct condition in {res.path}"
-        return Located(res, None, "correct", ref.column, "all", block["metrics"].get(ref.column),
-                       (block.get("metrics_std") or {}).get(ref.column))
+        return locate_in(ref, res)
     t = load_paper_table(ref.table)
-    part = t.part_with_column(ref.column)
-    _, g, r = t.find(ref.row, ref.group, part.name)
+    _, _, r = t.find(ref.row, ref.group, t.part_with_column(ref.column).name)
     res = m.for_row(t, ref.group, ref.row)
     if res is None:
         variant = r.source.get("variant") if not any(k in r.source for k in _SETTINGS) else None
-        how = f" or results of prompt variant {variant}" if variant and r.source.get("model") == "SPOT" else ""
+        own = "SPOT's own " if "model" in compared_settings(t) else ""
+        how = f" or {own}results of prompt variant {variant}" if variant and r.source.get("model") == "SPOT" else ""
         return f"no results for {ref.table} row {ref.row!r} (pass --results '{ref.row}=DIR'{how})"
+    return locate_in(ref, res)
+
+
+def locate_in(ref: Ref, res: Results) -> Located | str:
+    """The value of ``ref`` in ``res`` (the results that stand for its row), or why there is none."""
+    if ref.table is None:
+        s = res.summary("all")
+        correct = None if s is None else s.get("per_condition", {}).get("correct")
+        if correct is None:
+            return f"{res.name}: no correct condition in {res.path}"
+        return Located(res, None, "correct", ref.column, "all", correct["metrics"].get(ref.column),
+                       (correct.get("metrics_std") or {}).get(ref.column), block_seeds(correct, res.seeds))
+    t = load_paper_table(ref.table)
+    part = t.part_with_column(ref.column)
+    _, g, r = t.find(ref.row, ref.group, part.name)
     col = part.columns[part.column_index(ref.column)]
     cond = str(r.source.get("condition", "correct"))
     cell, why = cell_for(t, col, g, res, cond)
@@ -1338,8 +1401,32 @@ def locate(ref: Ref, m: Matcher) -> Located | str:
         return why or "missing"
     n = cell[ref.index]
     where = {**t.where, **g.where, **col.where}
+    if t.inputs == "compare":
+        block: Mapping[str, Any] = {"seeds": list((res.compare or {}).get("seeds") or [])}
+    else:
+        block = metric_block(t, where, res, cond)[0] or {}
+    count = (block.get("metrics") or {}).get("n_samples")
+    episodes = block.get("n_episodes")
     return Located(res, t, cond, col.metrics[ref.index], where.get("scope", "all") if t.inputs == "summary" else "",
-                   None if n is None else n.value, None if n is None else n.std)
+                   None if n is None else n.value, None if n is None else n.std, block_seeds(block, res.seeds),
+                   where, _group_label(t, g.name, where, res),
+                   None if count is None else int(count), None if episodes is None else int(episodes))
+
+
+def _group_label(t: PaperTable, group: str | None, where: Mapping[str, str], res: Results) -> str | None:
+    """The phase (``Approach``, ``Pre-grasp (scene2)``) or pick/place stage (``Task half pick``, ``... (high-confidence
+    episodes)``) a cell averages over; None for a cell over a whole scope."""
+    if t.inputs == "phases":
+        phase = where["phase"]
+        doc = res.phases or {}
+        keys, labels = list(doc.get("phases") or []), list(doc.get("phase_labels") or [])
+        label = labels[keys.index(phase)] if phase in keys and len(labels) == len(keys) else phase
+        scope = where.get("scope", "all")
+        return label if scope == "all" else f"{label} ({scope})"
+    if t.inputs == "pick_place":
+        label = f"{group or where['split']} {where['stage']}"
+        return label + (" (high-confidence episodes)" if where.get("subset") == "high_confidence" else "")
+    return None
 
 
 @lru_cache(maxsize=8)
@@ -1356,7 +1443,8 @@ def _per_sample(path: str) -> Any:
 
 
 def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> dict[str, Any] | str:
-    """The hierarchical paired bootstrap interval of ``a - b`` from the two results' ``per_sample.parquet``."""
+    """The hierarchical paired bootstrap interval of ``a - b`` from the two results' ``per_sample.parquet``, at
+    the seeds the two cells average over (``Located.seeds``; all the file holds where they are not given)."""
     from ...scoring import MIN_EPISODES
     from ...stats.bootstrap import paired_bootstrap
 
@@ -1370,6 +1458,8 @@ def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> dict[s
     for loc in (a, b):
         df = _per_sample(str(loc.results.per_sample))
         df = df[df["condition"] == loc.condition]
+        if loc.seeds:  # the claim's common seeds only (a seed not recorded is -1 in the per-sample file)
+            df = df[df["seed"].isin([-1 if x is None else int(x) for x in loc.seeds])]
         if loc.scope != "all":
             k = int(loc.scope.split(":")[1])
             scenes = loc.results.scenes
@@ -1411,52 +1501,165 @@ def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> dict[s
             "n_samples": len(ids), "seeds": seeds, "few_episodes": n_ep < MIN_EPISODES}
 
 
-def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, seed: int = 0) -> dict[str, Any]:
-    """The claim's qualitative form on the user's results, with bootstrap intervals for its differences.
+def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, seed: int = 0,
+                           episodes: EpisodeCounter | None = None) -> dict[str, Any]:
+    """The claim's qualitative form on the user's results, at the seeds all its rows share, with bootstrap
+    intervals for its differences.
 
-    Verdicts: ``inputs missing`` (no results for a row the claim needs), ``not enough data`` (a cell without
-    samples, one seed for a claim on the spread over seeds, or a difference without an interval, whose interval
-    includes zero or rests on fewer than ``MIN_EPISODES`` episodes), ``not reproduced`` (the form fails, or a "no
-    difference" interval excludes zero), ``reproduced`` (the form holds and every difference has its interval).
+    Every cell is compared at the claim's common seeds: it is the mean over those seeds of the per-seed values
+    its results hold (``at_common_seeds``), every interval resamples those seeds only, and the row's ``seeds``
+    names them. Verdicts (``Verdict``; ``VERDICT_MEANING`` is the legend):
+
+    - ``inputs missing``: no results for a row the claim needs (or for every row of a claim checked on the rows
+      given);
+    - ``not enough data``: the rows share no seed, a cell has no samples, fewer than two common seeds for a claim
+      on the spread over seeds, a phase or pick/place group of fewer than ``MIN_EPISODES`` validation episodes
+      (whatever the form gives), or the form holds but a difference has no interval, or one that includes zero
+      or rests on fewer than ``MIN_EPISODES`` episodes;
+    - ``not reproduced``: the form fails, or a "no difference" interval excludes zero;
+    - ``partly checked``: the form holds, with every interval it has, on the cells the results fill, but they
+      fill only N of the claim's M cells;
+    - ``reproduced``: the form holds on every cell and every difference has its interval.
 
     The details name the user's results, never the paper's row they stand for alone: ``mine (as SPOT)``.
     """
-    from ...scoring import MIN_EPISODES
-
     base = {"id": claim.id, "table": claim.table, "section": claim.section, "kind": claim.kind, "text": claim.text,
             "form": claim.form}
+    m = paired_matcher(claim, m)
+    located, missing = _locate_all(claim, m)
+    if missing and (not claim.partial or not located):
+        return _result(base, MISSING, detail="; ".join(dict.fromkeys(missing)))
+    own = _own_names(claim, located)
+    located, seeds, why = at_common_seeds(claim, located)
+    if why is not None:
+        return _result(base, NOT_ENOUGH, seeds, detail=why)
+    values = {k: loc.std if claim.refs[k].stat == "std" else loc.value for k, loc in located.items()}
+    if any(claim.refs[k].stat == "std" and values[k] is None for k in located):
+        return _result(base, NOT_ENOUGH, seeds, detail="the claim is about the spread over seeds: give results "
+                       "with two or more seeds in common")
+    counter = episodes if episodes is not None else EpisodeCounter()
+    if any(v is None for v in values.values()) and not claim.partial:
+        thin = _thin_groups(located, counter)  # an empty phase is one of too few episodes: say which
+        return _result(base, NOT_ENOUGH, seeds, detail=_thin_note(thin) if thin else "a cell has no samples")
+    ok, detail = _holds(claim, values)
+    shown = {own(claim.refs[k].label()): v for k, v in values.items()}
+    notes = [own(detail)] if detail else []
+    n_checked = sum(v is not None for v in values.values())
+    if n_checked < len(claim.refs):
+        notes.append(f"checked on {n_checked} of {len(claim.refs)} cells")
+    if ok is None:
+        return _result(base, MISSING if missing else NOT_ENOUGH, seeds, shown,
+                       detail="; ".join(notes + list(dict.fromkeys(missing))))
+    thin = _thin_groups(located, counter)
+    intervals, flags, iv_notes = _intervals(claim, located, own, resamples, seed)
+    verdict, why_notes = _verdict(ok, flags, thin, partly=n_checked < len(claim.refs))
+    notes += iv_notes + why_notes
+    if verdict == PARTLY:
+        notes += list(dict.fromkeys(missing))
+    return _result(base, verdict, seeds, shown, intervals, "; ".join(dict.fromkeys(notes)))
+
+
+def _result(base: Mapping[str, Any], verdict: Verdict, seeds: Sequence[Any] = (), values: Mapping[str, Any] | None = None,
+            intervals: Sequence[Mapping[str, Any]] = (), detail: str = "") -> dict[str, Any]:
+    """One claim's row of ``check_results``."""
+    return {**base, "verdict": verdict, "seeds": list(seeds), "values": dict(values or {}),
+            "intervals": [dict(iv) for iv in intervals], "detail": detail}
+
+
+def _locate_all(claim: Claim, m: Matcher) -> tuple[dict[str, Located], list[str]]:
+    """The claim's cells in the results (ref name -> where), and why each of the others has none."""
     located: dict[str, Located] = {}
     missing: list[str] = []
-    m = paired_matcher(claim, m)
     for k, ref in claim.refs.items():
         loc = locate(ref, m)
         if isinstance(loc, str):
             missing.append(loc)
         else:
             located[k] = loc
-    if missing and (not claim.partial or not located):
-        return {**base, "verdict": MISSING, "values": {}, "intervals": [],
-                "detail": "; ".join(dict.fromkeys(missing))}
-    values: dict[str, float | None] = {}
+    return located, missing
+
+
+def _seed_key(s: Any) -> tuple[bool, str, int]:
+    return (s is None, "" if s is None or isinstance(s, int) else str(s), s if isinstance(s, int) else 0)
+
+
+def seeds_text(seeds: Sequence[Any]) -> str:
+    """``seeds 0, 1, 42`` (a seed not recorded: ``unrecorded``); ``no seeds recorded`` for none."""
+    if not seeds:
+        return "no seeds recorded"
+    return "seeds " + ", ".join("unrecorded" if s is None else str(s) for s in sorted(seeds, key=_seed_key))
+
+
+def at_common_seeds(claim: Claim, located: Mapping[str, Located]
+                    ) -> tuple[dict[str, Located], tuple[Any, ...], str | None]:
+    """The cells at the seeds all of them have: each cell whose results hold other seeds too is read again from
+    those results reduced to the common seeds (``Results.at_seeds``: the mean of its per-seed values over them).
+
+    Returns the cells, the common seeds (sorted) and, where they cannot be compared, why: no seed in common
+    (naming each results' seeds), or results without per-seed values for a cell that needs reducing. A cell
+    whose results record no seeds is taken as it is."""
+    known = {k: set(loc.seeds) for k, loc in located.items() if loc.seeds}
+    if not known:
+        return dict(located), (), None
+    common = set.intersection(*known.values())
+    if not common:
+        have = dict.fromkeys(f"{_stands_for(claim, located, loc.results)} has {seeds_text(loc.seeds)}"
+                             for k, loc in located.items() if k in known)
+        return dict(located), (), "no seed in common: " + "; ".join(have)
+    seeds = tuple(sorted(common, key=_seed_key))
+    out: dict[str, Located] = {}
+    reduced: dict[int, Results] = {}
     for k, loc in located.items():
-        ref = claim.refs[k]
-        values[k] = loc.std if ref.stat == "std" else loc.value
-    if any(claim.refs[k].stat == "std" and values[k] is None for k in located):
-        return {**base, "verdict": NOT_ENOUGH, "values": {}, "intervals": [],
-                "detail": "the claim is about the spread over seeds: give results with two or more seeds"}
-    if any(v is None for v in values.values()) and not claim.partial:
-        return {**base, "verdict": NOT_ENOUGH, "values": {}, "intervals": [], "detail": "a cell has no samples"}
-    ok, detail = _holds(claim, values)
-    own = _own_names(claim, located)
-    shown = {own(claim.refs[k].label()): v for k, v in values.items()}
-    notes = [own(detail)] if detail else []
-    if missing:
-        notes.append(f"checked on the {len(located)} of {len(claim.refs)} cells given")
-    if ok is None:
-        return {**base, "verdict": MISSING if missing else NOT_ENOUGH, "values": shown, "intervals": [],
-                "detail": "; ".join(notes + list(dict.fromkeys(missing)))}
-    intervals = []
-    inconclusive = contradicted = few = no_interval = False
+        if k not in known or known[k] == common:
+            out[k] = loc
+            continue
+        if id(loc.results) not in reduced:
+            reduced[id(loc.results)] = loc.results.at_seeds(seeds)
+        again = locate_in(claim.refs[k], reduced[id(loc.results)])
+        if isinstance(again, str) or set(again.seeds) != common:
+            return dict(located), seeds, (f"{loc.results.name}: {loc.results.path} holds no per-seed values to "
+                                          f"compare at {seeds_text(seeds)}, the seeds the claim's rows share")
+        out[k] = again
+    return out, seeds, None
+
+
+def _stands_for(claim: Claim, located: Mapping[str, Located], res: Results) -> str:
+    """``NAME (as ROW, ROW)``: a results and the rows of the claim it stands for under another name."""
+    rows = dict.fromkeys(claim.refs[k].row for k, loc in located.items() if loc.results is res
+                         and claim.refs[k].table is not None and _norm(res.name) != _norm(claim.refs[k].row))
+    return res.name + (f" (as {', '.join(rows)})" if rows else "")
+
+
+def _thin_groups(located: Mapping[str, Located], counter: EpisodeCounter) -> list[str]:
+    """The phase and pick/place groups of the claim's cells with fewer than ``MIN_EPISODES`` validation
+    episodes, each as ``Approach: 1 episode``."""
+    from ...scoring import MIN_EPISODES
+
+    thin: dict[str, None] = {}
+    for loc in located.values():
+        size = counter.size(loc)
+        if size is not None and size.too_few(MIN_EPISODES):
+            thin.setdefault(size.text(), None)
+    return list(thin)
+
+
+@dataclass
+class _Flags:
+    """What the intervals of a claim's differences say, together."""
+
+    inconclusive: bool = False  # a directed difference whose interval does not exclude zero on its side
+    contradicted: bool = False  # a "no difference" whose interval excludes zero
+    few: bool = False  # an interval over fewer than MIN_EPISODES episodes
+    no_interval: bool = False  # a difference without an interval
+
+
+def _intervals(claim: Claim, located: Mapping[str, Located], own: Callable[[str], str], resamples: int,
+               seed: int) -> tuple[list[dict[str, Any]], _Flags, list[str]]:
+    """The paired interval of every difference the claim makes between cells it has; with the flags and notes."""
+    from ...scoring import MIN_EPISODES
+
+    intervals: list[dict[str, Any]] = []
+    flags, notes = _Flags(), []
     for d in claim.diffs:
         if d.a not in located or d.b not in located:
             continue
@@ -1464,32 +1667,42 @@ def check_claim_on_results(claim: Claim, m: Matcher, resamples: int = 10_000, se
         label = own(f"{claim.refs[d.a].label()} minus {claim.refs[d.b].label()}")
         if isinstance(iv, str):
             intervals.append({"difference": label, "expect": d.expect, "note": iv})
-            no_interval = True
+            flags.no_interval = True
             continue
         lo, hi = iv["ci_low"], iv["ci_high"]
-        excludes = lo > 0 or hi < 0
         if d.expect == "~0":
-            contradicted |= excludes
+            flags.contradicted |= lo > 0 or hi < 0
         else:
-            inconclusive |= not (hi < 0 if d.expect == "<0" else lo > 0)
+            flags.inconclusive |= not (hi < 0 if d.expect == "<0" else lo > 0)
         if iv["few_episodes"]:
-            few = True
+            flags.few = True
             notes.append(f"intervals over {iv['n_episodes']} validation episodes (fewer than {MIN_EPISODES}) are "
                          "not trustworthy")
         intervals.append({"difference": label, "expect": d.expect, **iv})
-    if not ok or (contradicted and not few):
-        verdict = NOT_REPRODUCED
-    elif inconclusive or few or no_interval:
-        verdict = NOT_ENOUGH
-        if inconclusive:
+    return intervals, flags, notes
+
+
+def _thin_note(thin: Sequence[str]) -> str:
+    from ...scoring import MIN_EPISODES
+
+    return f"too few validation episodes in a phase or pick/place group ({'; '.join(thin)}; a group needs {MIN_EPISODES})"
+
+
+def _verdict(ok: bool, flags: _Flags, thin: Sequence[str], partly: bool) -> tuple[Verdict, list[str]]:
+    """The verdict of a claim whose form was evaluated (``ok``), and the notes that say why."""
+    if thin:
+        return NOT_ENOUGH, [_thin_note(thin)]
+    if not ok or (flags.contradicted and not flags.few):
+        return NOT_REPRODUCED, []
+    if flags.inconclusive or flags.few or flags.no_interval:
+        notes = []
+        if flags.inconclusive:
             notes.append("the direction holds but an interval includes zero")
-        if no_interval:
+        if flags.no_interval:
             notes.append("the direction holds but a difference has no interval, and reproduced needs every "
                          "interval")
-    else:
-        verdict = REPRODUCED
-    return {**base, "verdict": verdict, "values": shown, "intervals": intervals,
-            "detail": "; ".join(dict.fromkeys(notes))}
+        return NOT_ENOUGH, notes
+    return (PARTLY if partly else REPRODUCED), []
 
 
 def _own_names(claim: Claim, located: Mapping[str, Located]) -> Callable[[str], str]:
@@ -1511,8 +1724,13 @@ def _own_names(claim: Claim, located: Mapping[str, Located]) -> Callable[[str], 
 
 
 def check_results(results: Sequence[Results], ids: Sequence[str] | None = None, resamples: int = 10_000,
-                  seed: int = 0, allow_mixed_protocols: bool = False) -> tuple[list[dict[str, Any]], list[str]]:
-    """Every sentence claim (not the paper's own consistency checks) on the results; returns rows and notes."""
+                  seed: int = 0, allow_mixed_protocols: bool = False, gt_dir: str | Path | None = None,
+                  ) -> tuple[list[dict[str, Any]], list[str]]:
+    """Every sentence claim (not the paper's own consistency checks) on the results; returns rows and notes.
+
+    ``gt_dir``: the ground-truth bundle the phase claims count each phase's episodes on where the results' phase
+    summaries do not record them (None: the bundle registered for their protocol, if any; ``EpisodeCounter``).
+    """
     from ...scoring import check_bootstrap_options
 
     check_bootstrap_options(resamples, seed)
@@ -1521,8 +1739,14 @@ def check_results(results: Sequence[Results], ids: Sequence[str] | None = None, 
         raise ConfigError("results come from different protocols (" + ", ".join(sorted(p[:12] for p in pids)) + ")",
                           fix="score every model on one protocol, or pass --mix-protocols if you mean to mix them")
     m = Matcher(results)
-    rows = [check_claim_on_results(c, m, resamples, seed) for c in select(ids) if not c.paper_only]
-    return rows, list(dict.fromkeys(m.notes))
+    counter = EpisodeCounter(gt_dir)
+    rows = [check_claim_on_results(c, m, resamples, seed, counter) for c in select(ids) if not c.paper_only]
+    return rows, list(dict.fromkeys(m.notes + counter.notes))
+
+
+def applicable(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of the claims the results can check: every verdict but ``inputs missing``."""
+    return [r for r in rows if r["verdict"] != MISSING]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -1585,26 +1809,74 @@ def _intervals_text(r: dict[str, Any]) -> str:
                      if "delta" in iv else iv["note"] for iv in r["intervals"])
 
 
-def results_report(rows: Sequence[dict[str, Any]], notes: Sequence[str] = (), markdown: bool = False) -> str:
-    """The ``claims --results`` report: per claim the verdict, the form checked, the intervals and why."""
-    tail = "".join(f"\nnote: {n}" for n in notes)
+def _row_seeds(r: Mapping[str, Any]) -> str:
+    """The seeds a verdict rests on, as the reports print them (none for a claim whose inputs are missing)."""
+    if r["verdict"] == MISSING:
+        return ""
+    return seeds_text(r.get("seeds") or [])
+
+
+def verdict_counts(rows: Sequence[Mapping[str, Any]], left_out: int = 0) -> str:
+    """The summary line of a results report: the claims checked first, by verdict, then those whose inputs are
+    missing (``left_out``: rows of such claims left out of the report, ``--applicable``)."""
+    counts = {v: sum(r["verdict"] == v for r in rows) for v in Verdict}
+    missing = counts.pop(MISSING) + left_out
+    checked = sum(counts.values())
+    by = ", ".join(f"{n} {v}" for v, n in counts.items() if n)
+    total = len(rows) + left_out
+    line = f"{total} claim{'s' if total != 1 else ''}: {checked} checked on these results" + (f" ({by})" if by else "")
+    if missing:
+        line += f", {missing} inputs missing" + (" (left out: --applicable)" if left_out else "")
+    return line
+
+
+def verdict_legend(markdown: bool = False) -> str:
+    """What each verdict means, one line each."""
     if markdown:
-        head = ["claim", "verdict", "form checked", "intervals (95%)", "detail"]
+        return "\n".join(f"- **{v}**: {md_escape(VERDICT_MEANING[v])}" for v in Verdict)
+    return "\n".join(f"  {v}: {VERDICT_MEANING[v]}" for v in Verdict)
+
+
+def results_report(rows: Sequence[dict[str, Any]], notes: Sequence[str] = (), markdown: bool = False,
+                   left_out: int = 0) -> str:
+    """The ``claims --results`` report: per claim the verdict, the form checked, the intervals, the seeds it rests
+    on and why; then the counts (``verdict_counts``), the verdicts' legend and the notes."""
+    if markdown:
+        head = ["claim", "verdict", "form checked", "intervals (95%)", "seeds", "detail"]
         out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in rows:
             out.append("| " + " | ".join(_md(x) for x in (f"`{r['id']}`", r["verdict"], r["form"], _intervals_text(r),
-                                                           r["detail"])) + " |")
-        return "\n".join(out) + f"\n\n{_counts(rows, 'verdict')}\n" + "".join(f"\nnote: {md_escape(n)}" for n in notes)
+                                                           _row_seeds(r), r["detail"])) + " |")
+        return ("\n".join(out) + f"\n\n{verdict_counts(rows, left_out)}\n\nVerdicts:\n\n{verdict_legend(True)}\n"
+                + "".join(f"\nnote: {md_escape(n)}" for n in notes))
     out = []
     for r in rows:
         out.append(f"{r['id']}  [{r['table'] or 'figure'}]  {r['verdict'].upper()}")
         out.append(f"    {r['text']}")
         out.append(f"    checked: {r['form']}")
+        if _row_seeds(r):
+            out.append(f"    on: {_row_seeds(r)}")
         if r["intervals"]:
             out.append(f"    intervals (95%): {_intervals_text(r)}")
         if r["detail"]:
             out.append(f"    detail: {r['detail']}")
-    return "\n".join(out) + f"\n\n{_counts(rows, 'verdict')}" + tail
+    tail = "".join(f"\nnote: {n}" for n in notes)
+    return "\n".join(out) + f"\n\n{verdict_counts(rows, left_out)}\nverdicts:\n{verdict_legend()}" + tail
+
+
+def render_results(rows: Sequence[dict[str, Any]], notes: Sequence[str] = (), fmt_name: str = "text",
+                   only_applicable: bool = False) -> str:
+    """``check_results``' rows as ``claims --results`` prints them (``text``, ``markdown`` or ``json``), all of them
+    or (``only_applicable``) those of the claims the results can check, the others counted in the summary line.
+    The JSON is ``{"claims", "notes", "summary", "verdicts"}`` (``verdicts``: the legend)."""
+    import json
+
+    shown = applicable(rows) if only_applicable else list(rows)
+    left_out = len(rows) - len(shown)
+    if fmt_name == "json":
+        return json.dumps({"claims": shown, "notes": list(notes), "summary": verdict_counts(shown, left_out),
+                           "verdicts": {str(v): VERDICT_MEANING[v] for v in Verdict}}, indent=2) + "\n"
+    return results_report(shown, notes, markdown=fmt_name == "markdown", left_out=left_out)
 
 
 # ----------------------------------------------------------------------------------------------------------

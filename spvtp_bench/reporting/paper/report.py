@@ -112,7 +112,8 @@ def write_report(results: Sequence[str], out: str | Path, reference: str | None 
     names = [r.name for r in loaded]
     if len(set(names)) != len(names):
         raise ConfigError("two results share a name", fix="name each one: --results NAME=PATH")
-    rows, notes = cl.check_results(loaded, resamples=resamples, seed=seed, allow_mixed_protocols=allow_mixed_protocols)
+    rows, notes = cl.check_results(loaded, resamples=resamples, seed=seed, allow_mixed_protocols=allow_mixed_protocols,
+                                   gt_dir=gt_dir)
     refs = ReferenceRows(reference) if reference is not None else None
     ref_notes: list[str] = []  # those of the tables shown
     filled, empty = [], []

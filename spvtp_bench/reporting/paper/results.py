@@ -13,6 +13,7 @@ import json
 import math
 import re
 import tempfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cache
 from pathlib import Path
@@ -109,6 +110,17 @@ class Results:
             return None
         return self.summaries.get(self.scenes[k - 1])
 
+    def at_seeds(self, seeds: Sequence[int | None]) -> Results:
+        """These results at ``seeds`` only: every metrics block (summaries, phases, pick/place) recomputed from its
+        per-seed values as the mean and sample std over those seeds (``restrict_to_seeds``); a compare report as it
+        is (its seeds are fixed when it is made)."""
+        keep = tuple(seeds)
+        if self.compare is not None:
+            return self
+        return replace(self, summaries={k: restrict_to_seeds(v, keep) for k, v in self.summaries.items()},
+                       phases=None if self.phases is None else restrict_to_seeds(self.phases, keep),
+                       pick_place=None if self.pick_place is None else restrict_to_seeds(self.pick_place, keep))
+
     def describe(self) -> str:
         """Where the rows come from: name, path, model, variant, seeds and protocol id."""
         pid = (self.protocol_id or "?")[:12]
@@ -122,6 +134,45 @@ class Results:
                 what = f"predictions {self.scored_from} (scored here)"
             what += f" (model {self.model}, variant {self.variant or 'not recorded'}, seeds {self.seeds})"
         return f"{self.name}: {self.origin}: {what}, protocol {pid}"
+
+
+def block_seeds(block: Mapping[str, Any], default: Sequence[Any] = ()) -> tuple[Any, ...]:
+    """The seeds a metrics block (a summary, a condition, a phase or a stage) averages over: those of its per-seed
+    values, else its ``seeds``, else ``default``."""
+    ps = block.get("per_seed")
+    if isinstance(ps, list) and ps and all(isinstance(p, dict) and "seed" in p for p in ps):
+        return tuple(p["seed"] for p in ps)
+    if isinstance(block.get("seeds"), list):
+        return tuple(block["seeds"])
+    return tuple(default)
+
+
+def restrict_to_seeds(doc: Any, seeds: Sequence[Any]) -> Any:
+    """``doc`` (a summary, phase or pick/place document) with every block that holds per-seed values reduced to
+    ``seeds``: its ``per_seed`` entries of those seeds, its ``metrics`` their mean and its ``metrics_std`` their
+    sample std (ddof 1, None for one seed; ``stats.seeds.mean_std_over_seeds``, as ``score`` computes them), its
+    ``seeds`` those seeds. A block without per-seed values is kept as it is (``block_seeds`` then tells)."""
+    from ...stats.seeds import mean_std_over_seeds
+
+    keep = set(seeds)
+    if isinstance(doc, list):
+        return [restrict_to_seeds(x, seeds) for x in doc]
+    if not isinstance(doc, dict):
+        return doc
+    out = {k: restrict_to_seeds(v, seeds) for k, v in doc.items()}
+    ps = doc.get("per_seed")
+    if isinstance(ps, list) and ps and all(isinstance(p, dict) and "seed" in p and isinstance(p.get("metrics"), dict)
+                                           for p in ps):
+        kept = [p for p in ps if p["seed"] in keep]
+        out["per_seed"] = kept
+        if kept:
+            out["metrics"], out["metrics_std"] = mean_std_over_seeds([p["metrics"] for p in kept])
+        else:
+            out["metrics"] = {k: None for k in ps[0]["metrics"]}
+            out["metrics_std"] = {k: None for k in ps[0]["metrics"]}
+        if isinstance(doc.get("seeds"), list):
+            out["seeds"] = [s for s in doc["seeds"] if s in keep]
+    return out
 
 
 def _read_json(path: Path) -> dict[str, Any]:

@@ -300,8 +300,10 @@ def visible(text: str) -> str:
 
 def _latex_escape(text: str) -> str:
     """Plain text as LaTeX text: every special character escaped, control characters shown (``visible``)."""
-    return re.sub(r"([\\&%$#_{}~^])", lambda m: {"\\": r"\textbackslash{}", "~": r"\textasciitilde{}",
-                                                  "^": r"\textasciicircum{}"}.get(m[1], "\\" + m[1]), visible(text))
+    # brackets in braces: after a row's `\\` a `[...]` would be read as the row's vertical space
+    return re.sub(r"([\\&%$#_{}~^\[\]])", lambda m: {"\\": r"\textbackslash{}", "~": r"\textasciitilde{}",
+                                                    "^": r"\textasciicircum{}", "[": "{[}", "]": "{]}"}.get(
+        m[1], "\\" + m[1]), visible(text))
 
 
 def latex_comment(text: str) -> str:
@@ -310,7 +312,7 @@ def latex_comment(text: str) -> str:
 
 
 #: what starts markup inside a line (a cell, a caption, a list item): emphasis, code, links, strike, math, pipes
-_MD_SPECIAL = re.compile(r"([\\`*_\[\]|~$])")
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]|~$#])")  # `#` too: a row named "# h" is no heading
 
 
 def md_escape(text: str) -> str:

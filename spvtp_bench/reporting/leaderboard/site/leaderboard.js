@@ -54,10 +54,16 @@
     if (col.key === "model") { return e.model; }
     if (col.key === "authors") { return e.card.authors || ""; }
     if (col.key === "variant") { return e.variant || ""; }
-    if (col.key === "seeds") { return e.seeds.length; }
+    if (col.key === "seeds") { return viewSeeds(e, view); }
     if (col.kind === "metric") { return view && view.metrics ? view.metrics[col.key] : null; }
     if (col.kind === "reliance") { var r = reliance(e, col.condition); return r ? r.delta : null; }
     return null;
+  }
+
+  // the seeds of the view's rows (a phase view has the seeds of its scope and condition), never the entry's
+  function viewSeeds(e, view) {
+    var v = view && view.seeds ? view : e.views[state.scope + "|" + state.condition];
+    return v && v.seeds ? v.seeds.length : null;
   }
 
   // the prompt-reliance result of the view's scope: a scene's columns come from that scene's samples
