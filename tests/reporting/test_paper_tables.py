@@ -222,12 +222,23 @@ def test_condition_tables_get_a_row_per_condition_and_the_change_in_fde(fakes: d
         "mine, shuffled object", "mine, shuffled target", "mine, role swap", "mine"]
 
 
-def test_bold_is_recomputed_over_all_rows_with_ties(fakes: dict) -> None:
-    """The paper's best cells lose their bold to a better new row; the paper's rows alone keep the paper's bold."""
+def test_the_papers_bold_stays_and_added_rows_are_bolded_among_themselves(fakes: dict) -> None:
+    """Added rows are not comparable with the paper's: a far better added row takes no bold from the paper's
+    rows, and the added rows' bold is the best among them."""
+    paper = build_table(load_paper_table("prompt-interventions"))
+    printed = {r.name: [[n.bold for n in cell if n is not None] for cell in r.cells]
+               for r in paper.parts[0].groups[0].rows}
     res = load_results(f"single={fakes['single'][0]}")  # offset -8: far better than every paper row
     view = build_table(load_paper_table("prompt-interventions"), results=[res])
     rows = {r.name: r for r in view.parts[0].groups[0].rows}
-    assert rows["single"].cells[0][0].bold and not rows["Correct BBox + visual"].cells[0][0].bold
+    assert rows["single"].cells[0][0].bold and rows["Correct BBox + visual"].cells[0][0].bold  # both bests
+    for name, bolds in printed.items():
+        assert [[n.bold for n in cell if n is not None] for cell in rows[name].cells] == bolds, name
+    added = [r for r in rows.values() if r.name not in printed]
+    for j in range(len(added[0].cells)):  # each column: the best added value (lower is better here) is bold
+        vals = [(r.cells[j][0].value, r.cells[j][0].bold) for r in added if r.cells[j] and r.cells[j][0] is not None]
+        if vals and all(v is not None for v, _ in vals):
+            assert any(b for _, b in vals)
     assert not bold_mismatches(view.table)  # the data itself is untouched
     t = load_paper_table("pick-place-analysis")
     assert build_table(t).parts[0].groups[1].rows[1].cells[3][0].bold  # printed 3.9 stays bold without new rows

@@ -47,18 +47,24 @@ def test_a_tie_after_rounding_bolds_both(tmp_path: Path) -> None:
     assert "| a | " in render(view, "markdown") and "**5.00**" in render(view, "markdown")
 
 
-def test_baseline_results_bolds_the_best_once_rows_are_added(tmp_path: Path) -> None:
-    """The paper prints baseline-results without bold; with a new row, the best of each column is bold."""
+def test_baseline_results_bolds_the_best_added_row_and_leaves_the_papers_rows_alone(tmp_path: Path) -> None:
+    """The paper prints baseline-results without bold; with new rows, the best new cell of each column is bold
+    and the paper's rows stay as printed (not comparable with the new ones)."""
     assert not any(n is not None and n.bold for g in build_table(load_paper_table("baseline-results")).parts[0].groups
                    for r in g.rows for c in r.cells for n in c)
-    a, _ = fake_score_folder(tmp_path / "a", "none", seeds=(0,), per_sample=False)
-    set_metric(a, "correct", "fde_cm", 99.0)  # the worst FDE
-    set_metric(a, "correct", "pos_l2_cm", 1.0)  # the best Pos. L2
-    view = build_table(load_paper_table("baseline-results"), results=[load_results(f"a={a}")])
-    assert not row(view, "a").cells[1][0].bold and row(view, "BBox + visual").cells[1][0].bold  # 11.14
-    assert row(view, "a").cells[0][0].bold and not row(view, "BBox + visual").cells[0][0].bold
+    a, _ = fake_score_folder(tmp_path / "a", "none", seeds=(0,), per_sample=False, seed=1)
+    b, _ = fake_score_folder(tmp_path / "b", "none", seeds=(0,), per_sample=False, seed=2)
+    set_metric(a, "correct", "fde_cm", 99.0)  # the worse FDE of the two
+    set_metric(b, "correct", "fde_cm", 98.0)
+    set_metric(a, "correct", "pos_l2_cm", 1.0)  # the better Pos. L2
+    set_metric(b, "correct", "pos_l2_cm", 2.0)
+    view = build_table(load_paper_table("baseline-results"), results=[load_results(f"a={a}"), load_results(f"b={b}")])
+    assert not row(view, "a").cells[1][0].bold and row(view, "b").cells[1][0].bold  # 98 < 99, though both bad
+    assert row(view, "a").cells[0][0].bold and not row(view, "b").cells[0][0].bold
+    paper_rows = [r for g in view.parts[0].groups for r in g.rows if r.name not in ("a", "b")]
+    assert paper_rows and not any(n is not None and n.bold for r in paper_rows for c in r.cells for n in c)
     latex = render(view, "latex")
-    assert "\\mathbf{11.14" in latex and "\\mathbf{1.00}" in latex
+    assert "\\mathbf{98.00}" in latex and "\\mathbf{1.00}" in latex and "\\mathbf{11.14" not in latex
 
 
 def intervention_summary(fde: dict[str, float]) -> dict:

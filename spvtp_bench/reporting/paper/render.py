@@ -83,9 +83,9 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
     (score outputs, reference summaries or compare reports), its rows built as the table's own rows are; with
     ``only_fitting``, only for the results that fit what the table compares (``rows.fit_reason``).
 
-    With added rows, bold is recomputed (the best cell of each column, within a group, at the printed precision,
-    also in the tables the paper prints without bold; for the bootstrap table, the intervals that exclude zero);
-    the paper's rows alone keep the paper's bold.
+    With added rows, the paper's rows keep the paper's bold and the added rows are bolded among themselves (the
+    best added cell of each column, within a group, at the printed precision, also in the tables the paper
+    prints without bold; for the bootstrap table, the intervals that exclude zero): the two are not comparable.
 
     Raises:
         ConfigError: added rows come from more than one protocol id and ``allow_mixed_protocols`` is False.
@@ -108,6 +108,7 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
     for part in table.parts:
         added = False
         groups = [replace(g, rows=g.rows if paper else ()) for g in part.groups]
+        n_paper = [len(g.rows) for g in groups]  # the paper's rows keep the paper's bold
         for res in results:
             if table.user_into == "new_group":
                 rows, why = rows_for(table, part, None, res)
@@ -126,7 +127,7 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
                     used[res.name] = res
                 notes += why
         if added:
-            groups = _bold_pass(table, groups, part.columns)
+            groups = _bold_pass(table, groups, part.columns, n_paper)
             any_added = True
         groups = [g for g in groups if g.rows]
         parts.append(replace(part, groups=tuple(groups)))

@@ -347,12 +347,19 @@ def _best_bold(rows: list[Row], columns: tuple[Column, ...]) -> list[Row]:
     return [replace(r, cells=tuple(cells)) for r, cells in zip(rows, new_cells)]
 
 
-def _bold_pass(table: PaperTable, groups: list[Group], columns: tuple[Column, ...]) -> list[Group]:
-    """Bold the best cell of each column within each group, for every table with a direction per column (also the
-    tables the paper prints without bold); the bootstrap table keeps "the interval excludes zero"."""
+def _bold_pass(table: PaperTable, groups: list[Group], columns: tuple[Column, ...],
+               n_paper: Sequence[int] = ()) -> list[Group]:
+    """Bold the best cell of each column among the added rows of each group (its rows after the first
+    ``n_paper[i]``, the paper's, which keep the paper's bold), for every table with a direction per column (also
+    the tables the paper prints without bold): added rows are not comparable with the paper's, so neither takes
+    the other's bold. The bootstrap table keeps "the interval excludes zero"."""
     if table.bold == "excludes_zero":
         return groups
-    return [replace(g, rows=tuple(_best_bold(list(g.rows), columns))) for g in groups]
+    out = []
+    for i, g in enumerate(groups):
+        n = n_paper[i] if i < len(n_paper) else 0
+        out.append(replace(g, rows=tuple(list(g.rows[:n]) + _best_bold(list(g.rows[n:]), columns))))
+    return out
 
 
 def bold_mismatches(table: PaperTable) -> list[str]:
