@@ -153,19 +153,3 @@ def run_probe(data_root: str, manifest: Any, cfg: Any, weights: str | None, sc: 
             "weights_sha256": state_sha256(backbone.model), "token_shape": list(backbone.token_shape),
             "line_width_px": dict(zip(("vertical", "horizontal"), line_width_px(source_hw, sc, cfg.backbone_image_size))),
             "source_resolution": list(source_hw), "rows": [r.to_dict() for r in rows]}
-
-
-def probe_table(results: list[dict[str, Any]]) -> str:
-    """A Markdown table of several probe results (one row per encoder and rendering)."""
-    lines = ["| encoder | input px | tokens | line width px (v / h) | first frame | R^2 object, pooled | "
-             "R^2 target, pooled | R^2 object, all tokens | R^2 target, all tokens |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for res in results:
-        lw = res["line_width_px"]
-        name = f"{res['backbone']} ({'pretrained' if res['weights'] != 'random init' else 'random init'})"
-        for r in res["rows"]:
-            lines.append(f"| {name} | {res['backbone_image_size']} | {res['token_shape'][0]} x {res['token_shape'][1]} | "
-                         f"{lw['vertical']:.2f} / {lw['horizontal']:.2f} | {'boxes drawn' if r['boxes_drawn'] else 'no boxes'} | "
-                         f"{r['pooled_r2_object']:.2f} | {r['pooled_r2_target']:.2f} | {r['tokens_r2_object']:.2f} | "
-                         f"{r['tokens_r2_target']:.2f} |")
-    return "\n".join(lines)

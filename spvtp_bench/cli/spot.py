@@ -131,10 +131,11 @@ def probe_command(probe_variants: tuple[str, ...], out: str | None, **kw: Any) -
         import torch
 
         torch.set_num_threads(kw["threads"])
-    from spvtp_baselines.spot.probe import probe_table, run_probe
+    from spvtp_baselines.spot.probe import run_probe
 
     from ..io import atomic_write_json
     from ..protocol import load_manifest
+    from ..reference.probe import probe_table
 
     if out:
         from ..io import refuse_protected_output

@@ -11,6 +11,7 @@ from ..io import atomic_write_text
 from ..paths import README, REFERENCE_ROOT
 from .baselines import INTERVENTION_MODEL, intervention_sentence, reference_table, scale_dir, stats_sentence
 from .lerobot import lerobot_blocks
+from .probe import probe_blocks
 from .spot import spot_blocks
 
 
@@ -26,6 +27,7 @@ def readme_blocks(reference_root: str | Path = REFERENCE_ROOT) -> dict[str, str]
             blocks[f"interventions-{scale}"] = intervention_sentence(folder)
     blocks.update(spot_blocks(reference_root))
     blocks.update(lerobot_blocks(reference_root))
+    blocks.update(probe_blocks(reference_root))
     return blocks
 
 
