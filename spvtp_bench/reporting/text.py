@@ -64,6 +64,12 @@ def score_head(summaries: dict[str, dict[str, Any]]) -> str:
             f"coverage {cov['n_scored']}/{cov['n_total']} ({100 * cov['fraction']:.1f}%)")
 
 
+def _seeds_agree(summary: dict[str, Any]) -> bool:
+    """Whether every seed of a summary scored the same (every metric's std over seeds is zero)."""
+    sd = summary.get("metrics_std") or {}
+    return bool(sd) and all(v == 0 for v in sd.values() if isinstance(v, (int, float)))
+
+
 def score_table(summaries: dict[str, dict[str, Any]], head: bool = True) -> str:
     """One row per (condition, scope), conditions in the paper's order: mean ± std over seeds of the main metrics
     (below ``score_head`` unless ``head`` is False)."""
@@ -75,6 +81,9 @@ def score_table(summaries: dict[str, dict[str, Any]], head: bool = True) -> str:
             m, sd = c["metrics"], c["metrics_std"]
             rows.append([f"{cond}/{scope}", str(m["n_samples"]), *[_cell(m[k], sd[k], d) for k, _, d in MAIN_COLUMNS]])
     note = "\n(a±b: mean ± sample std over seeds, ddof 1)" if len(first["seeds"]) > 1 else ""
+    if note and _seeds_agree(first):
+        note += f"\nnote: the {len(first['seeds'])} seeds give the same values (a deterministic model, or one that ignores " \
+                "the seed): the ±0.00 is no measure of seed noise"
     table = render(rows, ["condition/scope", "N", *[h for _, h, _ in MAIN_COLUMNS]]) + note
     return f"{score_head(summaries)}\n{table}" if head else table
 

@@ -162,3 +162,27 @@ def test_prompt_noise_change_is_against_the_correct_prompt(tmp_path: Path) -> No
     view = build_table(load_paper_table("prompt-noise"), results=[load_results(f"a={a}")])
     cell = row(view, "a, jitter 20%").cells[1][0]
     assert cell.text(signed=True) == "+50.00"  # 15 / 10 - 1, not (15 - 10) / 15
+
+
+def test_a_model_whose_seeds_agree_says_so_under_the_score_table(tiny_gt: Path, tmp_path: Path) -> None:
+    """Three seeds of a deterministic model show ±0.00: the table says that is no measure of seed noise."""
+    import numpy as np
+
+    from spvtp_bench.scoring import score
+    from spvtp_bench.submission import load_gt, write_predictions
+
+    gt = load_gt(tiny_gt)
+    acts = gt.actions.astype(np.float64)
+    acts[..., :3] += 0.01
+    files = [write_predictions(tmp_path / f"s{s}.parquet", gt.sample_ids, acts, gt.protocol_id, "det", seed=s)
+             for s in (0, 1, 2)]
+    text = score_table(score(files, gt_dir=tiny_gt))
+    assert "the 3 seeds give the same values" in text
+    noisy_acts = []
+    for s in (0, 1):
+        a = acts.copy()
+        a[..., :3] += np.random.default_rng(s).normal(0, 0.01, a[..., :3].shape)
+        noisy_acts.append(a)
+    files = [write_predictions(tmp_path / f"n{s}.parquet", gt.sample_ids, a, gt.protocol_id, "n", seed=s)
+             for s, a in zip((0, 1), noisy_acts)]
+    assert "give the same values" not in score_table(score(files, gt_dir=tiny_gt))
