@@ -45,8 +45,8 @@ def stats(x: list[float] | np.ndarray) -> str:
 
 
 def accuracy(scale: str) -> None:
-    from spvtp_bench.analysis.five_phase import segment_five_phase
-    from spvtp_bench.analysis.pick_place import detect_pick_place
+    from spvtp_bench.analysis.five_phase import segment_five_phase_batch
+    from spvtp_bench.analysis.pick_place import detect_pick_place_batch
 
     eps = simulated(scale)
     names = ["pregrasp_start", "grasp_onset", "transport_start", "placement_start"]
@@ -55,15 +55,13 @@ def accuracy(scale: str) -> None:
     contact: dict[bool, dict[str, list[int]]] = {True: {"pick": [], "place": [], "apex": []},
                                                  False: {"pick": [], "place": [], "apex": []}}
     cpaths = Counter()
-    for e in eps:
-        pos = e["poses"][:, :3, 3]
-        r = segment_five_phase(e["gripper_m"], pos)
+    signals = [(e["gripper_m"], e["poses"][:, :3, 3]) for e in eps]
+    for e, r, c in zip(eps, segment_five_phase_batch(signals), detect_pick_place_batch(signals)):
         paths[r.reason or "detector"] += 1
         cross[(e["truth"]["defect"] is not None, r.path == "fallback")] += 1
         if r.path == "detector":
             for n, b in zip(names, r.boundaries):
                 err[n].append(b - e["truth"]["phase_steps"][n])
-        c = detect_pick_place(e["gripper_m"], pos)
         cpaths[c.reason or "gripper"] += 1
         f, tf = e["frame_index"], e["truth"]["phase_frames"]
         for k, s, t in (("pick", c.pick_step, "pick_contact"), ("place", c.place_step, "place_contact"),
@@ -121,7 +119,7 @@ def readings(scale: str) -> None:
     P = five_phase.DEFAULT_FIVE_PHASE
 
     def run(params=P):  # type: ignore[no-untyped-def]
-        return [five_phase.segment_five_phase(e["gripper_m"], e["poses"][:, :3, 3], params) for e in eps]
+        return five_phase.segment_five_phase_batch([(e["gripper_m"], e["poses"][:, :3, 3]) for e in eps], params)
 
     base = run()
     H, K = 16, 4

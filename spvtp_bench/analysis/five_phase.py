@@ -41,13 +41,27 @@ of ``spvtp-bench phases``. Changing any rule or constant changes ``FIVE_PHASE_VE
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..types import FloatArray, IntArray
-from .signals import extremum_in_window, first_run_start, last_true, median, median_filter, percentile, speed_per_step
+from ..types import BoolArray, FloatArray, IntArray
+from .signals import (
+    episode_signals,
+    extremum_in_window_rows,
+    first_run_start_rows,
+    gradient_rows,
+    last_true_rows,
+    median_filter_rows,
+    median_sorted,
+    pad_rows,
+    percentile_sorted,
+    row_chunks,
+    sorted_rows,
+    speed_per_step_rows,
+)
 
 FIVE_PHASE_VERSION = 1
 PHASES = ("approach", "pre_grasp", "grasp", "transport", "placement")
@@ -171,9 +185,9 @@ def enforce_order(b: list[int], n_steps: int, min_steps: int = 2) -> tuple[tuple
     return (out[0], out[1], out[2], out[3]), out != list(b)
 
 
-def _step(share: float, n: int) -> int:
-    """``share`` of ``n`` steps, rounded half up."""
-    return int(math.floor(share * n + 0.5))
+def _steps(share: float, n: IntArray) -> IntArray:
+    """``share`` of ``n`` steps (per row), rounded half up."""
+    return np.floor(share * np.asarray(n) + 0.5).astype(np.int64)
 
 
 def segment_five_phase(gripper_m: FloatArray, positions_m: FloatArray,
@@ -187,81 +201,143 @@ def segment_five_phase(gripper_m: FloatArray, positions_m: FloatArray,
     Returns:
         The boundaries, the path that decided them and the detector's intermediate events.
     """
-    g = np.asarray(gripper_m, dtype=np.float64)
-    p = np.asarray(positions_m, dtype=np.float64)
-    M = len(g)
-    if p.shape != (M, 3):
-        raise ValueError(f"positions must be ({M}, 3) like the gripper widths, got {p.shape}")
-    if M < 1:
-        raise ValueError("an episode needs at least one step")
-    if M < 5 * params.min_phase_steps:
-        # too short for min_phase_steps per phase (only with unusual --stride/--horizon): the fixed fallback with as
-        # many steps per phase as fit (M // 5, possibly 0: a phase may then be empty)
-        b, adj = enforce_order(list(fallback_boundaries(M, params)), M, M // 5)
-        return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
-    if M < params.min_steps:
-        b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
-        return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
-    prog = np.arange(M) / (M - 1)
-    w = median_filter(g, params.median_width)
-    n_open = max(params.open_min_steps, int(math.ceil(params.open_share * M)))  # steps t < 0.12 M: rounded up
-    w_open = median(w[:n_open])
-    w_closed = percentile(w, params.closed_percentile)
-    events = {"closure_complete": -1, "release_onset": -1, "release_complete": -1}
+    return segment_five_phase_batch([(gripper_m, positions_m)], params)[0]
 
-    def fallback(reason: str, rule: str = "") -> FivePhaseResult:
-        b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
-        return FivePhaseResult(M, b, "fallback", reason, rule, events, w_open, w_closed, adj)
 
-    if w_open - w_closed < params.min_motion_m:
-        return fallback("gripper_flat")
-    q = (w - w_closed) / (w_open - w_closed)
+def segment_five_phase_batch(episodes: Sequence[tuple[FloatArray, FloatArray]],
+                             params: FivePhaseParams = DEFAULT_FIVE_PHASE) -> list[FivePhaseResult]:
+    """``segment_five_phase`` of every (gripper_m (M,), positions_m (M, 3)) episode, vectorised over episodes.
 
-    # closure completion, grasp onset
+    One pass over padded rows (``signals.*_rows``) instead of one per episode; each result is exactly the one
+    the episode gets alone.
+    """
+    out: list[FivePhaseResult | None] = []
+    rows: list[tuple[FloatArray, FloatArray]] = []
+    for gripper_m, positions_m in episodes:
+        g, p = episode_signals(gripper_m, positions_m)
+        M = len(g)
+        if M < 5 * params.min_phase_steps:
+            # too short for min_phase_steps per phase (only with unusual --stride/--horizon): the fixed fallback with
+            # as many steps per phase as fit (M // 5, possibly 0: a phase may then be empty)
+            b, adj = enforce_order(list(fallback_boundaries(M, params)), M, M // 5)
+            out.append(FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj))
+        elif M < params.min_steps:
+            b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
+            out.append(FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj))
+        else:
+            out.append(None)
+            rows.append((g, p))
+    found: dict[int, FivePhaseResult] = {}
+    for idx in row_chunks([len(g) for g, _ in rows]):  # episodes of similar length together, memory bounded
+        found.update(zip(idx, _segment_rows([rows[i] for i in idx], params)))
+    detected = (found[i] for i in range(len(rows)))
+    return [r if r is not None else next(detected) for r in out]
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """The steps of E padded rows: ``lengths`` (E,) M per row, ``t`` (1, L) step index, ``inside`` (E, L)
+    t < M, ``progress`` (E, L) t / (M - 1)."""
+
+    lengths: IntArray
+    t: IntArray
+    inside: BoolArray
+    progress: FloatArray
+
+
+def _segment_rows(rows: list[tuple[FloatArray, FloatArray]], params: FivePhaseParams) -> list[FivePhaseResult]:
+    """Rules 1-9 on episodes of at least ``min_steps`` steps, as (E, L) rows."""
+    g, M = pad_rows([r[0] for r in rows])
+    p, _ = pad_rows([r[1] for r in rows])
+    t = np.arange(g.shape[1])[None, :]
+    grid = _Grid(M, t, t < M[:, None], t / (M - 1)[:, None])
+    with np.errstate(divide="ignore", invalid="ignore"):  # flat grippers divide by ~0; their rows are discarded
+        w_open, w_closed, q = _openness(g, grid, params)
+        v = speed_per_step_rows(p, M, params.speed_smooth)
+        c, b1, b2, b3 = _grasp(q, v, grid, params)
+        r, o, strong, b4 = _release(q, v, c, b3, grid, params)
+    flat = w_open - w_closed < params.min_motion_m
+    return [_result(m, wo, wc, fl, ci, ri, st, oi, b, params)
+            for m, wo, wc, fl, ci, ri, st, oi, b in zip(M.tolist(), w_open.tolist(), w_closed.tolist(), flat.tolist(),
+                                                         c.tolist(), r.tolist(), strong.tolist(), o.tolist(),
+                                                         np.stack([b1, b2, b3, b4], axis=1).tolist())]
+
+
+def _openness(g: FloatArray, grid: _Grid, params: FivePhaseParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Rule 1: (E,) open and closed levels and (E, L) openness q of (E, L) rows of gripper widths."""
+    M = grid.lengths
+    w = median_filter_rows(g, M, params.median_width)
+    # steps t < 0.12 M: rounded up (math.ceil per episode, as the appendix reads)
+    n_open = np.minimum([max(params.open_min_steps, int(math.ceil(params.open_share * m))) for m in M.tolist()], M)
+    w_open = median_sorted(sorted_rows(w, grid.t < n_open[:, None]), n_open)
+    w_closed = percentile_sorted(sorted_rows(w, grid.inside), M, params.closed_percentile)
+    return w_open, w_closed, (w - w_closed[:, None]) / (w_open - w_closed)[:, None]
+
+
+def _grasp(q: FloatArray, v: FloatArray, grid: _Grid,
+           params: FivePhaseParams) -> tuple[IntArray, IntArray, IntArray, IntArray]:
+    """Rules 2-5: (E,) closure completion c (-1: none), pre-grasp b1, grasp onset b2 and transport b3."""
+    M, t = grid.lengths, grid.t
     lo, hi = params.closure_window
-    in_window = (prog >= lo) & (prog <= hi)
-    sustain = int(np.clip(_step(params.sustain_share, M), *params.sustain_steps))
-    c = first_run_start((q <= params.closure_q) & in_window, sustain)
-    if c < 0:
-        return fallback("no_closure")
-    events["closure_complete"] = c
-    w0 = max(0, c - _step(params.onset_lookback, M))
-    j = last_true(q[w0:c] >= params.onset_q)
-    b2 = w0 + j + 1 if j >= 0 else w0
-
+    in_window = grid.inside & (grid.progress >= lo) & (grid.progress <= hi)
+    sustain = np.clip(_steps(params.sustain_share, M), *params.sustain_steps)
+    c = first_run_start_rows((q <= params.closure_q) & in_window, sustain)
+    w0 = np.maximum(0, c - _steps(params.onset_lookback, M))
+    j = last_true_rows((t >= w0[:, None]) & (t < c[:, None]) & (q >= params.onset_q))
+    b2 = np.where(j >= 0, j + 1, w0)
     # pre-grasp: minimum speed near b2 - 10%
-    v = speed_per_step(p, params.speed_smooth)
-    centre = b2 - _step(params.pregrasp_lead, M)
-    s0 = max(1, centre - params.pregrasp_radius)
-    s1 = min(centre + params.pregrasp_radius, b2 - params.min_phase_steps)
-    b1 = extremum_in_window(v, s0, s1) if s1 >= s0 else max(centre, 0)
+    centre = b2 - _steps(params.pregrasp_lead, M)
+    s0 = np.maximum(1, centre - params.pregrasp_radius)
+    s1 = np.minimum(centre + params.pregrasp_radius, b2 - params.min_phase_steps)
+    b1 = np.where(s1 >= s0, extremum_in_window_rows(v, M, s0, s1), np.maximum(centre, 0))
+    b3 = c + np.maximum(params.lift_min_steps, _steps(params.lift_share, M))
+    return c, b1, b2, b3
 
-    b3 = c + max(params.lift_min_steps, _step(params.lift_share, M))
 
-    # release completion and onset, else the strongest late opening
-    after = (prog >= params.release_after) & (np.arange(M) > c)
-    r = first_run_start((q >= params.release_q) & after, params.release_run)
-    rule = ""
-    if r >= 0:
-        rule = "reopening"
-        events["release_complete"] = r
-        r0 = max(0, r - _step(params.release_lookback, M))
-        j = last_true(q[r0:r] <= params.release_onset_q)
-        o = r0 + j + 1 if j >= 0 else r0
-    else:
-        dq = np.where(after, np.gradient(q), -np.inf)
-        o = int(np.argmax(dq))
-        if not dq[o] >= params.derivative_min:
-            return fallback("no_release")
-        rule = "derivative"
-    events["release_onset"] = o
-
+def _release(q: FloatArray, v: FloatArray, c: IntArray, b3: IntArray, grid: _Grid,
+             params: FivePhaseParams) -> tuple[IntArray, IntArray, BoolArray, IntArray]:
+    """Rules 6-7: (E,) release completion r (-1: none), release onset o, whether the derivative rule found a
+    strong enough opening, and placement b4."""
+    M, t = grid.lengths, grid.t
+    after = grid.inside & (grid.progress >= params.release_after) & (t > c[:, None])
+    r = first_run_start_rows((q >= params.release_q) & after, params.release_run)
+    r0 = np.maximum(0, r - _steps(params.release_lookback, M))
+    j = last_true_rows((t >= r0[:, None]) & (t < r[:, None]) & (q <= params.release_onset_q))
+    # with no reopening run: the strongest late opening
+    dq = np.where(after, gradient_rows(q, M), -np.inf)
+    o_grad = np.argmax(dq, axis=1)
+    strong = dq[np.arange(len(dq)), o_grad] >= params.derivative_min
+    o = np.where(r >= 0, np.where(j >= 0, j + 1, r0), o_grad)
     # placement: strongest deceleration near o - 18%
-    decel = -np.gradient(v)
-    centre = o - _step(params.placement_lead, M)
-    s0 = max(b3 + params.min_phase_steps, centre - params.placement_radius)
-    s1 = min(centre + params.placement_radius, o, M - 2)
-    b4 = extremum_in_window(decel, s0, s1, largest=True) if s1 >= s0 else centre
+    decel = -gradient_rows(v, M)
+    centre = o - _steps(params.placement_lead, M)
+    s0 = np.maximum(b3 + params.min_phase_steps, centre - params.placement_radius)
+    s1 = np.minimum(np.minimum(centre + params.placement_radius, o), M - 2)
+    b4 = np.where(s1 >= s0, extremum_in_window_rows(decel, M, s0, s1, largest=True), centre)
+    return r, o, strong, b4
 
-    b, adj = enforce_order([b1, b2, b3, b4], M, params.min_phase_steps)
-    return FivePhaseResult(M, b, "detector", "", rule, events, w_open, w_closed, adj)
+
+def _result(M: int, w_open: float, w_closed: float, flat: bool, c: int, r: int, strong: bool, o: int,
+            b: list[int], params: FivePhaseParams) -> FivePhaseResult:
+    """Rules 8-9 for one episode: the fallback in its order of reasons, else the ordered detector boundaries."""
+    events = {"closure_complete": -1, "release_onset": -1, "release_complete": -1}
+    reason = rule = ""
+    if flat:
+        reason = "gripper_flat"
+    elif c < 0:
+        reason = "no_closure"
+    else:
+        events["closure_complete"] = c
+        if r >= 0:
+            rule = "reopening"
+            events["release_complete"] = r
+        elif not strong:
+            reason = "no_release"
+        else:
+            rule = "derivative"
+    if reason:
+        fb, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
+        return FivePhaseResult(M, fb, "fallback", reason, "", events, w_open, w_closed, adj)
+    events["release_onset"] = o
+    ordered, adj = enforce_order(b, M, params.min_phase_steps)
+    return FivePhaseResult(M, ordered, "detector", "", rule, events, w_open, w_closed, adj)

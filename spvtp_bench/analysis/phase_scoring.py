@@ -16,12 +16,13 @@ mean the mean over episodes of per-episode means (``metrics.core.episode_balance
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..metrics.core import VALUE_KEYS, aggregate
-from ..types import FloatArray, IntArray
+from ..types import BoolArray, FloatArray, IntArray
 
 #: per-step metrics: summary key -> (per_sample_errors key, unit scale)
 STEP_METRICS = {"pos_l2_cm": ("pos_err_m", 100.0), "rot_geo_deg": ("rot_err_deg", 1.0),
@@ -57,6 +58,56 @@ def grouped_values(values: FloatArray, groups: IntArray, n_groups: int,
     return aggregate(values, group_weights(groups, n_groups, episode_idx))
 
 
+@dataclass(frozen=True)
+class StepBins:
+    """The grouping of (n, H) future steps that ``step_means`` sums over, built once per labelling.
+
+    Attributes:
+        labels: (m,) group of every labelled step (label >= 0), in row-major order.
+        labelled: (n * H,) which steps carry a label; None when all do.
+        counts: (G,) steps per group.
+        weights: (m,) weight of every labelled step; None when each weighs one.
+        totals: (G,) sum of the weights per group.
+    """
+
+    labels: IntArray
+    labelled: BoolArray | None
+    counts: IntArray
+    weights: FloatArray | None
+    totals: FloatArray
+
+
+def step_bins(step_groups: IntArray, n_groups: int, episode_idx: IntArray | None = None) -> StepBins:
+    """``StepBins`` of (n, H) step labels (-1: none); with (n,) ``episode_idx`` each step weighs
+    ``1 / (steps of its episode in its group)``."""
+    g = np.asarray(step_groups, dtype=np.int64).ravel()
+    valid = g >= 0
+    labelled = None if valid.all() else valid
+    if labelled is not None:
+        g = g[labelled]
+    counts = np.bincount(g, minlength=n_groups)
+    if episode_idx is None:
+        # weights of one: the weight sums are the counts, exactly
+        return StepBins(g, labelled, counts, None, counts.astype(np.float64))
+    e = np.broadcast_to(np.asarray(episode_idx, dtype=np.int64)[:, None], np.shape(step_groups)).ravel()
+    if labelled is not None:
+        e = e[labelled]
+    n_ep = int(e.max()) + 1 if len(e) else 1
+    per = np.bincount(g * n_ep + e, minlength=n_groups * n_ep).astype(np.float64)
+    w = 1.0 / per[g * n_ep + e]
+    return StepBins(g, labelled, counts, w, np.bincount(g, weights=w, minlength=n_groups).astype(np.float64, copy=False))
+
+
+def step_means(bins: StepBins, err: FloatArray) -> FloatArray:
+    """(G,) weighted means of (n, H) per-step errors over the steps of each group of ``bins`` (NaN if empty)."""
+    x = np.asarray(err, dtype=np.float64).ravel()
+    if bins.labelled is not None:
+        x = x[bins.labelled]
+    num = np.bincount(bins.labels, weights=x if bins.weights is None else bins.weights * x, minlength=len(bins.totals))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return num / bins.totals
+
+
 def grouped_step_means(err: FloatArray, step_groups: IntArray, n_groups: int,
                        episode_idx: IntArray | None = None) -> tuple[FloatArray, IntArray]:
     """Means of (n, H) per-step errors over the steps of each group, and the (G,) step counts.
@@ -69,22 +120,8 @@ def grouped_step_means(err: FloatArray, step_groups: IntArray, n_groups: int,
     Returns:
         (G,) means (NaN for an empty group) and (G,) step counts.
     """
-    g = np.asarray(step_groups, dtype=np.int64).ravel()
-    x = np.asarray(err, dtype=np.float64).ravel()
-    valid = g >= 0
-    g, x = g[valid], x[valid]
-    counts = np.bincount(g, minlength=n_groups)
-    if episode_idx is None:
-        w = np.ones(len(g))
-    else:
-        e = np.broadcast_to(np.asarray(episode_idx, dtype=np.int64)[:, None], np.shape(step_groups)).ravel()[valid]
-        n_ep = int(e.max()) + 1 if len(e) else 1
-        per = np.bincount(g * n_ep + e, minlength=n_groups * n_ep).astype(np.float64)
-        w = 1.0 / per[g * n_ep + e]
-    num = np.bincount(g, weights=w * x, minlength=n_groups)
-    den = np.bincount(g, weights=w, minlength=n_groups)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return num / den, counts
+    bins = step_bins(step_groups, n_groups, episode_idx)
+    return step_means(bins, err), bins.counts
 
 
 def _to_dict(row: FloatArray, n_samples: int) -> dict[str, float | None]:
@@ -109,10 +146,10 @@ def phase_metrics(values: FloatArray, errors: dict[str, FloatArray], endpoint_ph
     """
     agg = grouped_values(values, endpoint_phase, n_phases, episode_idx)
     n_end = np.bincount(np.asarray(endpoint_phase, dtype=np.int64), minlength=n_phases)
-    n_steps: IntArray = np.zeros(n_phases, dtype=np.int64)
+    bins = step_bins(step_phase, n_phases, episode_idx)
+    n_steps = bins.counts
     for key, (ekey, scale) in STEP_METRICS.items():
-        means, n_steps = grouped_step_means(errors[ekey] * scale, step_phase, n_phases, episode_idx)
-        agg[:, VALUE_KEYS.index(key)] = means
+        agg[:, VALUE_KEYS.index(key)] = step_means(bins, errors[ekey] * scale)
     out = []
     for k in range(n_phases):
         d: dict[str, Any] = _to_dict(agg[k], int(n_end[k]))
@@ -158,11 +195,9 @@ def horizon_curves(errors: dict[str, FloatArray], step_groups: IntArray, n_group
     n, H = g.shape
     hh = np.broadcast_to(np.arange(H)[None, :], (n, H))
     combined = np.where(g >= 0, g * H + hh, -1)  # group x step bins
+    bins = step_bins(combined, n_groups * H, episode_idx)
     curves = np.empty((n_groups, H, len(HORIZON_METRICS)))
-    counts: IntArray = np.zeros((n_groups, H), dtype=np.int64)
     for j, key in enumerate(HORIZON_METRICS):
         ekey, scale = STEP_METRICS[key]
-        means, cnt = grouped_step_means(errors[ekey] * scale, combined, n_groups * H, episode_idx)
-        curves[:, :, j] = means.reshape(n_groups, H)
-        counts = cnt.reshape(n_groups, H)
-    return curves, counts
+        curves[:, :, j] = step_means(bins, errors[ekey] * scale).reshape(n_groups, H)
+    return curves, bins.counts.reshape(n_groups, H)

@@ -35,13 +35,27 @@ Changing any rule or constant changes ``PICK_PLACE_VERSION``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from ..types import FloatArray, IntArray
-from .signals import first_run_start, median, median_filter, moving_average, percentile, runs, speed_per_step
+from .signals import (
+    episode_signals,
+    first_run_start_rows,
+    first_true_rows,
+    last_true_rows,
+    median_filter_rows,
+    median_sorted,
+    moving_average_rows,
+    pad_rows,
+    percentile_sorted,
+    row_chunks,
+    sorted_rows,
+    speed_per_step_rows,
+)
 
 PICK_PLACE_VERSION = 1
 CONFIDENCE_PARTS = ("prominence", "low_speed", "agreement", "amplitude", "order")
@@ -125,39 +139,67 @@ class PickPlaceResult:
                 "parts": {k: round(v, 6) for k, v in self.parts.items()}}
 
 
+def refine_contact_rows(y: FloatArray, v: FloatArray, lengths: IntArray, centre: IntArray, radius: IntArray,
+                        params: PickPlaceParams) -> IntArray:
+    """Rule 5 on (E, L) rows of heights ``y`` and speeds ``v``: each row's contact within its ``centre +- radius``.
+
+    The lowest height in the window; its basin, the contiguous steps of the window within ``basin_tol_m`` of it;
+    the rounded mean (half up) of the basin's steps within ``speed_tol_m`` of its slowest one.
+    """
+    E, L = y.shape
+    t = np.arange(L)[None, :]
+    lo = np.maximum(0, centre - radius)
+    hi = np.minimum(np.asarray(lengths) - 1, centre + radius)
+    window = (t >= lo[:, None]) & (t <= hi[:, None])
+    k = np.argmin(np.where(window, y, np.inf), axis=1)
+    near = window & (y <= (y[np.arange(E), k] + params.basin_tol_m)[:, None])
+    b0 = last_true_rows(~near & (t <= k[:, None])) + 1
+    b1 = first_true_rows(~near & (t > k[:, None]), L)
+    basin = (t >= b0[:, None]) & (t < b1[:, None])
+    v_min = np.where(basin, v, np.inf).min(axis=1)
+    slow = basin & (v <= (v_min + params.speed_tol_m)[:, None])
+    mean = np.where(slow, t - b0[:, None], 0).sum(axis=1) / slow.sum(axis=1)  # over steps from b0: exact sums
+    return b0 + np.floor(mean + 0.5).astype(np.int64)
+
+
 def refine_contact(y: FloatArray, v: FloatArray, centre: int, radius: int, params: PickPlaceParams) -> int:
     """Rule 5: the low-speed centre of the lowest-height basin of (M,) heights ``y`` within ``centre +- radius``."""
-    M = len(y)
-    lo, hi = max(0, centre - radius), min(M - 1, centre + radius)
-    k = lo + int(np.argmin(y[lo : hi + 1]))
-    near = y[lo : hi + 1] <= y[k] + params.basin_tol_m
-    starts, ends = runs(near)
-    i = int(np.searchsorted(ends, k - lo, side="right"))
-    b0, b1 = lo + int(starts[i]), lo + int(ends[i])
-    vb = v[b0:b1]
-    slow = np.flatnonzero(vb <= vb.min() + params.speed_tol_m)
-    return b0 + int(np.floor(float(slow.mean()) + 0.5))
+    y, v = np.asarray(y, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    return int(refine_contact_rows(y[None], v[None], np.array([len(y)]), np.array([centre]), np.array([radius]),
+                                   params)[0])
+
+
+def position_contacts_rows(y: FloatArray, v: FloatArray, lengths: IntArray, radius: IntArray,
+                           params: PickPlaceParams) -> tuple[IntArray, IntArray, IntArray]:
+    """Rule 7 on (E, L) rows: (E,) pick, apex and place steps from EE heights alone (the most prominent peak
+    between two basins)."""
+    L = y.shape[1]
+    t = np.arange(L)[None, :]
+    last = (np.asarray(lengths) - 1)[:, None]
+    y_in = np.where(t <= last, y, np.inf)
+    before = np.minimum.accumulate(y_in, axis=1)
+    after = np.minimum.accumulate(y_in[:, ::-1], axis=1)[:, ::-1]
+    prom = np.where((t > 0) & (t < last), np.minimum(y - before, y - after), -np.inf)
+    apex = np.argmax(prom, axis=1)
+    pick0 = np.argmin(np.where(t < apex[:, None], y, np.inf), axis=1)
+    place0 = np.argmin(np.where((t > apex[:, None]) & (t <= last), y, np.inf), axis=1)
+    pick = refine_contact_rows(y, v, lengths, pick0, np.minimum(radius, np.maximum(apex - pick0 - 1, 0)), params)
+    place = refine_contact_rows(y, v, lengths, place0, np.minimum(radius, np.maximum(place0 - apex - 1, 0)), params)
+    return pick, apex, place
 
 
 def position_contacts(y: FloatArray, v: FloatArray, radius: int, params: PickPlaceParams) -> tuple[int, int, int]:
     """Rule 7: (pick, apex, place) steps from EE heights alone (the most prominent peak between two basins)."""
-    M = len(y)
-    before = np.minimum.accumulate(y)
-    after = np.minimum.accumulate(y[::-1])[::-1]
-    prom = np.minimum(y - before, y - after)
-    prom[[0, M - 1]] = -np.inf
-    apex = int(np.argmax(prom))
-    pick0 = int(np.argmin(y[:apex]))
-    place0 = apex + 1 + int(np.argmin(y[apex + 1 :]))
-    pick = refine_contact(y, v, pick0, min(radius, max(apex - pick0 - 1, 0)), params)
-    place = refine_contact(y, v, place0, min(radius, max(place0 - apex - 1, 0)), params)
-    return pick, apex, place
+    y, v = np.asarray(y, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    pick, apex, place = position_contacts_rows(y[None], v[None], np.array([len(y)]), np.array([radius]), params)
+    return int(pick[0]), int(apex[0]), int(place[0])
 
 
-def _apex_between(y: FloatArray, pick: int, place: int) -> int:
-    if place - pick < 2:
-        return pick
-    return pick + 1 + int(np.argmax(y[pick + 1 : place]))
+def _apex_between_rows(y: FloatArray, pick: IntArray, place: IntArray) -> IntArray:
+    """(E,) the highest step strictly between each row's pick and place (the pick when none lies between)."""
+    t = np.arange(y.shape[1])[None, :]
+    between = (t > pick[:, None]) & (t < place[:, None])
+    return np.where(place - pick < 2, pick, np.argmax(np.where(between, y, -np.inf), axis=1))
 
 
 def detect_pick_place(gripper_m: FloatArray, positions_m: FloatArray,
@@ -168,67 +210,114 @@ def detect_pick_place(gripper_m: FloatArray, positions_m: FloatArray,
         gripper_m: (M,) ground-truth gripper widths (m) at the strided steps.
         positions_m: (M, 3) ground-truth EE positions (m, world frame, Y up) at the strided steps.
     """
-    g = np.asarray(gripper_m, dtype=np.float64)
-    p = np.asarray(positions_m, dtype=np.float64)
-    M = len(g)
-    if p.shape != (M, 3):
-        raise ValueError(f"positions must be ({M}, 3) like the gripper widths, got {p.shape}")
-    if M < 1:
-        raise ValueError("an episode needs at least one step")
-    if M < 5:  # too short for basins (only with unusual --stride/--horizon): fixed progress points, zero confidence
-        pick, apex, place = (int(math.floor(f * (M - 1) + 0.5)) for f in (0.3, 0.5, 0.8))
-        return PickPlaceResult(M, pick, place, apex, "position", "too_short", 0.0, False,
-                               dict.fromkeys(CONFIDENCE_PARTS, 0.0))
-    y = moving_average(p, params.position_smooth)[:, 1]
-    v = speed_per_step(p, params.speed_smooth)
-    w = median_filter(g, params.gripper_median)
-    w_open = percentile(w, params.open_percentile)
-    w_closed = percentile(w, params.closed_percentile)
-    amplitude = w_open - w_closed
-    radius = max(params.radius_min_steps, int(np.floor(params.radius_share * M + 0.5)))
-    pos_pick, pos_apex, pos_place = position_contacts(y, v, radius, params)
+    return detect_pick_place_batch([(gripper_m, positions_m)], params)[0]
 
-    reason = ""
-    if amplitude < params.min_amplitude_m:
-        reason = "gripper_flat"
-    else:
-        q = (w - w_closed) / amplitude
-        c = first_run_start(q <= params.closed_q, params.closed_steps)
-        if c < 0:
-            reason = "no_closing"
+
+def detect_pick_place_batch(episodes: Sequence[tuple[FloatArray, FloatArray]],
+                            params: PickPlaceParams = DEFAULT_PICK_PLACE) -> list[PickPlaceResult]:
+    """``detect_pick_place`` of every (gripper_m (M,), positions_m (M, 3)) episode, vectorised over episodes.
+
+    One pass over padded rows (``signals.*_rows``) instead of one per episode; each result is exactly the one
+    the episode gets alone.
+    """
+    out: list[PickPlaceResult | None] = []
+    rows: list[tuple[FloatArray, FloatArray]] = []
+    for gripper_m, positions_m in episodes:
+        g, p = episode_signals(gripper_m, positions_m)
+        M = len(g)
+        if M < 5:  # too short for basins (only with unusual --stride/--horizon): fixed progress points, zero confidence
+            pick, apex, place = (int(math.floor(f * (M - 1) + 0.5)) for f in (0.3, 0.5, 0.8))
+            out.append(PickPlaceResult(M, pick, place, apex, "position", "too_short", 0.0, False,
+                                       dict.fromkeys(CONFIDENCE_PARTS, 0.0)))
         else:
-            s, e = runs(q <= params.closed_q)
-            hold = median(q[c : int(e[np.searchsorted(s, c)])])
-            closed = c + int(np.argmax(q[c:] <= hold + params.reopen_rise / 3))
-            later = (q >= hold + params.reopen_rise) & (np.arange(M) > closed)
-            # a run cut short by the end of the episode counts as sustained
-            r = first_run_start(np.concatenate([later, np.ones(params.reopen_steps - 1, bool)]), params.reopen_steps)
-            r = r if r < M else -1
-            if r < 0:
-                reason = "no_reopening"
-            else:
-                pick = refine_contact(y, v, c, radius, params)
-                place = refine_contact(y, v, r, radius, params)
-                apex = _apex_between(y, pick, place)
-                if not pick < apex < place:
-                    reason = "order"
-    if reason:
-        pick, apex, place, path = pos_pick, pos_apex, pos_place, "position"
-    else:
-        path = "gripper"
+            out.append(None)
+            rows.append((g, p))
+    found: dict[int, PickPlaceResult] = {}
+    for idx in row_chunks([len(g) for g, _ in rows]):  # episodes of similar length together, memory bounded
+        found.update(zip(idx, _detect_rows([rows[i] for i in idx], params)))
+    detected = (found[i] for i in range(len(rows)))
+    return [r if r is not None else next(detected) for r in out]
 
-    v_ref = max(median(v), 1e-9)
+
+def _gripper_transitions(w: FloatArray, lengths: IntArray, w_closed: FloatArray, amplitude: FloatArray,
+                         params: PickPlaceParams) -> tuple[IntArray, IntArray]:
+    """Rules 3-4 on (E, L) rows of smoothed widths: (E,) closing and reopening transitions (-1: none)."""
+    E, L = w.shape
+    t = np.arange(L)[None, :]
+    inside = t < np.asarray(lengths)[:, None]
+    q = (w - w_closed[:, None]) / amplitude[:, None]
+    closing = inside & (q <= params.closed_q)
+    c = first_run_start_rows(closing, params.closed_steps)
+    c0 = np.maximum(c, 0)
+    run_end = first_true_rows(~closing & (t >= c0[:, None]), L)  # the sustained run starts a maximal run at c
+    hold = median_sorted(sorted_rows(q, (t >= c0[:, None]) & (t < run_end[:, None])), np.maximum(run_end - c0, 1))
+    closed = first_true_rows(inside & (t >= c0[:, None]) & (q <= (hold + params.reopen_rise / 3)[:, None]), c0)
+    later = inside & (q >= (hold + params.reopen_rise)[:, None]) & (t > closed[:, None])
+    # a run cut short by the end of the episode counts as sustained
+    n_tail = params.reopen_steps - 1
+    te = np.arange(L + n_tail)[None, :]
+    ext = np.concatenate([later, np.zeros((E, n_tail), bool)], axis=1)
+    ext |= (te >= np.asarray(lengths)[:, None]) & (te < (np.asarray(lengths) + n_tail)[:, None])
+    r = first_run_start_rows(ext, params.reopen_steps)
+    return c, np.where((c >= 0) & (r < lengths), r, -1)
+
+
+def _detect_rows(rows: list[tuple[FloatArray, FloatArray]], params: PickPlaceParams) -> list[PickPlaceResult]:
+    """Rules 1-8 on episodes of at least 5 steps, as (E, L) rows."""
+    g, M = pad_rows([r[0] for r in rows])
+    p, _ = pad_rows([r[1] for r in rows])
+    inside = np.arange(g.shape[1])[None, :] < M[:, None]
+    y = moving_average_rows(p[..., 1], M, params.position_smooth)
+    v = speed_per_step_rows(p, M, params.speed_smooth)
+    w = median_filter_rows(g, M, params.gripper_median)
+    w_sorted = sorted_rows(w, inside)
+    w_open = percentile_sorted(w_sorted, M, params.open_percentile)
+    w_closed = percentile_sorted(w_sorted, M, params.closed_percentile)
+    amplitude = w_open - w_closed
+    radius = np.maximum(params.radius_min_steps, np.floor(params.radius_share * M + 0.5).astype(np.int64))
+    pos = np.stack(position_contacts_rows(y, v, M, radius, params), axis=1)  # (E, 3): pick, apex, place
+
+    calibrated = ~(amplitude < params.min_amplitude_m)
+    with np.errstate(divide="ignore", invalid="ignore"):  # flat grippers divide by ~0; their rows are discarded
+        c, r = _gripper_transitions(w, M, w_closed, amplitude, params)
+    pick = refine_contact_rows(y, v, M, np.maximum(c, 0), radius, params)
+    place = refine_contact_rows(y, v, M, np.maximum(r, 0), radius, params)
+    grip = np.stack([pick, _apex_between_rows(y, pick, place), place], axis=1)
+    v_median = median_sorted(sorted_rows(v, inside), M)
+
+    picks, raw = [], []
+    for i, (m, cal, ci, ri, amp, vm) in enumerate(zip(M.tolist(), calibrated.tolist(), c.tolist(), r.tolist(),
+                                                     amplitude.tolist(), v_median.tolist())):
+        pos_pick, pos_apex, pos_place = pos[i].tolist()
+        pick, apex, place = grip[i].tolist()
+        reason = ("gripper_flat" if not cal else "no_closing" if ci < 0 else "no_reopening" if ri < 0
+                  else "" if pick < apex < place else "order")
+        if reason:
+            pick, apex, place, path = pos_pick, pos_apex, pos_place, "position"
+        else:
+            path = "gripper"
+        picks.append((m, pick, apex, place, path, reason))
+        raw.append(_confidence_parts(m, pick, apex, place, reason, (pos_pick, pos_place), y[i], v[i], amp, vm, params))
+    parts = np.clip(np.array(raw, dtype=np.float64).reshape(-1, len(CONFIDENCE_PARTS)), 0.0, 1.0)
+    out = []
+    for (m, pick, apex, place, path, reason), row in zip(picks, parts):
+        conf = float(np.mean(row))
+        out.append(PickPlaceResult(m, int(pick), int(place), int(apex), path, reason, conf,
+                                   conf >= params.high_confidence, dict(zip(CONFIDENCE_PARTS, row.tolist()))))
+    return out
+
+
+def _confidence_parts(M: int, pick: int, apex: int, place: int, reason: str, pos: tuple[int, int], y: FloatArray,
+                      v: FloatArray, amplitude: float, v_median: float,
+                      params: PickPlaceParams) -> tuple[float, float, float, float, float]:
+    """Rule 8 before clipping: the five scores (``CONFIDENCE_PARTS``) of one episode's contacts, from its (M,)
+    heights and speeds (``pos``: the position-only pick and place)."""
+    v_ref = max(v_median, 1e-9)
     ordered = (pick < apex < place and place - pick >= params.min_separation_share * M
                and pick >= params.pick_after_share * (M - 1) and place <= params.place_before_share * (M - 1))
-    agree = 0.0 if reason else 1.0 - max(abs(pick - pos_pick), abs(place - pos_place)) / params.agreement_steps
-    parts = {
-        "prominence": min(y[apex] - y[pick], y[apex] - y[place]) / params.prominence_ref_m,
-        "low_speed": 1.0 - max(v[pick], v[place]) / v_ref,
-        "agreement": agree,
-        "amplitude": amplitude / params.amplitude_ref_m,
-        "order": 1.0 if ordered else 0.0,
-    }
-    parts = {k: float(np.clip(x, 0.0, 1.0)) for k, x in parts.items()}
-    conf = float(np.mean(list(parts.values())))
-    return PickPlaceResult(M, int(pick), int(place), int(apex), path, reason, conf,
-                           conf >= params.high_confidence, parts)
+    agree = 0.0 if reason else 1.0 - max(abs(pick - pos[0]), abs(place - pos[1])) / params.agreement_steps
+    return (min(y[apex] - y[pick], y[apex] - y[place]) / params.prominence_ref_m,  # prominence
+            1.0 - max(v[pick], v[place]) / v_ref,  # low speed
+            agree,
+            amplitude / params.amplitude_ref_m,
+            1.0 if ordered else 0.0)

@@ -7,6 +7,7 @@ with every phase output, what ``spvtp-bench score`` runs.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -73,7 +74,8 @@ def phase_report(result: ScoreResult, seg: BundleSegmentation | None = None,
     for cv in result.conditions:
         lab = _labels_for_rows(all_labels, cv.rows)
         for scope, mask in masks.items():
-            m = mask[cv.rows]
+            in_scope = mask[cv.rows]
+            m = slice(None) if in_scope.all() else in_scope  # a view, not a copy, when the scope is every row
             ep = lab.episode_idx[m]
             bal = ep if episode_balanced else None
             per_seed = []
@@ -81,7 +83,7 @@ def phase_report(result: ScoreResult, seg: BundleSegmentation | None = None,
             for vals, err in zip(cv.values, cv.errors):
                 e = {k: v[m] for k, v in err.items()}
                 per_seed.append(phase_metrics(vals[m], e, lab.endpoint_phase[m], lab.step_phase[m], len(PHASES), bal))
-                overall = np.zeros((int(m.sum()), H), dtype=np.int64)
+                overall = np.zeros((int(in_scope.sum()), H), dtype=np.int64)
                 c_all, n_all = horizon_curves(e, overall, 1, bal)
                 c_ph, n_ph = horizon_curves(e, lab.step_phase[m], len(PHASES), bal)
                 curves.append(np.concatenate([c_all, c_ph]))
@@ -197,13 +199,14 @@ def write_phase_outputs(out: Path, report: dict[str, Any]) -> None:
             blocks.append(("", "mean", hz["mean"]))
             if hz["std"] is not None:
                 blocks.append(("", "std", hz["std"]))
+            n_steps = np.asarray(hz["n_steps"]).tolist()
             for seed, stat, arr in blocks:
+                values = np.asarray(arr, dtype=np.float64).tolist()  # (groups, H, metrics) as Python floats
                 for gi, group in enumerate(hz["groups"]):
                     for hi, h in enumerate(hz["h"]):
-                        vals = {m: (None if not np.isfinite(arr[gi, hi, j]) else float(arr[gi, hi, j]))
-                                for j, m in enumerate(hz["metrics"])}
+                        vals = {m: (x if math.isfinite(x) else None) for m, x in zip(hz["metrics"], values[gi][hi])}
                         rows.append({"condition": cond, "group": group, "seed": seed, "stat": stat, "h": h, **vals,
-                                     "n_steps": int(hz["n_steps"][gi, hi]), **prov})
+                                     "n_steps": int(n_steps[gi][hi]), **prov})
         _csv(ensure_dir(out / scope) / "horizon.csv", rows,
              ["condition", "group", "seed", "stat", "h", *HORIZON_METRICS, "n_steps", "segmenter", "protocol_id"])
 

@@ -1,9 +1,10 @@
 """Segment every validation episode of a ground-truth bundle once, and label its samples by phase.
 
 Phase labels come from the bundle's ground truth (``episodes.parquet``: strided EE positions, gripper widths and
-raw frame indices), never from predictions. ``segment_bundle`` runs both detectors on each episode once and
-memoises the result per bundle and parameter set; ``BundleSegmentation.stamp()`` is what every output that uses
-the labels records (detector versions and parameters, protocol id).
+raw frame indices), never from predictions. ``segment_bundle`` runs both detectors on every episode once, all
+episodes together (``*_batch``: the results each episode gets alone), and memoises the result per bundle and
+parameter set; ``BundleSegmentation.stamp()`` is what every output that uses the labels records (detector
+versions and parameters, protocol id).
 """
 
 from __future__ import annotations
@@ -26,9 +27,15 @@ from .five_phase import (
     PHASES,
     FivePhaseParams,
     FivePhaseResult,
-    segment_five_phase,
+    segment_five_phase_batch,
 )
-from .pick_place import DEFAULT_PICK_PLACE, PICK_PLACE_VERSION, PickPlaceParams, PickPlaceResult, detect_pick_place
+from .pick_place import (
+    DEFAULT_PICK_PLACE,
+    PICK_PLACE_VERSION,
+    PickPlaceParams,
+    PickPlaceResult,
+    detect_pick_place_batch,
+)
 
 #: the contact-window definition: endpoints within this many raw frames of a detected contact
 CONTACT_WINDOW_FRAMES = 15
@@ -219,14 +226,18 @@ def segment_bundle(gt: Any, five_params: FivePhaseParams = DEFAULT_FIVE_PHASE,
     if hit is not None:
         return hit
     _check_bundle(gt)
+    keys = sorted(gt.episodes)
+    signals = [(np.asarray(gt.episodes[k]["gripper_m"], np.float64), np.asarray(gt.episodes[k]["positions"], np.float64))
+               for k in keys]
+    # both detectors over every episode at once (each result is the one the episode gets alone)
+    fives = segment_five_phase_batch(signals, five_params)
+    contacts = detect_pick_place_batch(signals, pick_place_params)
     episodes: dict[str, EpisodeSegmentation] = {}
-    for key in sorted(gt.episodes):
+    for key, five, cont in zip(keys, fives, contacts):
         e = gt.episodes[key]
-        g, p = np.asarray(e["gripper_m"], np.float64), np.asarray(e["positions"], np.float64)
         f = np.asarray(e["frame_index"], np.int64)
-        episodes[key] = EpisodeSegmentation(key, str(e.get("scene", key.split("/")[0])), f,
-                                            segment_five_phase(g, p, five_params).with_frames(f),
-                                            detect_pick_place(g, p, pick_place_params).with_frames(f))
+        episodes[key] = EpisodeSegmentation(key, str(e.get("scene", key.split("/")[0])), f, five.with_frames(f),
+                                            cont.with_frames(f))
     seg = BundleSegmentation(gt.protocol_id, episodes, five_params, pick_place_params)
     if len(_CACHE) > 8:
         _CACHE.clear()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -28,13 +29,14 @@ def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str
     predictor = load_predictor(predictor_spec, parse_args(predictor_args))
     with tempfile.TemporaryDirectory(prefix="spvtp-conf-") as tmp:
         if data_root is None:
-            data_root = str(generate(Path(tmp) / "tiny", scale="tiny", seed=0))
+            data_root = str(_tiny_root(generate))
             m = synthetic_manifest("tiny")
         else:
             if manifest is None:
                 raise click.UsageError("--manifest is required with --data-root")
             m = load_manifest(manifest)
         spec = RunSpec(data_root=data_root, manifest=m, variant=variant, cache_dir=str(Path(tmp) / "cache"))
+        click.echo(f"checking {predictor_spec} on {samples} validation samples ...", err=True)
         results = run_conformance(predictor, spec, n_samples=samples)
     for r in results:
         click.echo(r.line())
@@ -42,3 +44,29 @@ def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str
     click.echo("conformant" if not failed else f"{len(failed)} check(s) failed")
     if failed:
         raise click.exceptions.Exit(1)
+
+
+def _tiny_root(generate: Any) -> Path:
+    """The tiny synthetic dataset the checks run on by default: synthesised once into the cache folder
+    (``$SPVTP_CACHE_DIR/conformance/``, by generator version) and reused by later calls; built aside and renamed
+    into place, so an interrupted build is never reused."""
+    import shutil
+
+    from ..data.frames import default_cache_dir
+    from ..demo import _reusable
+    from ..synth.generator import GENERATOR_VERSION
+
+    root = default_cache_dir() / "conformance" / f"tiny-seed0-g{GENERATOR_VERSION}"
+    if _reusable(root, "tiny", 0):
+        click.echo(f"reusing the tiny synthetic dataset at {root}", err=True)
+        return root
+    click.echo(f"synthesising the tiny synthetic dataset once (cached at {root}; a minute or two) ...", err=True)
+    root.parent.mkdir(parents=True, exist_ok=True)
+    aside = Path(tempfile.mkdtemp(prefix=".tiny-", dir=root.parent))
+    try:
+        generate(aside / "tiny", scale="tiny", seed=0)
+        shutil.rmtree(root, ignore_errors=True)
+        (aside / "tiny").rename(root)
+    finally:
+        shutil.rmtree(aside, ignore_errors=True)
+    return root

@@ -146,6 +146,27 @@ def test_conformance_cli_exit_codes(tmp_path: Path) -> None:
     assert r.exit_code == 0 and "conformant" in r.output
 
 
+def test_conformance_builds_its_tiny_dataset_once_and_reuses_it(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The default dataset is synthesised into the cache folder once; a later call reuses it and says so."""
+    import spvtp_bench.synth as synth
+
+    monkeypatch.setenv("SPVTP_CACHE_DIR", str(tmp_path / "cache"))
+    calls = []
+    real = synth.generate
+
+    def counted(*a: object, **k: object) -> Path:
+        calls.append(1)
+        return real(*a, **k)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(synth, "generate", counted)
+    r = CliRunner().invoke(main, ["conformance", "--predictor", "zero-motion", "--samples", "4"])
+    assert r.exit_code == 0 and "synthesising the tiny synthetic dataset once" in r.output and len(calls) == 1
+    r = CliRunner().invoke(main, ["conformance", "--predictor", "zero-motion", "--samples", "4"])
+    assert r.exit_code == 0 and "reusing the tiny synthetic dataset at" in r.output and len(calls) == 1
+    assert "checking zero-motion on 4 validation samples" in r.output
+    assert [p.name for p in (tmp_path / "cache" / "conformance").iterdir()][0].startswith("tiny-seed0-g")
+
+
 def test_prompt_retrieval_uses_the_prompt(context: PredictorContext) -> None:
     p = load_predictor("prompt-retrieval")
     p.setup(context)
