@@ -1038,7 +1038,26 @@ def spot_table(folder: Path, preset: str = "cpu") -> str:
     head = (f"{any_doc['metrics']['n_samples']:,} validation samples, protocol `{any_doc['protocol_id'][:12]}`, "
             f"correct prompt, `{preset}` preset ({ENCODER_LABELS.get(preset, 'backbone as configured')}); "
             "mean ± standard deviation over seeds:")
-    return head + "\n\n" + "\n".join(lines)
+    return head + "\n\n" + "\n".join(lines) + _training_times(folder / reference_folder(preset))
+
+
+def _training_times(folder: Path) -> str:
+    """The sentence under a SPOT table: how many trainings the folder holds, their wall-clock range and the
+    rendering versions of its visual runs (from runs.json)."""
+    try:
+        runs = json.loads((folder / "runs.json").read_text(encoding="utf-8")).get("runs") or []
+    except (OSError, ValueError, AttributeError):
+        return ""
+    walls = [r["wall_s"] / 60 for r in runs if isinstance(r, dict) and isinstance(r.get("wall_s"), (int, float))]
+    if not walls:
+        return ""
+    from ..harness.prompts import VARIANTS
+
+    renders = sorted({str(r.get("rendering", 1)) for r in runs if isinstance(r, dict)
+                      and r.get("variant") in VARIANTS and (VARIANTS[r["variant"]][0] or VARIANTS[r["variant"]][1])})
+    drawn = f"; the visual variants drawn under rendering version {' and '.join(renders)}" if renders else ""
+    return (f"\n\n{len(runs)} trainings (`runs.json`), {min(walls):.1f}-{max(walls):.1f} min each on the machine "
+            f"that ran them, one core each, two at a time{drawn}.")
 
 
 def encoder_table(folder: Path) -> str | None:
