@@ -255,7 +255,9 @@ def horizon_figure(curves: dict[str, FloatArray]) -> Any:
         ax.set_xlabel("future step h", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+    # one legend below the three panels, never over a curve
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=7, frameon=False)
     return fig
 
 
@@ -399,11 +401,54 @@ def _rect(box: np.ndarray, w: int, h: int, color: np.ndarray) -> Any:
 # gathering the arrays
 
 
-def load_predictions(paths: Sequence[str | Path], gt: Any) -> Any:
-    """Validated ``Predictions`` of files or folders (the checks of ``spvtp-bench validate``)."""
-    from ..scoring import expand_paths, validated
+def load_predictions(paths: Sequence[str | Path], gt: Any, what: str = "plot episode") -> Any:
+    """Validated ``Predictions`` of files or folders of one model (the checks of ``spvtp-bench validate``); files
+    of two models are refused in one line naming the plots that set models side by side."""
+    import pyarrow.parquet as pq
 
-    return validated(expand_paths(list(paths)), gt, allow_partial=True)
+    from ..scoring import expand_paths, validated
+    from ..submission.contract import META_MODEL
+
+    files = expand_paths(list(paths))
+    models: dict[str, str] = {}
+    for f in files:
+        try:
+            name = (pq.read_schema(f).metadata or {}).get(META_MODEL.encode(), b"").decode("utf-8", "replace")
+        except (OSError, ValueError):
+            continue  # validation says what is wrong with it
+        models.setdefault(name, str(f))
+    if len(models) > 1:
+        shown = ", ".join(quote(m, 40) for m in list(models)[:3])
+        raise SubmissionError(f"`{what}` draws one model, and these files name {len(models)} ({shown})",
+                              where=str(list(models.values())[1]),
+                              fix="pass one model's files (its seeds); `plot horizon A B` and `plot interventions "
+                                  "A B` set models side by side")
+    return validated(files, gt, allow_partial=True)
+
+
+def model_label(path: str | Path, preds: Any, taken: Sequence[str]) -> str:
+    """A model argument's legend label: a submission folder's card name, else the files' model name; the
+    folder's name is added where another argument already took the label."""
+    from .submissions import SUBMISSION_FILE, read_card
+
+    label = preds.label
+    p = Path(path).expanduser()
+    if p.is_dir() and (p / SUBMISSION_FILE).is_file():
+        card, _ = read_card(p)
+        if card and isinstance(card.get("model"), str):
+            label = card["model"]
+    return label if label not in taken else f"{label} [{p.name}]"
+
+
+def _distinct_models(models: Sequence[str | Path]) -> None:
+    """Refuse a model argument given twice (the same folder or file): it would be drawn twice without a word."""
+    seen: dict[Path, str] = {}
+    for m in models:
+        key = Path(m).expanduser().resolve()
+        if key in seen:
+            raise ConfigError(f"the same model is given twice ({quote(str(seen[key]), 60)} and {quote(str(m), 60)})",
+                              where=str(m), fix="pass each model once")
+        seen[key] = str(m)
 
 
 def model_files(path: str | Path) -> list[Path]:
@@ -562,7 +607,7 @@ def plot_chunk(predictions: Sequence[str | Path], out: str | Path, gt_dir: str |
     """The first-chunk figure of one sample (default: the first sample of the first validation episode)."""
     _require()
     gt = _gt(gt_dir, predictions)
-    preds = load_predictions(predictions, gt)
+    preds = load_predictions(predictions, gt, "plot chunk")
     s, rows, acts = pick_group(preds, condition, seed)
     index = gt.index_of()
     if sample_id is None:
@@ -601,13 +646,13 @@ def plot_horizon(models: Sequence[str | Path], out: str | Path, gt_dir: str | Pa
                  condition: str = "correct") -> list[Path]:
     """Error against future step h, one line per model (each argument: one model's file or folder)."""
     _require()
+    _distinct_models(models)
     gt = _gt(gt_dir, models[:1], models=True)
     curves: dict[str, FloatArray] = {}
     for m in models:
         preds = load_model(m, gt)
         pick_group(preds, condition, None)
-        label = preds.label if preds.label not in curves else f"{preds.label} [{Path(m).name}]"
-        curves[label] = model_horizon(preds, gt, condition)
+        curves[model_label(m, preds, list(curves))] = model_horizon(preds, gt, condition)
     fig = horizon_figure(curves)
     try:
         return save_figure(fig, out, _stem("horizon", condition if condition != "correct" else None))
@@ -646,6 +691,7 @@ def plot_interventions(models: Sequence[str | Path], out: str | Path, gt_dir: st
 
     _require()
     check_bootstrap_options(resamples, seed)
+    _distinct_models(models)
     gt = _gt(gt_dir, models[:1], models=True)
     effects: dict[str, dict[str, Any]] = {}
     for m in models:
@@ -658,7 +704,7 @@ def plot_interventions(models: Sequence[str | Path], out: str | Path, gt_dir: st
             raise SubmissionError(f"model {quote(preds.label, 80)} has no prompt conditions besides 'correct': nothing to draw",
                                   where=str(m), fix="add its intervention files (spvtp-bench interventions), or "
                                   "leave it out")
-        effects[preds.label if preds.label not in effects else f"{preds.label} [{Path(m).name}]"] = per
+        effects[model_label(m, preds, list(effects))] = per
     fig = interventions_figure(effects)
     try:
         return save_figure(fig, out, "interventions")

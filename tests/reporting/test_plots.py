@@ -113,7 +113,8 @@ def test_horizon_figure_axes_and_data() -> None:
         np.testing.assert_array_equal(ys[0], curves["a"][:, j])
         np.testing.assert_array_equal(ys[1], curves["b"][:, j])
         assert ax.get_lines()[0].get_xdata().tolist() == list(range(1, 17))
-    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["a", "b"]
+    (legend,) = fig.legends  # one legend for the figure, below the panels: none over a curve
+    assert [t.get_text() for t in legend.get_texts()] == ["a", "b"] and fig.axes[0].get_legend() is None
 
 
 def test_interventions_figure_axes_and_data() -> None:
@@ -297,3 +298,32 @@ def test_plot_interventions_refuses_a_model_with_nothing_to_draw(perfect: Path, 
     assert "model 'perfect (bbox)' has no prompt conditions besides 'correct': nothing to draw" in line
     assert str(perfect) in line
     assert not (tmp_path / "figs" / "interventions.png").exists()
+
+
+def test_plot_episode_of_two_models_names_the_plots_that_compare(perfect: Path, tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    other = write_predictions(tmp_path / "o.parquet", gt.sample_ids, noisy(gt, 3, 0.02), gt.protocol_id, "other",
+                              seed=42, variant="bbox")
+    code, text = run("plot", "episode", str(perfect), str(other), "--gt", str(tiny_gt), "--out", str(tmp_path / "f"))
+    assert code == 2 and "Traceback" not in text
+    (line,) = [ln for ln in text.splitlines() if ln.startswith("error:")]
+    assert "`plot episode` draws one model" in line and "plot horizon A B" in line and "score" not in line
+
+
+def test_plot_horizon_labels_a_submission_by_its_card_and_refuses_a_model_twice(
+        perfect: Path, tiny_gt: Path, tmp_path: Path) -> None:
+    gt = load_gt(tiny_gt)
+    sub = _submission_with_interventions_folder(tmp_path / "subs" / "mine", gt)
+    import json
+
+    card = json.loads((sub / "submission.json").read_text())
+    card["model"] = "My Model v2"
+    (sub / "submission.json").write_text(json.dumps(card))
+    preds = plots.load_model(sub, gt)
+    assert plots.model_label(sub, preds, []) == "My Model v2"
+    assert plots.model_label(sub, preds, ["My Model v2"]) == "My Model v2 [mine]"
+    code, text = run("plot", "horizon", str(perfect), str(perfect), "--gt", str(tiny_gt), "--out", str(tmp_path / "f"))
+    assert code == 2 and "the same model is given twice" in text and "Traceback" not in text
+    code, text = run("plot", "interventions", str(sub), str(sub), "--gt", str(tiny_gt), "--resamples", "1000",
+                     "--out", str(tmp_path / "f"))
+    assert code == 2 and "the same model is given twice" in text
