@@ -653,8 +653,9 @@ def _remove_empty_dirs(top: Path) -> None:
 
 @contextlib.contextmanager
 def _quiet_writers() -> Iterator[None]:
-    """Hide the ``datasets`` progress bars LeRobot's writer opens per episode and SVT-AV1's banner per video
-    (``SVT_LOG`` 1: errors only, unless the user set it), so our one progress bar stays readable."""
+    """Hide the ``datasets`` progress bars LeRobot's writer opens per episode, FFmpeg's notices per video (PyAV's
+    log level ERROR) and SVT-AV1's banner (``SVT_LOG`` 1: errors only, unless the user set it), so our one
+    progress bar stays readable."""
     previous_svt = os.environ.get("SVT_LOG")
     if previous_svt is None:
         os.environ["SVT_LOG"] = "1"
@@ -665,9 +666,14 @@ def _quiet_writers() -> Iterator[None]:
     was_enabled = datasets is not None and datasets.is_progress_bar_enabled()
     if datasets is not None:
         datasets.disable_progress_bars()
+    import av.logging as av_logging
+
+    av_level = av_logging.get_level()  # FFmpeg's "[mp4 @ ...] Starting second pass" per video: errors only
+    av_logging.set_level(av_logging.ERROR)
     try:
         yield
     finally:
+        av_logging.set_level(av_level)
         if was_enabled:
             datasets.enable_progress_bars()
         if previous_svt is None:
