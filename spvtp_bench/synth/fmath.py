@@ -47,49 +47,71 @@ _ATAN = [(-1) ** k / (2 * k + 1) for k in range(12, 0, -1)]
 
 
 def _horner(coeffs: list[float], z: Float64Array) -> Float64Array:
-    acc = np.full_like(z, coeffs[0])
-    for c in coeffs[1:]:
-        acc = acc * z + c
+    """``((c0 * z + c1) * z + c2) ...``, updated in place (the same roundings as the plain expression)."""
+    acc = coeffs[0] * z
+    acc += coeffs[1]
+    for c in coeffs[2:]:
+        acc *= z
+        acc += c
     return acc
 
 
 def _reduce(x: Float64Array) -> tuple[Float64Array, np.ndarray]:
     """``r`` in [-pi/4, pi/4] and the quadrant ``q`` (0..3) with ``x = r + (k) * pi/2``, ``q = k mod 4``."""
     x = np.asarray(x, dtype=np.float64)
-    if x.size and not np.all(np.abs(x) <= MAX_ARG):
+    if x.size and not np.abs(x).max() <= MAX_ARG:  # also refuses NaN
         raise ValueError(f"fmath: argument out of the exactly reduced range |x| <= {MAX_ARG:g}")
     k = np.rint(x * _TWO_OVER_PI)
-    r = ((x - k * _P1) - k * _P2) - k * _P3
-    return r, np.mod(k.astype(np.int64), 4)
+    r = x - k * _P1  # ((x - k * P1) - k * P2) - k * P3, in place
+    r -= k * _P2
+    r -= k * _P3
+    return r, k.astype(np.int64) & 3  # k mod 4 (two's complement: also for k < 0)
 
 
-def _sin_kernel(r: Float64Array) -> Float64Array:
-    z = r * r
-    return r + (r * z) * _horner(_SIN, z)
+def _sin_kernel(r: Float64Array, z: Float64Array) -> Float64Array:
+    """``r + (r * z) * S(z)`` with ``z = r * r`` (sums commute exactly, so in place is the same)."""
+    s = r * z
+    s *= _horner(_SIN, z)
+    s += r
+    return s
 
 
-def _cos_kernel(r: Float64Array) -> Float64Array:
-    z = r * r
-    return 1.0 + z * _horner(_COS, z)
+def _cos_kernel(z: Float64Array) -> Float64Array:
+    """``1 + z * C(z)`` with ``z = r * r``."""
+    c = _horner(_COS, z)
+    c *= z
+    c += 1.0
+    return c
+
+
+def _in_quadrant(s: Float64Array, c: Float64Array, q: np.ndarray) -> Float64Array:
+    """``sin(r + q * pi/2)`` = ``(s, c, -s, -c)[q]`` from the kernels ``s = sin(r)``, ``c = cos(r)``
+    (negation is exact); ``cos`` is the same with ``q + 1``."""
+    out = np.where((q & 1).astype(bool), c, s)
+    np.negative(out, out=out, where=(q & 2).astype(bool))
+    return out[()]  # a number for a number
 
 
 def sin_cos(x: Float64Array | float) -> tuple[Float64Array, Float64Array]:
     """``(sin(x), cos(x))`` elementwise, bit-identical on every CPU."""
     r, q = _reduce(np.asarray(x, dtype=np.float64))
-    s, c = _sin_kernel(r), _cos_kernel(r)
-    sin_x = np.select([q == 0, q == 1, q == 2], [s, c, -s], -c)
-    cos_x = np.select([q == 0, q == 1, q == 2], [c, -s, -c], s)
-    return sin_x[()], cos_x[()]  # a number for a number
+    z = r * r
+    s, c = _sin_kernel(r, z), _cos_kernel(z)
+    return _in_quadrant(s, c, q), _in_quadrant(s, c, (q + 1) & 3)
 
 
 def sin(x: Float64Array | float) -> Float64Array:
-    """``sin(x)`` elementwise (see the module docstring)."""
-    return sin_cos(x)[0]
+    """``sin(x)`` elementwise (see the module docstring); the same bits as ``sin_cos(x)[0]``."""
+    r, q = _reduce(np.asarray(x, dtype=np.float64))
+    z = r * r
+    return _in_quadrant(_sin_kernel(r, z), _cos_kernel(z), q)
 
 
 def cos(x: Float64Array | float) -> Float64Array:
-    """``cos(x)`` elementwise (see the module docstring)."""
-    return sin_cos(x)[1]
+    """``cos(x)`` elementwise (see the module docstring); the same bits as ``sin_cos(x)[1]``."""
+    r, q = _reduce(np.asarray(x, dtype=np.float64))
+    z = r * r
+    return _in_quadrant(_sin_kernel(r, z), _cos_kernel(z), (q + 1) & 3)
 
 
 def _atan_unit(t: Float64Array) -> Float64Array:

@@ -209,20 +209,23 @@ def render_episode(plan: EpisodePlan, seed: int, scale: Scale, renderer: Rendere
     i_att = min(int(round(attach_s * FPS)), n_video - 1)
     offset_c = vecmat(np.array([fork0.x, FORK_HEIGHT_M, fork0.z]) - pos[i_att], R[i_att])
     dir_c = vecmat(np.array([fm.cos(fork0.yaw), 0.0, fm.sin(fork0.yaw)]), R[i_att])
+    tx, tz = traj.target_xz
+    # the fork before the pick and after the place does not move: built once (its trigonometry and outline too)
+    on_table = static + fork_primitives(fork0, index=FORKS.index(obj))
+    placed = static + fork_primitives(Placed(obj, tx, tz, fork0.yaw), height_m=traj.target_top_m + 0.003,
+                                      index=FORKS.index(obj))
     frames = np.empty((n_video, scale.height, scale.width, 3), dtype=np.uint8)
     for i in range(n_video):
         if i < i_att:
-            fork = fork_primitives(fork0, index=FORKS.index(obj))
+            prims = on_table
         elif times[i] < detach_s:
             ctr = pos[i] + vecmat(offset_c, R[i].T)
             d = vecmat(dir_c, R[i].T)
-            fork = fork_primitives(Placed(obj, ctr[0], ctr[2], float(fm.arctan2(d[2], d[0]))), height_m=float(ctr[1]),
-                                   index=FORKS.index(obj))
+            prims = static + fork_primitives(Placed(obj, ctr[0], ctr[2], float(fm.arctan2(d[2], d[0]))),
+                                             height_m=float(ctr[1]), index=FORKS.index(obj))
         else:
-            tx, tz = traj.target_xz
-            fork = fork_primitives(Placed(obj, tx, tz, fork0.yaw), height_m=traj.target_top_m + 0.003,
-                                   index=FORKS.index(obj))
-        frames[i] = renderer.render(R[i], pos[i], static + fork, float(g[i]))
+            prims = placed
+        frames[i] = renderer.render(R[i], pos[i], prims, float(g[i]))
 
     return {
         "frames": frames,

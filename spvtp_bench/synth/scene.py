@@ -65,7 +65,7 @@ class Layout:
 def fork_primitives(p: Placed, height_m: float = FORK_HEIGHT_M, index: int = 0) -> list[Primitive]:
     """A fork: handle plus a slightly darker head; near-identical across forks (tiny tint by index)."""
     tint = (index - 2) * 3
-    c, s = float(fm.cos(p.yaw)), float(fm.sin(p.yaw))
+    s, c = (float(v) for v in fm.sin_cos(p.yaw))
     head_off = FORK_HALF_LEN_M * 0.7
     return [
         Primitive("rect", p.x, p.z, height_m, (192 + tint, 192 + tint, 200 + tint),
