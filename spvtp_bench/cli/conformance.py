@@ -36,7 +36,6 @@ def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str
                 raise click.UsageError("--manifest is required with --data-root")
             m = load_manifest(manifest)
         spec = RunSpec(data_root=data_root, manifest=m, variant=variant, cache_dir=str(Path(tmp) / "cache"))
-        click.echo(f"checking {predictor_spec} on {samples} validation samples ...", err=True)
         results = run_conformance(predictor, spec, n_samples=samples)
     for r in results:
         click.echo(r.line())

@@ -163,7 +163,6 @@ def test_conformance_builds_its_tiny_dataset_once_and_reuses_it(tmp_path: Path, 
     assert r.exit_code == 0 and "synthesising the tiny synthetic dataset once" in r.output and len(calls) == 1
     r = CliRunner().invoke(main, ["conformance", "--predictor", "zero-motion", "--samples", "4"])
     assert r.exit_code == 0 and "reusing the tiny synthetic dataset at" in r.output and len(calls) == 1
-    assert "checking zero-motion on 4 validation samples" in r.output
     assert [p.name for p in (tmp_path / "cache" / "conformance").iterdir()][0].startswith("tiny-seed0-g")
 
 
