@@ -368,8 +368,9 @@ def test_committed_folder_is_complete() -> None:
                 text = json.dumps(meta)
                 if f.is_relative_to(SPOT / sr.PREDICTIONS_DIR):
                     assert "$W/runs/" in meta["spvtp.predictor_options"]
-                else:  # the interventions' per-sample values
-                    assert f == SPOT / "interventions" / "vision_bbox_and_bbox-s42" / "per_sample.parquet", f
+                else:  # the per-sample values of the interventions and of each variant
+                    assert f == SPOT / "interventions" / "vision_bbox_and_bbox-s42" / "per_sample.parquet" or (
+                        f.name == "per_sample.parquet" and f.parent.name in dict(sr.RUNS)), f
             else:
                 text = f.read_text(encoding="utf-8").replace("export W=/tmp/spot-ref", "")  # commands.md's example
             for machine in ("/tmp/", "/root/", "/home/", str(REFERENCE.parent)):
