@@ -291,6 +291,18 @@ def score_predictions(preds: Predictions, gt: GroundTruth, allow_partial: bool =
                        gt)
 
 
+def score_paths(paths: Sequence[str | Path], gt_dir: str | Path | None, out: str | Path | None, allow_partial: bool,
+                episode_balanced: bool) -> ScoreResult:
+    """Validate and score the files of ``paths`` (``out`` left out of a folder's files); the result's notes say
+    where the files differ in a rule that decides their values (``rule_notes``). The common start of ``score``
+    and ``analysis.report.score_with_phases``; nothing is written."""
+    files = expand_paths(paths, out=out)
+    gt = resolve_gt(list(files), gt_dir)
+    result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced)
+    result.predictions.notes.extend(rule_notes(files))
+    return result
+
+
 def score(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: str | Path | None = None,
           allow_partial: bool = False, episode_balanced: bool = False) -> dict[str, dict[str, Any]]:
     """Score predictions; returns the summary of every scope (``"all"`` and each scene) and writes outputs.
@@ -300,10 +312,7 @@ def score(paths: Sequence[str | Path], gt_dir: str | Path | None = None, out: st
     """
     if out is not None:
         check_score_output(out)  # fail before the work, not after it
-    files = expand_paths(paths, out=out)
-    gt = resolve_gt(list(files), gt_dir)
-    result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced)
-    result.predictions.notes.extend(rule_notes(files))
+    result = score_paths(paths, gt_dir, out, allow_partial, episode_balanced)
     if out is not None:
         write_outputs(Path(out).expanduser(), result)
     return result.summaries

@@ -49,7 +49,7 @@ import numpy as np
 
 from ..types import BoolArray, FloatArray, IntArray
 from .signals import (
-    episode_signals,
+    batch_episodes,
     extremum_in_window_rows,
     first_run_start_rows,
     gradient_rows,
@@ -58,7 +58,6 @@ from .signals import (
     median_sorted,
     pad_rows,
     percentile_sorted,
-    row_chunks,
     sorted_rows,
     speed_per_step_rows,
 )
@@ -211,27 +210,19 @@ def segment_five_phase_batch(episodes: Sequence[tuple[FloatArray, FloatArray]],
     One pass over padded rows (``signals.*_rows``) instead of one per episode; each result is exactly the one
     the episode gets alone.
     """
-    out: list[FivePhaseResult | None] = []
-    rows: list[tuple[FloatArray, FloatArray]] = []
-    for gripper_m, positions_m in episodes:
-        g, p = episode_signals(gripper_m, positions_m)
+    def short(g: FloatArray, _p: FloatArray) -> FivePhaseResult | None:
         M = len(g)
         if M < 5 * params.min_phase_steps:
             # too short for min_phase_steps per phase (only with unusual --stride/--horizon): the fixed fallback with
             # as many steps per phase as fit (M // 5, possibly 0: a phase may then be empty)
             b, adj = enforce_order(list(fallback_boundaries(M, params)), M, M // 5)
-            out.append(FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj))
-        elif M < params.min_steps:
+            return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
+        if M < params.min_steps:
             b, adj = enforce_order(list(fallback_boundaries(M, params)), M, params.min_phase_steps)
-            out.append(FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj))
-        else:
-            out.append(None)
-            rows.append((g, p))
-    found: dict[int, FivePhaseResult] = {}
-    for idx in row_chunks([len(g) for g, _ in rows]):  # episodes of similar length together, memory bounded
-        found.update(zip(idx, _segment_rows([rows[i] for i in idx], params)))
-    detected = (found[i] for i in range(len(rows)))
-    return [r if r is not None else next(detected) for r in out]
+            return FivePhaseResult(M, b, "fallback", "too_short", adjusted=adj)
+        return None
+
+    return batch_episodes(episodes, short, lambda rows: _segment_rows(rows, params))
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..types import FloatArray, IntArray
 from .signals import (
-    episode_signals,
+    batch_episodes,
     first_run_start_rows,
     first_true_rows,
     last_true_rows,
@@ -52,7 +52,6 @@ from .signals import (
     moving_average_rows,
     pad_rows,
     percentile_sorted,
-    row_chunks,
     sorted_rows,
     speed_per_step_rows,
 )
@@ -220,23 +219,15 @@ def detect_pick_place_batch(episodes: Sequence[tuple[FloatArray, FloatArray]],
     One pass over padded rows (``signals.*_rows``) instead of one per episode; each result is exactly the one
     the episode gets alone.
     """
-    out: list[PickPlaceResult | None] = []
-    rows: list[tuple[FloatArray, FloatArray]] = []
-    for gripper_m, positions_m in episodes:
-        g, p = episode_signals(gripper_m, positions_m)
+    def short(g: FloatArray, _p: FloatArray) -> PickPlaceResult | None:
         M = len(g)
         if M < 5:  # too short for basins (only with unusual --stride/--horizon): fixed progress points, zero confidence
             pick, apex, place = (int(math.floor(f * (M - 1) + 0.5)) for f in (0.3, 0.5, 0.8))
-            out.append(PickPlaceResult(M, pick, place, apex, "position", "too_short", 0.0, False,
-                                       dict.fromkeys(CONFIDENCE_PARTS, 0.0)))
-        else:
-            out.append(None)
-            rows.append((g, p))
-    found: dict[int, PickPlaceResult] = {}
-    for idx in row_chunks([len(g) for g, _ in rows]):  # episodes of similar length together, memory bounded
-        found.update(zip(idx, _detect_rows([rows[i] for i in idx], params)))
-    detected = (found[i] for i in range(len(rows)))
-    return [r if r is not None else next(detected) for r in out]
+            return PickPlaceResult(M, pick, place, apex, "position", "too_short", 0.0, False,
+                                   dict.fromkeys(CONFIDENCE_PARTS, 0.0))
+        return None
+
+    return batch_episodes(episodes, short, lambda rows: _detect_rows(rows, params))
 
 
 def _gripper_transitions(w: FloatArray, lengths: IntArray, w_closed: FloatArray, amplitude: FloatArray,

@@ -22,12 +22,8 @@ from ..scoring import (
     check_compare_output,
     check_score_output,
     compare,
-    expand_paths,
-    resolve_gt,
-    rule_notes,
     scope_masks,
-    score_predictions,
-    validated,
+    score_paths,
     write_outputs,
 )
 from ..stats.seeds import mean_std_over_seeds
@@ -220,10 +216,7 @@ def score_with_phases(paths: Sequence[str | Path], gt_dir: str | Path | None = N
     """
     if out is not None:
         check_score_output(out)
-    files = expand_paths(paths, out=out)
-    gt = resolve_gt(list(files), gt_dir)
-    result = score_predictions(validated(files, gt, allow_partial), gt, allow_partial, episode_balanced=episode_balanced)
-    result.predictions.notes.extend(rule_notes(files))
+    result = score_paths(paths, gt_dir, out, allow_partial, episode_balanced)
     report = phase_report(result, episode_balanced=episode_balanced) if phases else None
     if out is not None:
         outp = Path(out).expanduser()

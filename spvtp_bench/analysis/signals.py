@@ -11,11 +11,15 @@ in Python, nor over episodes beyond gathering them into rows.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import TypeVar
 
 import numpy as np
 
 from ..types import BoolArray, FloatArray, IntArray
+
+#: a detector's result per episode (``batch_episodes``)
+R = TypeVar("R")
 
 
 def pad_rows(arrays: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
@@ -61,6 +65,28 @@ def row_chunks(lengths: Sequence[int], max_cells: int | None = None) -> list[lis
     if current:
         chunks.append(current)
     return chunks
+
+
+def batch_episodes(episodes: Sequence[tuple[FloatArray, FloatArray]],
+                   short: Callable[[FloatArray, FloatArray], R | None],
+                   detect: Callable[[list[tuple[FloatArray, FloatArray]]], list[R]]) -> list[R]:
+    """A detector over many (gripper_m (M,), positions_m (M, 3)) episodes: each episode's checked signals
+    (``episode_signals``) go to ``short``, which gives the result of an episode too short for the rows' rules
+    (else None); the others go to ``detect`` as padded rows, in groups of similar length (``row_chunks``).
+    Results come back in the episodes' order."""
+    out: list[R | None] = []
+    rows: list[tuple[FloatArray, FloatArray]] = []
+    for gripper_m, positions_m in episodes:
+        g, p = episode_signals(gripper_m, positions_m)
+        r = short(g, p)
+        out.append(r)
+        if r is None:
+            rows.append((g, p))
+    found: dict[int, R] = {}
+    for idx in row_chunks([len(g) for g, _ in rows]):  # episodes of similar length together, memory bounded
+        found.update(zip(idx, detect([rows[i] for i in idx])))
+    detected = (found[i] for i in range(len(rows)))
+    return [r if r is not None else next(detected) for r in out]
 
 
 def _odd_width(width: int) -> None:

@@ -220,10 +220,6 @@ def _verify(scale: str, work: str | None, runs: tuple[str, ...], text: str, root
     settings = tuple(kw.pop("settings"))
     probe = spot_reference.Options(scale=scale, preset=kw["preset"])
     committed_runs, committed_settings = spot_reference.committed_plan(probe, root)
-    if (variant, seeds[0]) not in {(v, s) for v, ss in committed_runs for s in ss}:
-        verify.committed_record(  # the error naming the runs there are
-            spot_reference.scale_dir(scale, root) / spot_reference.reference_folder(kw["preset"]), "variant",
-            variant, seeds[0])
     # the committed folder's plan and settings, as its commands.md ran them (unless --set says otherwise)
     o = spot_reference.Options(scale=scale, runs=committed_runs, settings=settings or committed_settings, **kw)
     spot_reference.check_options(o)

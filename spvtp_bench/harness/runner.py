@@ -215,9 +215,10 @@ def _notes(spec: RunSpec, n_samples: int, extra: dict[str, Any] | None = None) -
     """The run's ``spvtp.notes``; ``extra`` is the predictor's ``run_notes`` (what it was trained on, say). A
     visual variant's notes carry the rendering rule's version (``prompts.RENDERING``), so files drawn under
     another rule can be told apart."""
-    from .prompts import RENDERING, VARIANTS
+    from ..submission import DRAWN_VARIANTS
+    from .prompts import RENDERING
 
-    drawn = {"rendering": RENDERING} if VARIANTS[spec.variant][0] or VARIANTS[spec.variant][1] else {}
+    drawn = {"rendering": RENDERING} if spec.variant in DRAWN_VARIANTS else {}
     return json.dumps({**(extra or {}), **drawn, "variant": spec.variant, "condition": spec.condition,
                        "seed": spec.seed, "n_samples": n_samples}, sort_keys=True, default=str)
 

@@ -365,7 +365,8 @@ def reusable_runs(o: Options, shas: ConfigShas,
     (``shas[variant]``) are the plan's, its committed predictions file has the sha256 its record names
     (``predictions_sha256``), and, for a variant that draws boxes, it was rendered by today's rule
     (``harness.prompts.RENDERING``; a record without one predates version 2)."""
-    from ..harness.prompts import RENDERING, VARIANTS
+    from ..harness.prompts import RENDERING
+    from ..submission import DRAWN_VARIANTS
 
     folder = scale_dir(o.scale, reference_root) / reference_folder(o.preset)
     try:
@@ -382,8 +383,7 @@ def reusable_runs(o: Options, shas: ConfigShas,
         key = (r.get("variant"), r.get("seed"))
         if not (isinstance(key[0], str) and isinstance(key[1], int)) or key not in planned or r.get("protocol_id") != protocol or r.get("config_sha256") != shas.get(key[0]):
             continue
-        draws = VARIANTS[key[0]][0] or VARIANTS[key[0]][1]
-        if draws and r.get("rendering", 1) != RENDERING:
+        if key[0] in DRAWN_VARIANTS and r.get("rendering", 1) != RENDERING:
             continue
         if _committed_file_ok(folder / PREDICTIONS_DIR / key[0] / f"seed{key[1]}.parquet", r):
             out[key] = r
@@ -868,12 +868,12 @@ def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predic
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}-new-", dir=dest.parent))
     old = dest.with_name(f".{dest.name}-old-{os.getpid()}")
     try:
-        for rel, doc in files.items():
-            atomic_write_json(tmp / rel, _scrub(doc, roots))
         for rel, src in predictions.items():
             _copy_predictions(src, tmp / rel, roots)
-        if "runs.json" in files and predictions:  # each run's record names the sha256 of its committed file
-            atomic_write_json(tmp / "runs.json", _scrub(_with_predictions_sha(files["runs.json"], tmp), roots))
+        for rel, doc in files.items():
+            if rel == "runs.json":  # each run's record names the sha256 of its committed file
+                doc = _with_predictions_sha(doc, tmp)
+            atomic_write_json(tmp / rel, _scrub(doc, roots))
         for rel, src in (samples or {}).items():
             _copy_predictions(src, tmp / rel, roots, (*SAMPLE_KEYS, *VALUE_KEYS))
         for rel, text in texts.items():
@@ -1051,10 +1051,10 @@ def _training_times(folder: Path) -> str:
     walls = [r["wall_s"] / 60 for r in runs if isinstance(r, dict) and isinstance(r.get("wall_s"), (int, float))]
     if not walls:
         return ""
-    from ..harness.prompts import VARIANTS
+    from ..submission import DRAWN_VARIANTS
 
     renders = sorted({str(r.get("rendering", 1)) for r in runs if isinstance(r, dict)
-                      and r.get("variant") in VARIANTS and (VARIANTS[r["variant"]][0] or VARIANTS[r["variant"]][1])})
+                      and r.get("variant") in DRAWN_VARIANTS})
     drawn = f"; the visual variants drawn under rendering version {' and '.join(renders)}" if renders else ""
     return (f"\n\n{len(runs)} trainings (`runs.json`), {min(walls):.1f}-{max(walls):.1f} min each on the machine "
             f"that ran them, one core each, two at a time{drawn}.")

@@ -290,3 +290,11 @@ def test_scale_reaching_the_image_edge_is_clipped() -> None:
     red = (img == np.array(OBJECT_COLOR, np.uint8)).all(axis=-1)
     # the box covers x 89..99, y 0..10: its ring below (y 11) and left (x 88) is drawn, the rest leaves the image
     assert red[11, 88:].all() and red[:12, 88].all() and not red[:11, 89:].any()
+
+
+def test_the_drawn_variants_are_those_that_render_a_role() -> None:
+    """``submission.DRAWN_VARIANTS`` (what records a rendering version) is the variants' own rule."""
+    from spvtp_bench.harness.prompts import VARIANTS
+    from spvtp_bench.submission import DRAWN_VARIANTS
+
+    assert DRAWN_VARIANTS == {v for v, (obj, tgt, *_) in VARIANTS.items() if obj or tgt}
