@@ -228,7 +228,7 @@ def test_the_encoder_folders_give_rows_named_by_their_encoder(tmp_path: Path) ->
     out, notes = reference_results("small", root)
     by_name = {r.name: r for r in out}
     committed, _ = reference_results("small")  # the repository's rows, without its own encoder folders
-    base = {r.name for r in committed if not r.name.startswith((PRETRAINED, FINETUNED))}
+    base = {r.name for r in committed if not r.name.startswith((PRETRAINED, FINETUNED, "LeRobot"))}
     assert set(by_name) == base | {
         f"{PRETRAINED} (none)", f"{FINETUNED} (vision_bbox_and_bbox)",
         f"{FINETUNED} (vision_bbox_and_bbox-s42, interventions)"}
@@ -412,3 +412,44 @@ def test_the_cli_encoder_table_reads_the_committed_folders() -> None:
                                   "--format", "markdown"])
     assert r.exit_code == 0, r.output
     assert f"|  | {RANDOM_INIT} |" in r.output and "mean-chunk" not in r.output
+
+
+# --- which tables take which reference rows ------------------------------------------------------------------------
+
+
+def test_the_interventions_row_is_only_in_the_tables_of_prompt_conditions(tmp_path: Path) -> None:
+    """A checkpoint's interventions summary repeats, at the correct prompt, that run's row of its variant folder:
+    a table of the correct prompt only (external-baselines) shows it once, a table of conditions takes it."""
+    from spvtp_bench.reporting.paper.results import ReferenceRows
+
+    refs = ReferenceRows("small", reference_root(tmp_path))
+    iv = "SPOT (vision_bbox_and_bbox-s42, interventions)"
+    external, _ = refs("external-baselines")
+    names = [r.name for r in external]
+    assert iv not in names and "SPOT (vision_bbox_and_bbox)" in names
+    assert len(names) == len(set(names))
+    conditions, _ = refs("prompt-interventions")
+    assert iv in {r.name for r in conditions}
+
+
+def test_the_lerobot_folder_gives_one_row_per_policy_and_none_while_unfinished(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.results import reference_results
+
+    root = reference_root(tmp_path)
+    act = root / "synthetic-small" / "lerobot" / "act"
+    shutil.copytree(REFERENCE / "synthetic-small" / "lerobot" / "act", act)
+    by_name = {r.name: r for r in reference_results("small", root)[0]}
+    row = by_name["LeRobot ACT"]
+    assert row.path == "reference_results/synthetic-small/lerobot/act" and row.scenes
+    assert row.summaries["all"]["metrics"] == json.loads((act / "all" / "summary.json").read_text())["metrics"]
+    (act.parent / "runs.json").write_text(json.dumps({"complete": False, "runs": []}))
+    assert "LeRobot ACT" not in {r.name for r in reference_results("small", root)[0]}
+
+
+def test_tables_reference_small_repeats_no_row_and_shows_lerobot() -> None:
+    r = CliRunner().invoke(main, ["tables", "--reference", "small", "--table", "external-baselines"])
+    assert r.exit_code == 0, r.output
+    rows = [line.split("&")[0].strip() for line in r.output.splitlines() if line.startswith("    ") and "&" in line]
+    main_part = rows[:rows.index("LeRobot ACT") + 1]
+    assert len(main_part) == len(set(main_part)), main_part
+    assert not any("interventions" in row for row in rows)

@@ -22,6 +22,7 @@ from typing import Any
 from ...errors import ConfigError, SubmissionError
 from ...paths import REFERENCE_ROOT
 from ...values import check_text, quote
+from .tables import load_paper_table
 
 SUMMARY_SCHEMA = "spvtp-summary"
 PHASE_SCHEMA = "spvtp-phase-summary"
@@ -69,6 +70,9 @@ class Results:
     #: the settings of the paper's tables this row is known to stand for, beyond what a score output records
     #: (model, variant, condition): ``encoder`` for the encoder table's reference rows
     settings: tuple[str, ...] = ()
+    #: one checkpoint under prompt conditions (a reference folder's ``interventions/<run>.json``): shown only in
+    #: tables whose rows are prompt conditions, as its correct-prompt row repeats that run's row of its variant
+    conditions_of_one_run: bool = False
 
     @property
     def head(self) -> dict[str, Any]:
@@ -539,7 +543,25 @@ class ReferenceRows:
         if encoders not in self._read:
             read = encoder_reference_results if encoders else reference_results
             self._read[encoders] = read(self.scale, self.reference_root)
-        return self._read[encoders]
+        rows, notes = self._read[encoders]
+        if set(load_paper_table(label).user_conditions) == {"correct"}:
+            rows = [r for r in rows if not r.conditions_of_one_run]
+        return rows, notes
+
+
+#: the LeRobot reference folder of a scale and the label of its policies' rows
+LEROBOT_FOLDER, LEROBOT_LABEL = "lerobot", "LeRobot"
+
+
+def _lerobot_rows(folder: Path, origin: str, reference_root: str | Path) -> list[Results]:
+    """The LeRobot reference policies' rows (``lerobot/<policy>/``, as `spvtp-bench lerobot reference` writes
+    them), one per policy, named ``LeRobot <POLICY>``; none while the folder holds an unfinished plan."""
+    lerobot = folder / LEROBOT_FOLDER
+    if not lerobot.is_dir() or _unfinished(_runs_doc(lerobot)):
+        return []
+    return [load_score_folder(sub, f"{LEROBOT_LABEL} {sub.name.upper()}", _shown(sub, reference_root), origin)
+            for sub in sorted(lerobot.iterdir(), key=lambda p: natural_key(p.name))
+            if sub.is_dir() and (sub / "all" / "summary.json").is_file()]
 
 
 def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> tuple[list[Results], list[str]]:
@@ -578,7 +600,9 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
             if doc.get("schema") == SUMMARY_SCHEMA:  # with their phases where committed (interventions/<run>/)
                 out.append(Results(name=f"{label} ({f.stem}, interventions)", path=_shown(f, reference_root),
                                    kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin,
-                                   phases=_optional(f.with_suffix("") / "phases" / "summary.json", PHASE_SCHEMA)))
+                                   phases=_optional(f.with_suffix("") / "phases" / "summary.json", PHASE_SCHEMA),
+                                   conditions_of_one_run=True))
+    out += _lerobot_rows(folder, origin, reference_root)
     notes.append(f"the simple baselines' reference rows ({origin}) hold the all scope of one seed: no per-scene, "
                  "phase, pick/place or bootstrap rows")
     return out, notes
