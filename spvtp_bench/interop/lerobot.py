@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -651,11 +652,58 @@ def _remove_empty_dirs(top: Path) -> None:
             os.rmdir(d)  # only succeeds on an empty folder
 
 
+#: FFmpeg's notice per video that LeRobot's encoders print, in our process and in the processes it starts for
+#: each camera (where PyAV's log level does not reach): ``[mp4 @ 0x...] Starting second pass: moving the moov ...``
+FFMPEG_NOTICE = re.compile(rb"^\[mp4 @ 0x[0-9a-f]+\] Starting second pass: moving the moov atom")
+
+
+@contextlib.contextmanager
+def _without_ffmpeg_notices() -> Iterator[None]:
+    """Standard error (file descriptor 2, which the encoding processes inherit) through a filter that drops the
+    lines :data:`FFMPEG_NOTICE` matches and passes everything else on as it comes (progress bars too)."""
+    import threading
+
+    sys.stderr.flush()
+    try:
+        original = os.dup(2)
+        read_end, write_end = os.pipe()
+    except OSError:
+        yield  # no descriptor to spare: the notices stay
+        return
+
+    def forward() -> None:
+        pending = b""
+        while chunk := os.read(read_end, 65536):
+            pending += chunk
+            *lines, pending = pending.split(b"\n")
+            out = b"".join(line + b"\n" for line in lines if not FFMPEG_NOTICE.match(line))
+            if pending and not pending.startswith(b"["):  # a progress bar's line ends in \r, not \n
+                out, pending = out + pending, b""
+            if out:
+                os.write(original, out)
+        if pending and not FFMPEG_NOTICE.match(pending):
+            os.write(original, pending)
+
+    reader = threading.Thread(target=forward, name="ffmpeg-notice-filter", daemon=True)
+    os.dup2(write_end, 2)
+    os.close(write_end)
+    reader.start()
+    try:
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(original, 2)  # closes the pipe's last write end this process holds: the reader drains and stops
+        reader.join(timeout=10)
+        os.close(original)
+        if not reader.is_alive():
+            os.close(read_end)
+
+
 @contextlib.contextmanager
 def _quiet_writers() -> Iterator[None]:
     """Hide the ``datasets`` progress bars LeRobot's writer opens per episode, FFmpeg's notices per video (PyAV's
-    log level ERROR) and SVT-AV1's banner (``SVT_LOG`` 1: errors only, unless the user set it), so our one
-    progress bar stays readable."""
+    log level ERROR here, :func:`_without_ffmpeg_notices` for the encoding processes) and SVT-AV1's banner
+    (``SVT_LOG`` 1: errors only, unless the user set it), so our one progress bar stays readable."""
     previous_svt = os.environ.get("SVT_LOG")
     if previous_svt is None:
         os.environ["SVT_LOG"] = "1"
@@ -671,7 +719,8 @@ def _quiet_writers() -> Iterator[None]:
     av_level = av_logging.get_level()  # FFmpeg's "[mp4 @ ...] Starting second pass" per video: errors only
     av_logging.set_level(av_logging.ERROR)
     try:
-        yield
+        with _without_ffmpeg_notices():
+            yield
     finally:
         av_logging.set_level(av_level)
         if was_enabled:

@@ -405,3 +405,39 @@ def test_a_failure_leaves_no_half_written_dataset(monkeypatch: pytest.MonkeyPatc
     with pytest.raises(KeyboardInterrupt):
         lr_export.export_lerobot(tiny_root, tiny_manifest_path, out, split="val", config=CFG)
     assert list(tmp_path.iterdir()) == []
+
+
+# ---- what the user sees while exporting ---------------------------------------------------------------------------
+
+
+def test_the_filter_drops_ffmpegs_notice_from_child_processes_and_passes_the_rest(capfd: pytest.CaptureFixture[str]
+                                                                                   ) -> None:
+    """LeRobot encodes each camera in a process of its own, where PyAV's log level does not reach: the notice is
+    dropped at the descriptor; every other line (an error, a progress bar's \\r line) passes unchanged."""
+    import subprocess
+    import sys
+
+    child = ("import os; os.write(2, b'[mp4 @ 0x55d0c3a1] Starting second pass: moving the moov atom to the "
+             "beginning of the file\\n'); os.write(2, b'[libx264 @ 0x1] a real error\\n'); os.write(2, b'bar 1/2\\r');"
+             "os.write(2, b'bar 2/2\\r')")
+    with lr_export._without_ffmpeg_notices():
+        subprocess.run([sys.executable, "-c", child], check=True)
+        sys.stderr.write("our own line\n")
+    err = capfd.readouterr().err
+    assert "Starting second pass" not in err
+    assert err == "[libx264 @ 0x1] a real error\nbar 1/2\rbar 2/2\rour own line\n"
+
+
+def test_an_export_prints_no_ffmpeg_notice_per_video(tiny_root: Path, tiny_manifest_path: Path, tmp_path: Path
+                                                     ) -> None:
+    """The command as a user runs it (a process of its own, so LeRobot's encoding processes share its stderr)."""
+    pytest.importorskip("lerobot", minversion="0.7")
+    import subprocess
+    import sys
+
+    out = tmp_path / "egospt"
+    r = subprocess.run([sys.executable, "-m", "spvtp_bench", *_export_args(tiny_root, tiny_manifest_path, out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert f"wrote {out}: 18 episodes" in r.stdout
+    assert "Starting second pass" not in r.stderr and "[mp4 @" not in r.stderr, r.stderr
