@@ -20,10 +20,9 @@ What the policy sees, per sample at step t (the export's features, ``spvtp_bench
   harness renders it for the run's ``--variant``; each float32 (1, 3, S, S) in [0, 1], as LeRobot's dataset
   decodes them (``resize_images=true`` resizes, bilinear, when the policy was trained at another side).
 - ``observation.state``: the pose of step t in the end-effector frame of the episode's first strided step,
-  ``T_0^{-1} T_t``, with the gripper width of step t, float32 (1, 10). The ``SampleBatch`` has no pose of step 0
-  (its history is relative to step t and reaches step 0 only for t = K), so ``setup`` reads the validation
-  episodes' recorded poses from the run's data root and keeps, for each sample, the state of its own step t:
-  a pose of the past (step 0 and step t), never a future one. The same state is the anchor of the output.
+  ``T_0^{-1} T_t``, with the gripper width of step t, float32 (1, 10): the batch's ``state`` (the recorded pose
+  in ``predict``, the executed one in ``closed-loop``), a pose of the past and present, never a future one. The
+  same state, in float64, is the anchor of the output.
 - ``observation.prompt.object``/``.target``: the batch's coordinate prompts as (1, 4) boxes (a ``point`` as
   ``[cx, cy, cx, cy]``, an absent role zeros), ``observation.prompt.mask``: (1, 2) float32 0/1 (LeRobot's
   normalizer cannot subtract booleans); ``observation.environment_state``: the three as one (1, 10) vector
@@ -319,7 +318,6 @@ class LeRobotPolicy:
             self.run_notes["lerobot_inference_steps"] = self.inference_steps
         self.seed = 0
         self.horizon: int | None = None
-        self.states: dict[str, np.ndarray] = {}
 
     def _open(self, policy: str) -> None:
         """Load the policy folder ``policy``: its config (checked against the export's features), weights and
@@ -401,24 +399,13 @@ class LeRobotPolicy:
         return {"device_processor": {"device": self.device}} if "device_processor" in names else {}
 
     def setup(self, context: PredictorContext) -> None:
-        """Check the image side; keep each validation sample's state (its step-t pose in the step-0 frame)."""
-        from spvtp_bench.data.dataset import EgoSPTDataset
-        from spvtp_bench.interop.lerobot import episode_states
-
+        """Check the image side against the run's."""
         side = int(context.config.image_size)
         if self.image_side is not None and self.image_side != side and not self.resize_images:
             raise ConfigError(f"the policy takes {self.image_side} x {self.image_side} images, this run gives "
                               f"{side} x {side}", where=self.folder,
                               fix=f"pass --image-size {self.image_side} (or --predictor-arg resize_images=true)")
         self.horizon = int(context.config.horizon)
-        ds = EgoSPTDataset(context.data_root, manifest=context.manifest, split="val", config=context.config,
-                           frames=False)
-        states = {}
-        for ep in ds.episodes:
-            last = ep.n_strided - self.horizon - 1  # the last step a sample stands at
-            if last >= 0:
-                states[str(ep.key)] = episode_states(ep.strided_poses[: last + 1], ep.strided_gripper_m[: last + 1])
-        self.states = states
 
     def reset(self, seed: int) -> None:
         self.seed = int(seed)
@@ -432,15 +419,14 @@ class LeRobotPolicy:
                                       f"seed's {side} px", where=self.folder, fix="train every seed on one export")
         self.policy.reset()
 
-    def _state(self, sample_id: str) -> np.ndarray:
-        from spvtp_bench.data.samples import parse_sample_id
-
-        key, t = parse_sample_id(sample_id)
-        rows = self.states.get(key)
-        if rows is None or not 0 <= t < len(rows):
-            raise ConfigError(f"sample {quote(sample_id)} is not a validation sample of the data this predictor was "
-                              "set up on", fix="run it through spvtp-bench predict (or call setup first)")
-        return rows[t]
+    @staticmethod
+    def _state(batch: SampleBatch, i: int) -> np.ndarray:
+        """(10,) float64 state of sample ``i``: the batch's (the recorded pose open loop, the executed one in the
+        closed loop)."""
+        if batch.state is None:
+            raise ConfigError(f"the batch of {quote(batch.sample_ids[i])} carries no state (SampleBatch.state)",
+                              fix="run the policy through spvtp-bench predict or closed-loop, whose batches carry it")
+        return np.asarray(batch.state[i], dtype=np.float64)
 
     def observation(self, batch: SampleBatch, i: int) -> dict[str, Any]:
         """Sample ``i`` of ``batch`` as the policy's (1, ...) float32 inputs (only the features it lists)."""
@@ -470,7 +456,7 @@ class LeRobotPolicy:
         values = {
             CAMERA: lambda: image(batch.current_frame[i]),
             FIRST_FRAME: lambda: image(batch.first_frame[i]),
-            STATE: lambda: torch.from_numpy(self._state(sid).astype(np.float32))[None],
+            STATE: lambda: torch.from_numpy(self._state(batch, i).astype(np.float32))[None],
             PROMPT_OBJECT: lambda: torch.from_numpy(boxes_from_prompts(batch.prompt_object[i : i + 1])),
             PROMPT_TARGET: lambda: torch.from_numpy(boxes_from_prompts(batch.prompt_target[i : i + 1])),
             PROMPT_MASK: lambda: torch.from_numpy(np.asarray(batch.prompt_mask[i : i + 1], dtype=np.float32)),
@@ -516,7 +502,7 @@ class LeRobotPolicy:
                 raise ConfigError(f"the policy predicts chunks of {len(c)} actions, the protocol needs {H}",
                                   where=self.folder, fix=f"train it with a chunk of at least {H} actions "
                                                          "(ACT: chunk_size; diffusion: n_action_steps)")
-            out[i] = relative_actions(self._state(sid)[None], c[None, :H])[0]
+            out[i] = relative_actions(self._state(batch, i)[None], c[None, :H])[0]
         top = np.float32(GRIPPER_MAX_M)
         if float(top) > GRIPPER_MAX_M:  # the largest float32 still within the limit once widened
             top = np.nextafter(top, np.float32(0))

@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("spvtp_bench.synth", "spvtp_bench.submission"),
     ("spvtp_bench.harness", "spvtp_bench.scoring"),
     ("spvtp_bench.interop",),  # other toolkits' dataset formats (LeRobot): data and harness frames, written out
+    ("spvtp_bench.closed_loop",),  # the synthetic twin: a predictor's chunks executed, the scene rendered again
     ("spvtp_bench.reporting.text",),  # labels, number formats, terminal tables: every renderer's wording
     ("spvtp_bench.analysis",),
     ("spvtp_bench.reporting.ranking", "spvtp_bench.reporting.submissions"),

@@ -78,6 +78,9 @@ def _register() -> None:
 
     main.add_command(export.command)
     main.add_command(lerobot.command)
+    from . import closed_loop
+
+    main.add_command(closed_loop.command)
     from .options import expand_user_paths
 
     expand_user_paths(main)  # every path option of every command expands ~

@@ -64,6 +64,20 @@ def episode_actions(ep: Episode, cfg: SampleConfig) -> tuple[IntArray, FloatArra
     return t, future, history
 
 
+def episode_states(poses: FloatArray, gripper_width_m: FloatArray) -> FloatArray:
+    """Each strided pose in the end-effector frame of step 0, as ``[p (3, m), rot6d (6), g (m)]``.
+
+    Args:
+        poses: (M, 4, 4) world-frame end-effector poses of the strided steps, meters.
+        gripper_width_m: (M,) gripper widths, meters.
+
+    Returns:
+        (M, 10) float64 states; row 0 is the identity pose (up to rounding) with ``g_0``.
+    """
+    T = np.asarray(poses, dtype=np.float64)
+    return actions_from_relative(relative_pose(T[:1], T), gripper_width_m)
+
+
 @dataclass(frozen=True)
 class SampleRef:
     """Where a sample lives: its episode (index into the episode list) and current step t."""

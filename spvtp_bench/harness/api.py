@@ -66,6 +66,10 @@ class SampleBatch:
         prompt_target: like ``prompt_object``, for the target.
         prompt_mask: (B, 2) bool, whether the object / target coordinate prompt is present.
         condition: the prompt condition (``correct`` or an intervention such as ``swap``).
+        state: (B, 10) float64 ``[p (3, m), rot6d (6), g (m)]``: the end-effector pose of step t in its frame at
+            step 0, and the gripper width at step t (``data.samples.episode_states``); past and present only.
+            Float64, so a policy that anchors its output on it loses nothing. In the closed loop it is the
+            executed pose and width. None only in batches built by hand.
         first_frame_source: a list of B (H_i, W_i, 3) uint8 arrays, each sample's first frame at its own
             video's resolution (same rendering as ``first_frame``), only when the predictor sets
             ``wants_source_first_frame = True``; else None. One array per sample, never padded, so a sample's
@@ -82,6 +86,7 @@ class SampleBatch:
     prompt_mask: np.ndarray
     condition: str = "correct"
     first_frame_source: list[np.ndarray] | None = field(default=None, repr=False)
+    state: np.ndarray | None = field(default=None, repr=False)
 
     def __len__(self) -> int:
         return len(self.sample_ids)

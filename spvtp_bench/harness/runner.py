@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from ..data.config import SampleConfig
+from ..data.samples import episode_states
 from ..errors import ConfigError, SubmissionError
 from ..submission import DEFAULT_CONDITION, dataset_protocol_id, write_predictions
 from ..values import quote
@@ -163,10 +164,11 @@ class BatchBuilder:
         self.conditioner = PromptConditioner(boxes, protocol_id, seed)  # type: ignore[arg-type]
         self.source_first_frame = source_first_frame
         self.first_frames = FirstFrames(ds, self.variant, keep_source=source_first_frame)
+        self._state_cache: dict[int, np.ndarray] = {}
 
     def batch(self, indices: list[int]) -> SampleBatch:
         ds = self.ds
-        ids, firsts, currents, hists, prompts, sources = [], [], [], [], [], []
+        ids, firsts, currents, hists, prompts, sources, states = [], [], [], [], [], [], []
         for i in indices:
             ref = ds.samples[i]
             ep = ds.episodes[ref.episode]
@@ -179,6 +181,7 @@ class BatchBuilder:
             hists.append(hist[ref.t - int(t0[0])])
             prompts.append(p)
             sources.append(src)
+            states.append(self._states(ref.episode)[ref.t])
         po, pt, mask = coordinate_prompts(self.variant, prompts)
         # One array per sample at its own video's size: padding to the batch's largest would make a sample's
         # array depend on the batch it is in.
@@ -186,8 +189,15 @@ class BatchBuilder:
         return SampleBatch(
             sample_ids=ids, variant=self.variant, first_frame=np.stack(firsts), current_frame=np.stack(currents),
             history=np.stack(hists).astype(np.float32), prompt_object=po, prompt_target=pt, prompt_mask=mask,
-            condition=self.condition, first_frame_source=source,
+            condition=self.condition, first_frame_source=source, state=np.stack(states),
         )
+
+    def _states(self, ep_i: int) -> np.ndarray:
+        """(M, 10) float64 states of episode ``ep_i``'s strided steps (``SampleBatch.state``), kept for its samples."""
+        if ep_i not in self._state_cache:
+            ep = self.ds.episodes[ep_i]
+            self._state_cache = {ep_i: episode_states(ep.strided_poses, ep.strided_gripper_m)}
+        return self._state_cache[ep_i]
 
 
 def open_validation(spec: RunSpec) -> tuple[Any, dict[str, Any]]:

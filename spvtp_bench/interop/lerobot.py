@@ -68,6 +68,7 @@ from ..data.dataset import SPLITS, EgoSPTDataset
 from ..data.episodes import Episode
 from ..data.layout import Annotation
 from ..data.manifest import SplitManifest, load_manifest
+from ..data.samples import episode_states
 from ..errors import ConfigError, DataError, OutputError
 from ..geometry import actions_from_relative, pose_from_action, relative_pose
 from ..harness.first_frame import FirstFrames
@@ -167,20 +168,6 @@ def _version_tuple(version: str) -> tuple[int, ...]:
 
 
 # ---- what a frame holds (pure numpy, no LeRobot) ------------------------------------------------------------
-
-
-def episode_states(poses: FloatArray, gripper_width_m: FloatArray) -> FloatArray:
-    """Each strided pose in the end-effector frame of step 0, as ``[p (3, m), rot6d (6), g (m)]``.
-
-    Args:
-        poses: (M, 4, 4) world-frame end-effector poses of the strided steps, meters.
-        gripper_width_m: (M,) gripper widths, meters.
-
-    Returns:
-        (M, 10) float64 states; row 0 is the identity pose (up to rounding) with ``g_0``.
-    """
-    T = np.asarray(poses, dtype=np.float64)
-    return actions_from_relative(relative_pose(T[:1], T), gripper_width_m)
 
 
 def episode_state_action(ep: Episode) -> tuple[Float32Array, Float32Array]:

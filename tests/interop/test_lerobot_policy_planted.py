@@ -4,7 +4,6 @@ numpy). What needs a real LeRobot policy is in ``test_lerobot_predictor.py`` (Py
 
 from __future__ import annotations
 
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -13,12 +12,8 @@ import pytest
 from spvtp_baselines.lerobot_policy import LeRobotPolicy, check_features
 
 from spvtp_bench.data.config import SampleConfig
-from spvtp_bench.data.dataset import EgoSPTDataset
-from spvtp_bench.data.samples import sample_id, sample_steps
 from spvtp_bench.errors import ConfigError
-from spvtp_bench.harness.api import PredictorContext
 from spvtp_bench.interop import lerobot as lr
-from spvtp_bench.protocol import load_manifest
 from spvtp_bench.submission import GRIPPER_MAX_M
 
 CFG = SampleConfig(image_size=64)
@@ -50,38 +45,26 @@ def _bare(horizon: int | None = None) -> LeRobotPolicy:
     """A ``LeRobotPolicy`` without a policy folder (``__init__`` would load LeRobot): the attributes ``setup``,
     ``_state`` and ``predict`` read."""
     p = LeRobotPolicy.__new__(LeRobotPolicy)
-    p.image_side, p.resize_images, p.folder, p.seed, p.horizon, p.states = None, False, "stub", 0, horizon, {}
+    p.image_side, p.resize_images, p.folder, p.seed, p.horizon = None, False, "stub", 0, horizon
     return p
 
 
-def test_setup_keeps_a_state_for_every_sample_step_and_none_beyond(tiny_root: Path, tiny_manifest_path: Path) -> None:
-    """The state of step t is kept for t = 0 .. M - 1 - H (the last step a sample stands at), read from the
-    recorded poses; step M - H holds no sample, and asking for it is refused like any foreign sample."""
-    manifest = load_manifest(tiny_manifest_path)
+def test_the_state_is_the_batchs_and_a_batch_without_one_is_refused() -> None:
+    """The policy's state and anchor are ``SampleBatch.state`` (in the closed loop the executed pose, not the
+    recording's); a hand-built batch without one is refused in one line naming the sample."""
     p = _bare()
-    p.setup(PredictorContext(data_root=str(tiny_root), manifest=manifest, config=CFG, protocol_id="f" * 64))
-    ds = EgoSPTDataset(tiny_root, manifest=manifest, split="val", config=CFG, frames=False)
-    H = CFG.horizon
-    checked = 0
-    for ep in ds.episodes:
-        steps = sample_steps(ep.n_strided, CFG)
-        key = str(ep.key)
-        if not len(steps):
-            continue
-        last = int(steps[-1])
-        assert last == ep.n_strided - H - 1
-        want = lr.episode_states(ep.strided_poses[: last + 1], ep.strided_gripper_m[: last + 1])
-        np.testing.assert_array_equal(p._state(sample_id(key, last)), want[last])
-        np.testing.assert_array_equal(p._state(sample_id(key, int(steps[0]))), want[int(steps[0])])
-        with pytest.raises(ConfigError, match="not a validation sample"):
-            p._state(sample_id(key, last + 1))
-        checked += 1
-    assert checked == len(ds.episodes) > 0
+    state = np.arange(20.0).reshape(2, 10) / 10.0
+    batch = _Batch(["s/t/e@4", "s/t/e@5"], state)
+    np.testing.assert_array_equal(p._state(batch, 1), state[1])
+    assert p._state(batch, 1).dtype == np.float64
+    with pytest.raises(ConfigError, match=r"the batch of 's/t/e@5' carries no state"):
+        p._state(_Batch(["s/t/e@4", "s/t/e@5"]), 1)
 
 
 class _Batch:
-    def __init__(self, ids: list[str]) -> None:
+    def __init__(self, ids: list[str], state: np.ndarray | None = None) -> None:
         self.sample_ids = ids
+        self.state = state
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -95,12 +78,11 @@ def test_predicted_gripper_widths_are_clipped_into_the_contracts_range() -> None
     poses[:, :3, 3] = np.arange(9.0).reshape(3, 3) * 0.01
     states = lr.episode_states(poses, np.full(3, 0.05))
     p = _bare(horizon=H)
-    p.states = {"s/t/e": states}
     chunk = np.repeat(states[2:3], H + 2, axis=0)
     chunk[:, 9] = [5.0, -1.0, 0.2, 0.1, 0.0, 1.0]
     p.observation = lambda batch, i: None  # type: ignore[method-assign]
     p.chunk = lambda obs, seed: chunk  # type: ignore[method-assign]
-    out = p.predict(_Batch(["s/t/e@1", "s/t/e@2"]))
+    out = p.predict(_Batch(["s/t/e@1", "s/t/e@2"], states[1:3]))
     assert out.shape == (2, H, 10) and out.dtype == np.float32
     g = out[..., 9].astype(np.float64)
     assert g.max() <= GRIPPER_MAX_M and g.min() >= 0.0
