@@ -185,24 +185,23 @@ def rollout_episode(predictor: Any, setting: EpisodeSetting, ep_i: int, seed: in
         if on_frame is not None and i < K:
             on_frame(i, world.render(setting.renderer), T, None)
     t = K
-    chunk, anchor, at = np.zeros((0, 10)), np.eye(4), K
+    chunk, targets, at = np.zeros((0, 10)), np.zeros((0, 4, 4)), K
     calls = 0
     while t < limit - 1 and world.placed is None:
         if (t - K) % k == 0:
             frame = world.render(setting.renderer)
             chunk = _predict(predictor, setting, ep_i, t, trace, conditioner, frame, world)
-            anchor, at = trace.poses[t], t
+            targets, at = trace.poses[t] @ pose_from_action(chunk[:k]), t  # each relative to the pose at t
             calls += 1
             trace.chunks.append((t, chunk))
             if on_frame is not None:
                 on_frame(t, frame, trace.poses[t], chunk)
         elif on_frame is not None:
             on_frame(t, world.render(setting.renderer), trace.poses[t], None)
-        a = chunk[t - at]
-        T = anchor @ pose_from_action(a)
+        T, width = targets[t - at], float(chunk[t - at, 9])
         trace.poses.append(T)
-        trace.widths.append(float(a[9]))
-        world.step(T, float(a[9]))
+        trace.widths.append(width)
+        world.step(T, width)
         t += 1
     return _record(world, trace, ep, seed, calls, limit)
 

@@ -159,7 +159,8 @@ class World:
         self._gripper = _Gripper()
         self._poses: list[Float64Array] = []  # every step's pose, for the fork position at a change's first step
         self.events: list[Event] = []
-        self._static: list[Primitive] | None = None
+        self._static: dict[str, list[Primitive]] | None = None  # clutter (""), each receptacle
+        self._fork_cache: dict[tuple[str, float, float, float, float], list[Primitive]] = {}
 
     # ---- the rules ------------------------------------------------------------------------------------------
 
@@ -242,22 +243,33 @@ class World:
 
     def primitives(self) -> list[Primitive]:
         """The scene's primitives in ``render_episode``'s order: clutter, every object but the task's fork, then
-        that fork, each fork where it is now."""
+        that fork, each fork where it is now. A fork's primitives are built once per place it takes (the renderer
+        caches each primitive's outline and colour on the object)."""
         if self._static is None:
-            static: list[Primitive] = []
+            self._static = {}
+            clutter: list[Primitive] = []
             for pl, hl, hw, h, color in self.layout.clutter:
-                static += clutter_primitives(pl, hl, hw, h, color)
-            self._static = static
-        prims = list(self._static)
-        for name, pl in self.layout.objects.items():
-            if name == self.object_id:
-                continue
-            prims += self._fork_prims(name) if name in self.forks else receptacle_primitives(pl)
+                clutter += clutter_primitives(pl, hl, hw, h, color)
+            self._static[""] = clutter
+            for name, pl in self.layout.objects.items():
+                if name not in self.forks:
+                    self._static[name] = receptacle_primitives(pl)
+        prims = list(self._static[""])
+        for name in self.layout.objects:
+            if name != self.object_id:
+                prims += self._fork_prims(name) if name in self.forks else self._static[name]
         return prims + self._fork_prims(self.object_id)
 
     def _fork_prims(self, name: str) -> list[Primitive]:
         f = self.forks[name]
-        return fork_primitives(Placed(name, f.x, f.z, f.yaw), height_m=f.height_m, index=FORKS.index(name))
+        key = (name, f.x, f.z, f.yaw, f.height_m)
+        hit = self._fork_cache.get(key)
+        if hit is None:
+            if len(self._fork_cache) > 64:
+                self._fork_cache.clear()
+            hit = fork_primitives(Placed(name, f.x, f.z, f.yaw), height_m=f.height_m, index=FORKS.index(name))
+            self._fork_cache[key] = hit
+        return hit
 
     def render(self, renderer: Renderer) -> np.ndarray:
         """(H, W, 3) uint8 frame from the current pose, with the gripper at the commanded width."""
