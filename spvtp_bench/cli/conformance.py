@@ -21,9 +21,12 @@ from ..protocol import load_manifest
 @click.option("--manifest", type=click.Path(), default=None)
 @click.option("--variant", default="vision_bbox_and_bbox", show_default=True)
 @click.option("--samples", default=24, show_default=True)
+@click.option("--closed-loop", "closed_loop", is_flag=True,
+              help="Also in the loop (synthetic roots): an episode's rollout is the same after another episode's.")
 def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str | None, manifest: str | None,
-            variant: str, samples: int) -> None:
-    """Check a predictor: shape, finiteness, determinism, batch/order invariance, leakage."""
+            variant: str, samples: int, closed_loop: bool) -> None:
+    """Check a predictor: shape, finiteness, determinism, batch/order invariance, leakage (and, with
+    --closed-loop, that its rollouts in the synthetic twin do not depend on what it drove before)."""
     from ..synth import generate, synthetic_manifest
 
     predictor = load_predictor(predictor_spec, parse_args(predictor_args))
@@ -37,12 +40,28 @@ def command(predictor_spec: str, predictor_args: tuple[str, ...], data_root: str
             m = load_manifest(manifest)
         spec = RunSpec(data_root=data_root, manifest=m, variant=variant, cache_dir=str(Path(tmp) / "cache"))
         results = run_conformance(predictor, spec, n_samples=samples)
+        if closed_loop and all(r.ok for r in results):
+            results.append(_in_the_loop(predictor, spec))
     for r in results:
         click.echo(r.line())
     failed = [r for r in results if not r.ok]
     click.echo("conformant" if not failed else f"{len(failed)} check(s) failed")
     if failed:
         raise click.exceptions.Exit(1)
+
+
+def _in_the_loop(predictor: Any, spec: RunSpec) -> Any:
+    from ..closed_loop.rollout import RolloutSpec, lifecycle_check, open_setting
+    from ..harness.api import ensure_setup
+    from ..harness.conformance import CheckResult
+    from ..harness.runner import make_context
+
+    setting = open_setting(RolloutSpec(spec.data_root, spec.manifest, variant=spec.variant,
+                                       cache_dir=spec.cache_dir).check())
+    ensure_setup(predictor, make_context(spec, setting.ds, setting.protocol_id))
+    ok, detail = lifecycle_check(predictor, setting, spec.seed)
+    return CheckResult("closed loop: rollouts independent of earlier episodes", ok, detail,
+                       "keep no state across samples but what reset(seed) clears")
 
 
 def _tiny_root(generate: Any) -> Path:

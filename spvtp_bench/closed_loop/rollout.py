@@ -312,3 +312,21 @@ def open_setting(spec: RolloutSpec) -> EpisodeSetting:
     return EpisodeSetting(spec=spec, ds=ds, twin=twin, protocol_id=pid,
                           renderer=Renderer(twin.scale.width, twin.scale.height),
                           first_frames=FirstFrames(ds, spec.variant), boxes=boxes)
+
+
+def lifecycle_check(predictor: Any, setting: EpisodeSetting, seed: int = 0) -> tuple[bool, str]:
+    """Does an episode's rollout stay the same after the predictor has driven another? (``conformance
+    --closed-loop``: the lifecycle's promise that ``reset(seed)`` leaves outputs independent of anything predicted
+    before it, checked in the loop.) The predictor must be set up. Returns (ok, what was compared)."""
+    n = len(setting.ds.episodes)
+    first = rollout_episode(predictor, setting, 0, seed)
+    if n > 1:
+        rollout_episode(predictor, setting, n - 1, seed)
+    again = rollout_episode(predictor, setting, 0, seed)
+    same = json.dumps(first, sort_keys=True) == json.dumps(again, sort_keys=True)
+    where = f"episode {first['episode']}"
+    if same:
+        return True, f"{where} rolled out twice, another between: the same {first['steps']} steps"
+    return False, (f"{where} rolled out again after {'another episode' if n > 1 else 'itself'} gives another "
+                   f"rollout ({first['steps']} vs {again['steps']} steps, success {first['success']} vs "
+                   f"{again['success']})")

@@ -36,7 +36,7 @@ class CheckResult:
 
 
 def _noise_batch(b: SampleBatch, keep: int, rng: np.random.Generator) -> SampleBatch:
-    """Replace every sample but ``keep`` by noise (frames, source frames, history, prompts)."""
+    """Replace every sample but ``keep`` by noise (frames, source frames, history, prompts, state)."""
     def scramble(x: np.ndarray, kind: str) -> np.ndarray:
         y = x.copy()
         others = [i for i in range(len(b)) if i != keep]
@@ -55,7 +55,7 @@ def _noise_batch(b: SampleBatch, keep: int, rng: np.random.Generator) -> SampleB
     return replace(b, first_frame=scramble(b.first_frame, "u8"), current_frame=scramble(b.current_frame, "u8"),
                    history=scramble(b.history, "f"), prompt_object=scramble(b.prompt_object, "f"),
                    prompt_target=scramble(b.prompt_target, "f"), prompt_mask=scramble(b.prompt_mask, "b"),
-                   first_frame_source=source)
+                   first_frame_source=source, state=None if b.state is None else scramble(b.state, "f"))
 
 
 def _run(predictor: Any, batch: SampleBatch) -> np.ndarray:

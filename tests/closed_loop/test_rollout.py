@@ -336,3 +336,41 @@ def test_calibrate_writes_every_check(tiny_root: Path, tiny_manifest_path: Path,
     assert checks["expert"]["success"] == 1.0 and checks["expert-perturbed"]["success"] == 1.0
     assert all(f["defect"] == "release_lost" for f in checks["replay"]["failures"])
     assert (tmp_path / "cal" / "expert" / ROLLOUTS).is_file()
+
+
+class Drifts(DemonstrationFuture):
+    """Keeps a counter across samples that reset(seed) does not clear: its chunks drift with every call."""
+
+    calls = 0
+
+    def predict(self, batch: SampleBatch) -> np.ndarray:
+        self.calls += 1
+        out = super().predict(batch)
+        out[..., 0] += 0.002 * self.calls
+        return out
+
+
+def test_conformance_in_the_loop_catches_state_kept_across_samples(tiny_root: Path, tiny_manifest_path: Path,
+                                                                    tmp_path: Path) -> None:
+    path = tmp_path / "drifts.py"
+    path.write_text("from spvtp_bench.closed_loop.expert import DemonstrationFuture\n"
+                    "class Drifts(DemonstrationFuture):\n    calls = 0\n"
+                    "    def predict(self, batch):\n        self.calls += 1\n        out = super().predict(batch)\n"
+                    "        out[..., 0] += 0.002 * self.calls\n        return out\n")
+    args = ["conformance", "--data-root", str(tiny_root), "--manifest", str(tiny_manifest_path), "--samples", "4",
+            "--closed-loop"]
+    r = CliRunner().invoke(main, [*args, "--predictor", f"{path}:Drifts"])
+    # the open-loop probes already see the drift (determinism); the loop probe runs only after they pass
+    assert r.exit_code == 1 and "[FAIL]" in r.output
+    ok = CliRunner().invoke(main, [*args, "--predictor", "spvtp_bench.closed_loop.expert:DemonstrationFuture"])
+    assert ok.exit_code == 0, ok.output
+    assert "[ok] closed loop: rollouts independent of earlier episodes" in ok.output
+
+
+def test_the_loop_probe_fails_a_predictor_that_keeps_state(setting: Any) -> None:
+    from spvtp_bench.closed_loop.rollout import lifecycle_check
+
+    ok, detail = lifecycle_check(set_up(Drifts(), setting), setting)
+    assert not ok and "rolled out again after another episode gives another rollout" in detail
+    ok, detail = lifecycle_check(set_up(DemonstrationFuture(), setting), setting)
+    assert ok and "rolled out twice" in detail
