@@ -33,7 +33,7 @@ def _common(f: Any) -> Any:
 
 @click.group("plot")
 def command() -> None:
-    """The paper's figures: episode, chunk, horizon, interventions, phases, prompts."""
+    """The paper's figures: episode, chunk, horizon, interventions, phases, prompts; closed-loop rollouts."""
 
 
 @command.command("episode")
@@ -114,3 +114,15 @@ def phases(gt_dir: str, out: str, episode: str | None, data_root: str | None) ->
 def prompts(data_root: str, manifest: str, out: str, episode: str | None, seed: int) -> None:
     """A first frame with the boxes as each prompt variant and condition renders them."""
     _done(figures.plot_prompts(data_root, manifest, out, episode=episode, seed=seed))
+
+
+@command.command("rollouts")
+@click.argument("runs", nargs=-1, required=True, type=click.Path())
+@_out_option
+@click.option("--episode", default=None, help="Validation episode key for the paths (default: the first).")
+@click.option("--data-root", type=click.Path(), default=None, help="The synthetic root, for the demonstration.")
+def rollouts(runs: tuple[str, ...], out: str, episode: str | None, data_root: str | None) -> None:
+    """Closed-loop runs: success by scene, and one episode's executed paths against the demonstration's."""
+    from ..reporting.rollouts import plot_rollouts
+
+    _done(plot_rollouts(list(runs), out, episode=episode, data_root=data_root))

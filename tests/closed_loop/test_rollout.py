@@ -374,3 +374,26 @@ def test_the_loop_probe_fails_a_predictor_that_keeps_state(setting: Any) -> None
     assert not ok and "rolled out again after another episode gives another rollout" in detail
     ok, detail = lifecycle_check(set_up(DemonstrationFuture(), setting), setting)
     assert ok and "rolled out twice" in detail
+
+
+def test_plot_rollouts_draws_the_runs_and_refuses_what_is_not_one(spec: RolloutSpec, tiny_root: Path,
+                                                                   tmp_path: Path) -> None:
+    s = replace(spec, limit=2)
+    run_closed_loop(DemonstrationFuture(), s, tmp_path / "demo", "demonstration-future")
+    run_closed_loop(ScriptedExpert(), s, tmp_path / "expert", "expert")
+    r = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path / "demo"), str(tmp_path / "expert"),
+                                  "--data-root", str(tiny_root), "--out", str(tmp_path / "fig")])
+    assert r.exit_code == 0, r.output
+    png = (tmp_path / "fig" / "rollouts.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and (tmp_path / "fig" / "rollouts.pdf").is_file()
+    again = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path / "demo"), str(tmp_path / "expert"),
+                                      "--data-root", str(tiny_root), "--out", str(tmp_path / "fig2")])
+    assert again.exit_code == 0 and (tmp_path / "fig2" / "rollouts.png").read_bytes() == png  # same bytes
+    bad = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path), "--out", str(tmp_path / "f3")])
+    assert bad.exit_code != 0 and "holds no closed-loop summary.json" in bad.output
+    twice = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path / "demo"), str(tmp_path / "demo"),
+                                      "--out", str(tmp_path / "f4")])
+    assert twice.exit_code != 0 and "two runs are of one model" in twice.output
+    other = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path / "demo"), "--episode", "scene9/x/y",
+                                      "--out", str(tmp_path / "f5")])
+    assert other.exit_code != 0 and "episode scene9/x/y is in none of the runs" in other.output
