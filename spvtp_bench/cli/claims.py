@@ -46,9 +46,9 @@ def command(paper: bool, results: tuple[str, ...], applicable: bool, ids: tuple[
     if out is not None:  # never over an input, in a bundle or a data root, or over a JSON that is no claims output
         cl.check_claims_output(out, [*(split_spec(r)[1] for r in results), gt_dir, REFERENCE_ROOT])
     if paper:
-        rows = cl.check_paper(ids or None)
-        text = (json.dumps(rows, indent=2) + "\n" if fmt_name == "json" else
-                cl.paper_report(rows, markdown=fmt_name == "markdown"))
+        paper_rows = cl.check_paper(ids or None)
+        text = (json.dumps(paper_rows, indent=2) + "\n" if fmt_name == "json" else
+                cl.paper_report(paper_rows, markdown=fmt_name == "markdown"))
     else:
         loaded = [load_results(spec, gt_dir=gt_dir) for spec in results]
         rows, notes = cl.check_results(loaded, ids or None, resamples=resamples, seed=seed,

@@ -6,6 +6,7 @@
   ``Results``.
 - ``rows``: the rows a ``Results`` contributes to a table, in the table's layout.
 - ``render``: a table with its paper rows and new rows, as LaTeX, Markdown or CSV (``make_tables``).
-- ``claims``: the paper's quantitative sentences as checkable statements.
+- ``claims/``: the paper's quantitative sentences as checkable statements: the catalogue (``claims/catalogue/``,
+  one module per section of the paper) apart from the engine that checks it on the paper and on results.
 - ``report``: one Markdown report of a set of results (``spvtp-bench report``).
 """
