@@ -33,6 +33,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("spvtp_bench.reporting.figures",),
     ("spvtp_bench.reporting", "spvtp_bench.reporting.leaderboard", "spvtp_bench.reporting.paper"),
     ("spvtp_bench.demo",),
+    ("spvtp_bench.reference.plan",),  # the plan engine: steps, runner, resume, timing, the reference folder
     ("spvtp_bench.reference",),  # regenerates reference_results/ and the README blocks: runs whole commands
     ("spvtp_bench.cli",),
     ("spvtp_bench.__main__",),

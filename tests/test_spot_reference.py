@@ -21,6 +21,7 @@ from spvtp_bench.cli import main
 from spvtp_bench.cli.spot import with_backbone_caching
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.reference import TABLE_LABELS
+from spvtp_bench.reference import plan as rp
 from spvtp_bench.reference import spot as sr
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
@@ -341,7 +342,7 @@ def test_scrub_replaces_machine_paths_in_keys_and_values(tmp_path: Path) -> None
     (work / "egospt-tiny").symlink_to(data)
     doc = {"checkpoint": f"{work}/runs/x-s{{seed}}", f"{work}/k": [f"{data}/scene1", "plain"],
            "repo": str(sr.PROTOCOLS_ROOT.parent / "protocols")}
-    assert sr._scrub(doc, sr._roots(work)) == {"checkpoint": "$W/runs/x-s{seed}", "$W/k": ["$W/egospt-tiny/scene1", "plain"],
+    assert rp.scrub(doc, rp.machine_roots(work)) == {"checkpoint": "$W/runs/x-s{seed}", "$W/k": ["$W/egospt-tiny/scene1", "plain"],
                                                "repo": "$REPO/protocols"}
 
 
@@ -442,7 +443,7 @@ def test_each_encoders_committed_folder_is_its_whole_plan(preset: str) -> None:
             f"seed{s}.parquet" for s in seeds)
     iv = folder / "interventions" / sr.run_name(*sr.INTERVENTION_RUN)
     per_sample = pq.read_table(iv / "per_sample.parquet")
-    assert per_sample.column_names == [*sr.SAMPLE_KEYS, *VALUE_KEYS]
+    assert per_sample.column_names == [*rp.SAMPLE_KEYS, *VALUE_KEYS]
     assert len(set(per_sample.column("condition").to_pylist())) == 14 and set(per_sample.column("seed").to_pylist()) == {42}
     assert json.loads((iv / "phases" / "summary.json").read_text())["schema"] == "spvtp-phase-summary"
     text = (folder / "claims.md").read_text(encoding="utf-8")

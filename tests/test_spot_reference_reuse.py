@@ -19,6 +19,7 @@ from spvtp_bench.cli import main
 from spvtp_bench.cli.spot import planned_config_shas
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.prompts import RENDERING
+from spvtp_bench.reference import plan as rp
 from spvtp_bench.reference import spot as sr
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
@@ -181,7 +182,7 @@ def test_collect_records_the_sha256_of_each_committed_file(tmp_path: Path) -> No
     doc = {"runs": [{"variant": "none", "seed": 0}, {"policy": "act", "seed": 42}, {"variant": "bbox", "seed": 1}]}
     _parquet(tmp_path / sr.PREDICTIONS_DIR / "none" / "seed0.parquet", "a")
     _parquet(tmp_path / sr.PREDICTIONS_DIR / "act" / "seed42.parquet", "b")
-    got = sr._with_predictions_sha(doc, tmp_path)["runs"]
+    got = rp.with_predictions_sha(doc, tmp_path)["runs"]
     assert got[0]["predictions_sha256"] == hashlib.sha256(
         (tmp_path / sr.PREDICTIONS_DIR / "none" / "seed0.parquet").read_bytes()).hexdigest()
     assert got[1]["predictions_sha256"] == hashlib.sha256(
@@ -276,7 +277,7 @@ def test_reused_runs_are_finished_in_work(tmp_path: Path) -> None:
         assert pq.read_table(mine).equals(pq.read_table(committed))
         options = json.loads(pq.read_schema(mine).metadata[b"spvtp.predictor_options"])
         assert options == {"checkpoint": f"{work.resolve()}/runs/x-s{{seed}}"}
-        sr._copy_predictions(mine, tmp_path / "again.parquet", sr._roots(work.resolve()))
+        rp.copy_predictions(mine, tmp_path / "again.parquet", rp.machine_roots(work.resolve()))
         assert (tmp_path / "again.parquet").read_bytes() == committed.read_bytes()
     assert sorted(p.name for p in (work / "runs").iterdir()) == reused  # nothing for the visual runs
     assert sorted(p.name for p in (work / "preds").iterdir()) == ["bbox", "none"]
@@ -480,7 +481,7 @@ def test_the_interventions_score_is_committed_and_reused_whole(tmp_path: Path) -
     table = _intervention_score(work / "interventions" / f"{IV}-eval", work)
     dest = sr.collect_partial(o, work, ref)
     committed = dest / "interventions" / IV / "per_sample.parquet"
-    kept = [*sr.SAMPLE_KEYS, *VALUE_KEYS]
+    kept = [*rp.SAMPLE_KEYS, *VALUE_KEYS]
     assert pq.read_schema(committed).names == kept
     assert pq.read_table(committed).select(kept).equals(table.select(kept))
     assert pq.read_schema(committed).metadata[b"spvtp.note"] == b"scored in $W/interventions"  # scrubbed

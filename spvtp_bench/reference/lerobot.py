@@ -1,13 +1,15 @@
-"""LeRobot's round trip on a synthetic scale (issue "LeRobot", section 4), from the code, with the exact commands.
+"""LeRobot's round trip on a synthetic scale: the plan of commands and its collection, on the plan engine.
 
 EgoSPT -> ``spvtp-bench export lerobot`` (the training episodes) -> ``lerobot-train`` (ACT, on CPU, for a bounded
 number of steps, one run per seed) -> ``spvtp-bench predict --predictor lerobot`` -> ``score`` -> ``compare``
 (hierarchical paired bootstrap) against the best simple baseline and against SPOT's committed reference
-predictions. :func:`plan` lists the commands; :func:`run_plan` runs them (each in its own process, in the
-Python environment running this, which needs the ``[lerobot]`` extra), skipping what is complete, so an
-interrupted regeneration resumes (an unfinished ``lerobot-train`` resumes from its last checkpoint);
-:func:`collect` writes ``reference_results/synthetic-<scale>/lerobot/``; :func:`lerobot_blocks` renders the
-README's block from the committed JSON. Nothing here imports torch or lerobot: the commands do.
+predictions. :func:`plan` lists the commands; :func:`run_plan` runs them with the engine's runner
+(``reference.plan``: each in its own process, in the Python environment running this, which needs the
+``[lerobot]`` extra), skipping what is complete, so an interrupted regeneration resumes (an unfinished
+``lerobot-train`` resumes from its last checkpoint, :class:`LeRobotRunner`); :func:`collect` writes
+``reference_results/synthetic-<scale>/lerobot/``; :func:`verify_run` retrains one committed run;
+:func:`lerobot_blocks` renders the README's blocks from the committed JSON and the code. Nothing here imports
+torch or lerobot: the commands do.
 
 The committed folder::
 
@@ -40,19 +42,25 @@ from typing import Any
 from ..errors import ConfigError
 from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from ..values import quote
+from . import plan as engine
 from .baselines import scale_dir
-from .spot import (
-    BASELINE,
+from .plan import (
     PREDICTIONS_DIR,
-    Runner,
     Step,
     W,
-    _read,
-    _timing,
+    check_resamples,
+    committed_file_ok,
     existing_work,
+    option_flags,
+    read_json,
+    read_timing,
     score_files,
+    timing_kept,
+    timing_record,
     write_reference_folder,
 )
+from .spot import BASELINE
 
 #: the seeds of the round trip (one lerobot-train run each), the same as SPOT's prompted runs
 SEEDS = (42, 0, 1)
@@ -98,18 +106,34 @@ class Options:
     height: int | None = None
 
 
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``--seeds 42,0,1`` as seeds."""
+    try:
+        return tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ConfigError(f"--seeds {quote(text, 80)} is not a comma-separated list of integers",
+                          fix="pass --seeds 42,0,1") from None
+
+
+def merged_settings(pairs: Sequence[str]) -> tuple[tuple[str, str], ...]:
+    """:data:`ACT_SETTINGS` with each ``--set key=value`` of ``pairs`` replacing (or adding) its key's value."""
+    merged = dict(ACT_SETTINGS)
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set {quote(pair, 80)} is not key=value", fix="pass e.g. --set policy.dim_model=128")
+        merged[key.strip()] = value.strip()
+    return tuple(merged.items())
+
+
 def check_options(o: Options) -> None:
     """Refuse options that cannot give the round trip, in one line."""
     if not o.seeds or len(set(o.seeds)) != len(o.seeds):
         raise ConfigError(f"the seeds ({', '.join(map(str, o.seeds))}) are empty or repeat", fix="pass --seeds 42,0,1")
-    from ..scoring import MAX_RESAMPLES, MIN_RESAMPLES
-
     for name in ("steps", "batch_size", "threads", "image_size"):
         if getattr(o, name) < 1:
             raise ConfigError(f"{name.replace('_', '-')} must be >= 1", fix=f"pass --{name.replace('_', '-')} 1 or more")
-    if not MIN_RESAMPLES <= o.resamples <= MAX_RESAMPLES:
-        raise ConfigError(f"--resamples {o.resamples} is outside {MIN_RESAMPLES:,}..{MAX_RESAMPLES:,} (what compare "
-                          "accepts)", fix="pass --resamples 10000, the paper's")
+    check_resamples(o.resamples)
     if o.num_workers < 0:
         raise ConfigError("num-workers must be >= 0", fix="pass --num-workers 0")
 
@@ -191,9 +215,8 @@ def reference_command(o: Options) -> str:
     parts = ["spvtp-bench lerobot reference", f"--scale {o.scale}", "--work $W"]
     if o.seeds != d.seeds:
         parts.append(f"--seeds {','.join(map(str, o.seeds))}")
-    for name in ("steps", "batch_size", "threads", "num_workers", "image_size", "resamples", "width", "height"):
-        if getattr(o, name) != getattr(d, name):
-            parts.append(f"--{name.replace('_', '-')} {getattr(o, name)}")
+    parts += option_flags(o, d, ("steps", "batch_size", "threads", "num_workers", "image_size", "resamples", "width",
+                                 "height"))
     if o.allow_few_episodes:
         parts.append("--allow-few-episodes")
     parts += [f"--set {shlex.quote(f'{k}={v}')}" for k, v in o.settings if (k, v) not in d.settings]
@@ -202,20 +225,13 @@ def reference_command(o: Options) -> str:
 
 def commands_text(o: Options = Options(), reference_root: str | Path = REFERENCE_ROOT) -> str:
     """``commands.md``: the plan as a shell session."""
-    lines = [f"# LeRobot round trip on synthetic-{o.scale}: {POLICY.upper()} trained with lerobot-train, scored by "
-             "spvtp-bench", "",
-             f"Run from the repository root in a Python 3.12 environment with the `[lerobot]` extra; `$W` is any "
-             f"scratch folder. `{reference_command(o)}` runs exactly these commands (each lerobot-train with "
-             f"OMP_NUM_THREADS={o.threads}), skips those whose output is complete and then writes this folder.", "",
-             "```bash", "export W=/tmp/lerobot-ref", "export SPVTP_CACHE_DIR=$W/cache   # frame cache"]
-    stage = None
-    for step in plan(o, reference_root):
-        if step.stage != stage:
-            lines.append(f"# {step.stage}")
-            stage = step.stage
-        lines.append(step.shown())
-    lines += ["```", ""]
-    return "\n".join(lines)
+    return engine.commands_text(
+        f"# LeRobot round trip on synthetic-{o.scale}: {POLICY.upper()} trained with lerobot-train, scored by "
+        "spvtp-bench",
+        f"Run from the repository root in a Python 3.12 environment with the `[lerobot]` extra; `$W` is any scratch "
+        f"folder. `{reference_command(o)}` runs exactly these commands (each lerobot-train with "
+        f"OMP_NUM_THREADS={o.threads}), skips those whose output is complete and then writes this folder.",
+        plan(o, reference_root), "/tmp/lerobot-ref", "frame cache")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -230,10 +246,12 @@ def _walls(work: Path) -> dict[str, float]:
         return {}
 
 
-class LeRobotRunner(Runner):
-    """SPOT's runner, with ``lerobot-train`` resumed from its last checkpoint, given its thread count and timed
-    per run."""
+@dataclass
+class LeRobotRunner(engine.Runner):
+    """The engine's runner, with ``lerobot-train`` resumed from its last checkpoint, given its thread count and
+    timed per run."""
 
+    #: torch threads of each lerobot-train (``OMP_NUM_THREADS``)
     threads: int = 2
 
     def env(self) -> dict[str, str]:
@@ -265,14 +283,9 @@ def run_plan(o: Options, work: str | Path, echo: Callable[[str], None] = print,
              reference_root: str | Path = REFERENCE_ROOT) -> dict[str, float]:
     """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run."""
     work = Path(work).expanduser().resolve()
-    runner = LeRobotRunner(work, 1, echo)
-    runner.threads = o.threads
-    before = _timing(work / "lerobot")
-    try:
+    runner = LeRobotRunner(work, 1, echo, threads=o.threads)
+    with timing_kept(runner, work / "lerobot") as total:
         runner.run(plan(o, reference_root))
-    finally:
-        total = {k: before.get(k, 0.0) + runner.timing.get(k, 0.0) for k in sorted({*before, *runner.timing})}
-        atomic_write_json(work / "lerobot" / "timing.json", total)
     return total
 
 
@@ -289,8 +302,8 @@ def _train_record(o: Options, work: Path, seed: int) -> dict[str, Any]:
     if not (ck / "model.safetensors").is_file():
         raise ConfigError(f"lerobot-train of seed {seed} has not finished {o.steps} steps", where=str(run),
                           fix="rerun `spvtp-bench lerobot reference` with the same options: the training resumes")
-    config = _read(ck / "config.json", "policy config")
-    train = _read(ck / "train_config.json", "training config")
+    config = read_json(ck / "config.json", "policy config")
+    train = read_json(ck / "train_config.json", "training config")
     log = work / "logs" / f"train-{POLICY}-s{seed}.log"
     losses = [(int(m.group(1)), float(m.group(2)))
               for m in _LOSS.finditer(log.read_text(encoding="utf-8", errors="replace"))] if log.is_file() else []
@@ -323,7 +336,7 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
                         "lerobot reference")
     for name, _, _ in compares(o, reference_root):
         f = work / "lerobot" / "compare" / f"{name}.json"
-        files[f"compare/{name}.json"] = _read(f, f"paired bootstrap {name}")
+        files[f"compare/{name}.json"] = read_json(f, f"paired bootstrap {name}")
     files["runs.json"] = {"lerobot": lerobot_version(), "variant": VARIANT, "image_size": o.image_size,
                           "runs": runs}
     predictions = {}
@@ -334,10 +347,9 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
                               fix="rerun `spvtp-bench lerobot reference` with the same options")
         predictions[f"{PREDICTIONS_DIR}/{POLICY}/seed{s}.parquet"] = f
     if timing is None:
-        timing = _timing(work / "lerobot")
-    files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
-                            "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
-                                    "runs; for the record, not compared by any test"}
+        timing = read_timing(work / "lerobot")
+    files["timing.json"] = timing_record(timing, "wall-clock seconds on the machine that ran the plan, summed over "
+                                                 "resumed runs; for the record, not compared by any test")
     return write_reference_folder(scale_dir(o.scale, reference_root) / "lerobot", work, files, predictions,
                                   {"commands.md": commands_text(o, reference_root)})
 
@@ -347,10 +359,6 @@ def regenerate(o: Options, work: str | Path, reference_root: str | Path = REFERE
     """Run the plan in ``work``, then write the reference folder; returns it."""
     timing = run_plan(o, work, echo, reference_root)
     return collect(o, work, reference_root, timing)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# the README's LeRobot block
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -387,18 +395,15 @@ def verify_run(o: Options, seed: int, work: str | Path, reference_root: str | Pa
     record and predictions (``reference.verify``); the report is also written to
     ``work/lerobot/verify/act-s<seed>.json``."""
     from . import verify
-    from .spot import _committed_file_ok
 
     folder = scale_dir(o.scale, reference_root) / "lerobot"
     record = verify.committed_record(folder, "policy", POLICY, seed)
     committed = folder / PREDICTIONS_DIR / POLICY / f"seed{seed}.parquet"
-    if not _committed_file_ok(committed, record):
+    if not committed_file_ok(committed, record):
         raise ConfigError(f"the committed predictions of {POLICY} seed {seed} are missing or not the file runs.json "
                           "records", where=str(committed), fix="restore reference_results/ from git")
     work = Path(work).expanduser().resolve()
-    runner = LeRobotRunner(work, 1, echo)
-    runner.threads = o.threads
-    runner.run(verify_steps(o, seed, reference_root))
+    LeRobotRunner(work, 1, echo, threads=o.threads).run(verify_steps(o, seed, reference_root))
     new_record = _train_record(o, work, seed)
     spread_name, spread = verify.spread_files(folder, POLICY)
     report = verify.verify(Path(_pred(POLICY, seed).replace(W, str(work))), committed, new_record, record, spread,

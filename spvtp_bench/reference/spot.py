@@ -1,10 +1,13 @@
-"""SPOT's reference runs on a synthetic scale (issue "SPOT", section 4), from the code, with the exact commands.
+"""SPOT's reference runs on a synthetic scale: the plan of commands and its collection, on the plan engine.
 
 :func:`plan` lists every command, in order, as the argument lists ``spvtp-bench`` is run with; :func:`run_plan`
-runs them (each in its own process, the trainings ``jobs`` at a time), skipping a stage whose output is already
-complete, so an interrupted regeneration resumes where it stopped (a training resumes from its newest checkpoint);
-:func:`collect` writes ``reference_results/synthetic-<scale>/spot/`` from the outputs; :func:`spot_blocks` renders
-the README's SPOT blocks from the committed JSON. Nothing here imports torch: the commands do.
+runs them with the engine's runner (``reference.plan``: each command in its own process, the trainings ``jobs`` at
+a time, skipping a stage whose output is already complete, so an interrupted regeneration resumes where it
+stopped; a training resumes from its newest checkpoint) under SPOT's rules of completeness (:class:`Runner`);
+:func:`reuse_committed` first takes the committed runs that stand for planned ones; :func:`collect` writes
+``reference_results/synthetic-<scale>/spot/`` from the outputs; :func:`verify_run` retrains one committed run;
+:func:`spot_blocks` renders the README's SPOT blocks from the committed JSON. What a plan needs of SPOT's
+configuration comes from the caller (:class:`SpotConfiguration`): nothing here imports torch or the baselines.
 
 The committed folder::
 
@@ -31,29 +34,42 @@ Regenerate (about an hour on a 2-core machine, see CONTRIBUTING.md)::
 from __future__ import annotations
 
 import json
-import os
 import shlex
 import shutil
-import subprocess
-import sys
-import threading
-import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
-from functools import partial
-from itertools import takewhile
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from ..analysis.five_phase import PHASES
 from ..errors import ConfigError
-from ..io import atomic_write_json, atomic_write_text
+from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from . import plan as engine
 from .baselines import intervention_changes, scale_dir
+from .plan import (
+    PREDICTIONS_DIR,
+    Step,
+    W,
+    check_resamples,
+    checked_seeds,
+    committed_file_ok,
+    copy_predictions,
+    existing_work,
+    machine_roots,
+    option_flags,
+    read_json,
+    read_timing,
+    score_files,
+    scrub,
+    timing_kept,
+    timing_record,
+    unscrub_roots,
+    write_reference_folder,
+)
 
 Runs = tuple[tuple[str, tuple[int, ...]], ...]
-#: the runs of section 4 with the randomly initialised ViT-S (preset ``cpu``): (variant, seeds)
+#: the runs with the randomly initialised ViT-S (preset ``cpu``): (variant, seeds)
 RUNS: Runs = (
     ("vision_bbox_and_bbox", (42, 0, 1)),
     ("none", (42, 0, 1)),
@@ -61,8 +77,8 @@ RUNS: Runs = (
     ("vision_bbox", (42,)),
     ("target_only", (42,)),
 )
-#: the pretrained EfficientNet-Lite0, frozen (issue 16 section 4): every prompt variant of the paper's baseline
-#: table, three seeds for the four the visual-prompt claims compare
+#: the pretrained EfficientNet-Lite0, frozen: every prompt variant of the paper's baseline table, three seeds for
+#: the four the visual-prompt claims compare
 PRETRAINED_RUNS: Runs = (
     ("vision_bbox_and_bbox", (42, 0, 1)),
     ("none", (42, 0, 1)),
@@ -117,53 +133,6 @@ def compares(o: Options) -> list[tuple[str, str]]:
     runs = dict(o.runs)
     runs[BASELINE] = runs[PROMPTED]
     return [(a, b) for a, b in COMPARES if a in runs and b in runs and set(runs[a]) == set(runs[b])]
-#: the committed per-seed prediction files, ``spot/predictions/<variant>/seed<seed>.parquet`` (scored by ``demo``)
-PREDICTIONS_DIR = "predictions"
-W = "{W}"  # the scratch folder in a command's arguments; shown as $W in commands.md
-#: the console command of each module a step runs
-PROGRAMS = {"spvtp_bench": "spvtp-bench", "lerobot.scripts.lerobot_train": "lerobot-train"}
-
-
-@dataclass(frozen=True)
-class Step:
-    """One command of the plan.
-
-    Attributes:
-        stage: what it does (synth, gt, features, train, predict, score, compare, interventions).
-        args: its ``spvtp-bench`` arguments, ``{W}`` standing for the scratch folder.
-        done_when: the file that shows it is complete (None: always run; a training is done when its newest
-            checkpoint says finished).
-        name: a short unique name (its log file's).
-        module: the Python module run with ``args`` (``python -m``); ``spvtp_bench`` unless another program's.
-    """
-
-    stage: str
-    args: tuple[str, ...]
-    done_when: str | None = None
-    name: str = ""
-    module: str = "spvtp_bench"
-
-    @property
-    def parallel(self) -> bool:
-        return self.stage == "train"
-
-    def argv(self, work: Path) -> list[str]:
-        return [a.replace(W, str(work)) for a in self.args]
-
-    def out(self, work: Path) -> Path | None:
-        """The ``--out`` path, if any."""
-        argv = self.argv(work)
-        return Path(argv[argv.index("--out") + 1]) if "--out" in argv else None
-
-    def option(self, name: str) -> str | None:
-        """The value of option ``name`` (``--variant``...), if given."""
-        i = self.args.index(name) + 1 if name in self.args else len(self.args)
-        return self.args[i] if i < len(self.args) else None
-
-    def shown(self) -> str:
-        """The command as typed in a shell with ``$W`` set."""
-        program = PROGRAMS.get(self.module, f"python -m {self.module}")
-        return program + " " + " ".join(f'"{a.replace(W, "$W")}"' if W in a else shlex.quote(a) for a in self.args)
 
 
 @dataclass(frozen=True)
@@ -181,8 +150,8 @@ class Options:
     width: int | None = None
     height: int | None = None
     #: the backbone is frozen, so its tokens are cached ahead (``features`` steps); False for a trained one,
-    #: which has no cache. Only the preset's configuration knows, and this package does not import the
-    #: baselines: a caller sets it (``spot reference`` does, ``cli.spot.with_backbone_caching``)
+    #: which has no cache. Only the preset's configuration knows (:meth:`SpotConfiguration.with_backbone_caching`
+    #: sets it, as ``spot reference`` does)
     cached_features: bool = True
 
     def __post_init__(self) -> None:
@@ -207,6 +176,19 @@ def _seeds(o: Options, variant: str) -> tuple[int, ...]:
     return dict(o.runs)[variant]
 
 
+def parse_run(text: str) -> tuple[str, tuple[int, ...]]:
+    """``VARIANT:SEED[,SEED...]`` (a ``--run`` or ``--verify``) as (variant, seeds)."""
+    from ..harness.prompts import VARIANTS
+
+    variant, sep, seeds = text.partition(":")
+    if not sep or variant not in VARIANTS:
+        raise ConfigError(f"--run {text!r} is not VARIANT:SEED[,SEED...]", fix="write e.g. --run none:42,0,1")
+    try:
+        return variant, tuple(int(s) for s in seeds.split(","))
+    except ValueError:
+        raise ConfigError(f"--run {text!r}: seeds must be integers", fix="write e.g. --run none:42,0,1") from None
+
+
 def check_options(o: Options) -> None:
     """Refuse a plan that could not give the finding's comparisons, in one line."""
     variants = _variants(o)
@@ -226,46 +208,119 @@ def check_options(o: Options) -> None:
     if INTERVENTION_RUN[1] not in _seeds(o, PROMPTED):
         raise ConfigError(f"the interventions run on {run_name(*INTERVENTION_RUN)}, which is not in the runs",
                           fix=f"include seed {INTERVENTION_RUN[1]} for {PROMPTED}")
-    from ..scoring import MAX_RESAMPLES, MIN_RESAMPLES
-
     if o.threads < 1 or o.feature_threads < 1:
         raise ConfigError("threads must be >= 1", fix="pass --threads 1")
-    if not MIN_RESAMPLES <= o.resamples <= MAX_RESAMPLES:
-        raise ConfigError(f"--resamples {o.resamples} is outside {MIN_RESAMPLES:,}..{MAX_RESAMPLES:,} (what compare "
-                          "accepts)", fix="pass --resamples 10000, the paper's")
+    check_resamples(o.resamples)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# what the plan needs of SPOT's configuration
+
+#: SPOT's configuration of (preset, variant, ``--set`` settings) as the records a run's ``run.json`` holds:
+#: (model section, training section). ``spvtp_baselines.spot.configuration`` makes them; only the CLI imports it,
+#: so the caller supplies the function
+ConfigRecords = Callable[[str, str, Sequence[str]], tuple[dict[str, Any], dict[str, Any]]]
+#: the configuration hash a planned run of a variant will record (:meth:`SpotConfiguration.config_shas`)
+ConfigShas = dict[str, str]
+
+
+def config_sha(model: dict[str, Any], train: dict[str, Any]) -> str:
+    """The ``config_sha256`` of a run's records: of its ``run.json``'s model and training sections."""
+    from ..io import sha256_bytes
+
+    return sha256_bytes(json.dumps({"model": model, "train": train}, sort_keys=True).encode())
+
+
+@dataclass(frozen=True)
+class SpotConfiguration:
+    """What a plan reads of SPOT's configuration, from ``records`` (:data:`ConfigRecords`)."""
+
+    records: ConfigRecords
+
+    def config_shas(self, o: Options) -> ConfigShas:
+        """The configuration hash each variant of ``o``'s plan will record (the preset with ``--set`` applied),
+        by which the committed runs it can reuse are recognised."""
+        out = {}
+        for v, _ in o.runs:
+            model, train = self.records(o.preset, v, list(o.settings))
+            out[v] = config_sha(model, train)
+        return out
+
+    def with_backbone_caching(self, o: Options) -> Options:
+        """``o`` with ``cached_features`` set from its preset's configuration: a trained backbone has no feature
+        cache, so its plan has no ``features`` steps."""
+        model, _ = self.records(o.preset, PROMPTED, list(o.settings))
+        return replace(o, cached_features=bool(model["freeze_backbone"]))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the plan
 
 
 def _pred(o: Options, variant: str, seed: int) -> str:
     return f"{W}/preds/{o.tag}{variant}/seed{seed}.parquet"
 
 
+def _data(o: Options) -> str:
+    return f"{W}/egospt-{o.scale}"
+
+
+def _manifest(o: Options) -> str:
+    return f"{PROTOCOLS_ROOT.name}/synthetic-{o.scale}/split_manifest.json"
+
+
+def _common(o: Options) -> tuple[str, ...]:
+    """The data options of every command that reads samples."""
+    return ("--data-root", _data(o), "--manifest", _manifest(o))
+
+
+def _interventions(o: Options) -> str:
+    return f"{W}/interventions/{o.tag}{run_name(*INTERVENTION_RUN)}"
+
+
 def plan(o: Options = Options()) -> list[Step]:
     """Every command of the reference runs, in order: data, ground truth, features, trainings, predictions,
-    scores, paired bootstraps, interventions."""
-    from ..harness.prompts import CONDITIONS
-
+    scores, paired bootstraps, interventions, the claims."""
     check_options(o)
-    data = f"{W}/egospt-{o.scale}"
-    manifest = f"{PROTOCOLS_ROOT.name}/synthetic-{o.scale}/split_manifest.json"
-    common = ("--data-root", data, "--manifest", manifest)
-    model = ("--preset", o.preset, *[x for s in o.settings for x in ("--set", s)])
+    steps = [*_data_steps(o), *_training_steps(o), *_prediction_steps(o), *_evaluation_steps(o)]
+    return [Step(x.stage, x.args, x.done_when, x.name.replace("/", "-"), x.module) for x in steps]
+
+
+def _data_steps(o: Options) -> list[Step]:
+    """The synthetic data and its ground truth (passed to every score and compare: the user's registry is left
+    alone)."""
+    data, manifest = _data(o), _manifest(o)
     size = (*(("--width", str(o.width)) if o.width else ()), *(("--height", str(o.height)) if o.height else ()))
-    # the ground truth is passed to every score and compare: the user's registry is left alone
-    steps = [Step("synth", ("synth", data, "--scale", o.scale, "--seed", "0", *size), f"{data}/synth_truth.json",
-                  "synth"),
-             Step("gt", ("gt", data, "--manifest", manifest, "--out", f"{W}/gt", "--no-register"),
-                  f"{W}/gt/protocol.json", "gt")]
+    return [Step("synth", ("synth", data, "--scale", o.scale, "--seed", "0", *size), f"{data}/synth_truth.json",
+                 "synth"),
+            Step("gt", ("gt", data, "--manifest", manifest, "--out", f"{W}/gt", "--no-register"),
+                 f"{W}/gt/protocol.json", "gt")]
+
+
+def _model(o: Options) -> tuple[str, ...]:
+    return ("--preset", o.preset, *[x for s in o.settings for x in ("--set", s)])
+
+
+def _training_steps(o: Options) -> list[Step]:
+    """Each variant's feature cache (a frozen backbone's), then the trainings."""
+    steps = []
     for v in _variants(o) if o.cached_features else ():
-        steps.append(Step("features", ("spot", "features", *common, "--variant", v, *model, "--threads",
+        steps.append(Step("features", ("spot", "features", *_common(o), "--variant", v, *_model(o), "--threads",
                                        str(o.feature_threads), "--quiet"), name=f"features-{o.tag}{v}"))
     # seed-major: every variant's first seed before any second one, so the first finished trainings already give
     # each comparison one paired seed
     for v, s in sorted(((v, s) for v, seeds in o.runs for s in seeds),
                        key=lambda vs: dict(o.runs)[vs[0]].index(vs[1])):
-        steps.append(Step("train", ("spot", "train", *common, "--variant", v, "--seed", str(s), *model,
+        steps.append(Step("train", ("spot", "train", *_common(o), "--variant", v, "--seed", str(s), *_model(o),
                                     "--threads", str(o.threads), "--quiet", "--out",
                                     f"{W}/runs/{o.tag}{run_name(v, s)}", "--resume"),
                           name=f"train-{o.tag}{run_name(v, s)}"))
+    return steps
+
+
+def _prediction_steps(o: Options) -> list[Step]:
+    """Each run's predictions, then the simple baseline's for the prompted variant's seeds."""
+    common, steps = _common(o), []
     for v, seeds in o.runs:
         for s in seeds:
             steps.append(Step("predict", ("predict", "--predictor", "spot", "--predictor-arg",
@@ -276,6 +331,14 @@ def plan(o: Options = Options()) -> list[Step]:
         steps.append(Step("predict", ("predict", "--predictor", BASELINE, *common, "--variant", PROMPTED, "--seed",
                                       str(s), "--quiet", "--out", _pred(o, BASELINE, s)), _pred(o, BASELINE, s),
                           f"predict-{o.tag}{BASELINE}-s{s}"))
+    return steps
+
+
+def _evaluation_steps(o: Options) -> list[Step]:
+    """The scores, the paired bootstraps, the interventions and their score, the paper's claims."""
+    from ..harness.prompts import CONDITIONS
+
+    steps = []
     for v, seeds in o.runs:  # the planned files, never whatever else a reused folder holds
         steps.append(Step("score", ("score", *[_pred(o, v, s) for s in seeds], "--gt", f"{W}/gt", "--out",
                                     f"{W}/eval/{o.tag}{v}"), name=f"score-{o.tag}{v}"))
@@ -285,9 +348,9 @@ def plan(o: Options = Options()) -> list[Step]:
                                       f"{W}/gt", *boot, "--out", f"{W}/compare/{o.tag}{a}-vs-{b}.json"),
                           name=f"compare-{o.tag}{a}-vs-{b}"))
     v, s = INTERVENTION_RUN
-    iv = f"{W}/interventions/{o.tag}{run_name(v, s)}"
+    iv = _interventions(o)
     steps.append(Step("interventions", ("interventions", "--predictor", "spot", "--predictor-arg",
-                                        f"checkpoint={W}/runs/{o.tag}{v}-s{{seed}}", *common, "--variant", v,
+                                        f"checkpoint={W}/runs/{o.tag}{v}-s{{seed}}", *_common(o), "--variant", v,
                                         "--seed", str(s), "--quiet", "--out", iv), f"{iv}/{CONDITIONS[-1]}.parquet",
                       f"interventions-{o.tag}{run_name(v, s)}"))
     steps.append(Step("score", ("score", iv, "--gt", f"{W}/gt", "--out", f"{iv}-eval"),
@@ -298,7 +361,7 @@ def plan(o: Options = Options()) -> list[Step]:
     steps.append(Step("claims", ("claims", *results, "--results", f"{iv}-eval", "--gt", f"{W}/gt", "--resamples",
                                  str(o.resamples), "--format", "markdown", "--out", f"{W}/{o.tag}claims.md"),
                       name=f"{o.tag}claims"))
-    return [Step(x.stage, x.args, x.done_when, x.name.replace("/", "-"), x.module) for x in steps]
+    return steps
 
 
 def reference_command(o: Options) -> str:
@@ -310,9 +373,7 @@ def reference_command(o: Options) -> str:
     if o.preset != d.preset:
         parts.append(f"--preset {o.preset}")
     parts += [f"--set {shlex.quote(s)}" for s in o.settings]
-    for name in ("threads", "feature_threads", "resamples", "width", "height"):
-        if getattr(o, name) != getattr(d, name):
-            parts.append(f"--{name.replace('_', '-')} {getattr(o, name)}")
+    parts += option_flags(o, d, ("threads", "feature_threads", "resamples", "width", "height"))
     if o.allow_few_episodes:
         parts.append("--allow-few-episodes")
     return " ".join(parts)
@@ -320,19 +381,11 @@ def reference_command(o: Options) -> str:
 
 def commands_text(o: Options = Options()) -> str:
     """``commands.md``: the plan as a shell session."""
-    lines = [f"# SPOT reference runs on synthetic-{o.scale}: {ENCODER_LABELS.get(o.preset, o.preset)} (`{o.preset}`)", "",
-             f"Run from the repository root; `$W` is any scratch folder. `{reference_command(o)}` runs exactly these "
-             "commands (the trainings two at a time), skips those whose output is complete and then writes this "
-             "folder.", "", "```bash", "export W=/tmp/spot-ref",
-             "export SPVTP_CACHE_DIR=$W/cache   # frame and feature caches"]
-    stage = None
-    for step in plan(o):
-        if step.stage != stage:
-            lines.append(f"# {step.stage}")
-            stage = step.stage
-        lines.append(step.shown())
-    lines += ["```", ""]
-    return "\n".join(lines)
+    return engine.commands_text(
+        f"# SPOT reference runs on synthetic-{o.scale}: {ENCODER_LABELS.get(o.preset, o.preset)} (`{o.preset}`)",
+        f"Run from the repository root; `$W` is any scratch folder. `{reference_command(o)}` runs exactly these "
+        "commands (the trainings two at a time), skips those whose output is complete and then writes this folder.",
+        plan(o), "/tmp/spot-ref", "frame and feature caches")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -340,21 +393,6 @@ def commands_text(o: Options = Options()) -> str:
 
 #: the marker a reused run leaves in its run folder (and the interventions in theirs): the committed record
 REUSED = "reused.json"
-#: the columns of an interventions' per_sample.parquet that are committed: what the claims resample (the
-#: per-step arrays, most of the file, are left)
-SAMPLE_KEYS = ("condition", "seed", "sample_id", "episode_key", "scene")
-
-
-def config_sha(model: dict[str, Any], train: dict[str, Any]) -> str:
-    """The ``config_sha256`` of a run's records: of its ``run.json``'s model and training sections."""
-    from ..io import sha256_bytes
-
-    return sha256_bytes(json.dumps({"model": model, "train": train}, sort_keys=True).encode())
-
-
-#: the configuration hash a planned run of a variant will record (given by the caller, which may import SPOT's
-#: configuration: ``spvtp-bench spot reference`` computes it from the preset and ``--set``)
-ConfigShas = dict[str, str]
 
 
 def reusable_runs(o: Options, shas: ConfigShas,
@@ -364,7 +402,7 @@ def reusable_runs(o: Options, shas: ConfigShas,
     A committed run stands for a planned one when its variant, seed, protocol id and configuration hash
     (``shas[variant]``) are the plan's, its committed predictions file has the sha256 its record names
     (``predictions_sha256``), and, for a variant that draws boxes, it was rendered by today's rule
-    (``harness.prompts.RENDERING``; a record without one predates version 2)."""
+    (``harness.prompts.RENDERING``; a record without one was rendered by version 1)."""
     from ..harness.prompts import RENDERING
     from ..submission import DRAWN_VARIANTS
 
@@ -385,21 +423,9 @@ def reusable_runs(o: Options, shas: ConfigShas,
             continue
         if key[0] in DRAWN_VARIANTS and r.get("rendering", 1) != RENDERING:
             continue
-        if _committed_file_ok(folder / PREDICTIONS_DIR / key[0] / f"seed{key[1]}.parquet", r):
+        if committed_file_ok(folder / PREDICTIONS_DIR / key[0] / f"seed{key[1]}.parquet", r):
             out[key] = r
     return out
-
-
-def _committed_file_ok(path: Path, record: dict[str, Any]) -> bool:
-    """Whether ``path`` is the predictions file ``record`` was committed with: its sha256 is the record's
-    ``predictions_sha256`` (a record without one, or a truncated or edited file, stands for nothing)."""
-    from ..io import sha256_file
-
-    want = record.get("predictions_sha256")
-    try:
-        return isinstance(want, str) and path.is_file() and sha256_file(path) == want
-    except OSError:
-        return False
 
 
 def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_root: str | Path = REFERENCE_ROOT,
@@ -418,7 +444,7 @@ def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_ro
         pred = Path(_pred(o, v, s).replace(W, str(work)))
         # the committed file names the scratch folder $W: put this one's back, so the file scores with the
         # seeds trained here as one model (score refuses files of different predictor options)
-        _copy_predictions(folder / PREDICTIONS_DIR / v / f"seed{s}.parquet", pred, _unscrub_roots(work))
+        copy_predictions(folder / PREDICTIONS_DIR / v / f"seed{s}.parquet", pred, unscrub_roots(work))
         atomic_write_json(run_dir / REUSED, record)
         names.append(run_name(v, s))
         if (v, s) == INTERVENTION_RUN and (folder / "interventions" / f"{run_name(v, s)}.json").is_file():
@@ -439,7 +465,7 @@ def _reuse_interventions(committed: Path, iv: Path, work: Path) -> None:
         atomic_write_json(ev / "phases" / "summary.json",
                           json.loads((committed / "phases" / "summary.json").read_text(encoding="utf-8")))
     if (committed / "per_sample.parquet").is_file():
-        _copy_predictions(committed / "per_sample.parquet", ev / "per_sample.parquet", _unscrub_roots(work))
+        copy_predictions(committed / "per_sample.parquet", ev / "per_sample.parquet", unscrub_roots(work))
     atomic_write_json(iv / REUSED, {"from": str(committed.with_suffix(".json"))})
 
 
@@ -458,24 +484,10 @@ def _finished_run(run_dir: Path) -> Path | None:
         return None
 
 
-def _same_stage(stage: str, step: Step) -> bool:
-    return step.stage == stage
-
-
-@dataclass
-class Runner:
-    """Runs plan steps as ``spvtp-bench`` processes from the repository root, with the scratch caches."""
-
-    work: Path
-    jobs: int = 1
-    echo: Callable[[str], None] = print
-    cwd: Path = field(default_factory=lambda: PROTOCOLS_ROOT.parent)
-    timing: dict[str, float] = field(default_factory=dict)
-    #: the plan being run (a features step is needless once every training of its variant is done)
-    steps: Sequence[Step] = ()
-
-    def env(self) -> dict[str, str]:
-        return {**os.environ, "SPVTP_CACHE_DIR": str(self.work / "cache"), "PYTHONUNBUFFERED": "1"}
+class Runner(engine.Runner):
+    """The engine's runner with SPOT's rules of completeness: a training is done when its newest checkpoint says
+    finished, or when it was reused; a feature cache once every training that reads it is; the interventions and
+    their score when reused; a SPOT prediction (or intervention) only while it is newer than its checkpoint."""
 
     def done(self, step: Step) -> str | None:
         """Why ``step`` need not run, or None."""
@@ -495,11 +507,11 @@ class Runner:
         if step.stage == "score" and out is not None and out.name.endswith("-eval") \
                 and (out.with_name(out.name.removesuffix("-eval")) / REUSED).is_file():
             return "reused from the committed results"
-        if step.done_when is None:
-            return None
-        path = Path(step.done_when.replace(W, str(self.work)))
-        if not path.is_file():
-            return None
+        why = super().done(step)
+        return None if why is None else self._unless_stale(step, Path(why))
+
+    def _unless_stale(self, step: Step, path: Path) -> str | None:
+        """``path``, the done file of ``step``, unless it is older than the checkpoint that ``step`` reads."""
         argv = step.argv(self.work)
         run = next((a.removeprefix("checkpoint=") for a in argv if a.startswith("checkpoint=")), None)
         if run is not None:  # SPOT's predictions are stale once their checkpoint is newer
@@ -511,133 +523,20 @@ class Runner:
                 return None
         return str(path)
 
-    def run_one(self, step: Step) -> None:
-        argv = step.argv(self.work)
-        log = self.work / "logs" / f"{step.name or step.stage}.log"
-        out = step.out(self.work)
-        if step.stage == "score" and out is not None:  # rewritten whole, never half-kept
-            shutil.rmtree(out, ignore_errors=True)
-        t0 = time.perf_counter()
-        with open(log, "w", encoding="utf-8") as fh:
-            proc = subprocess.run([sys.executable, "-m", step.module, *argv], cwd=self.cwd, env=self.env(),
-                                  stdout=fh, stderr=subprocess.STDOUT, check=False)
-        dt = time.perf_counter() - t0
-        self.timing[step.stage] = self.timing.get(step.stage, 0.0) + dt
-        key = f"step:{step.name or step.stage}"  # each step too, for the record (summed over resumed runs)
-        self.timing[key] = self.timing.get(key, 0.0) + dt
-        if proc.returncode != 0:
-            tail = [x.strip() for x in log.read_text(encoding="utf-8", errors="replace").splitlines() if x.strip()][-2:]
-            raise ConfigError(f"`{step.shown()}` failed (exit {proc.returncode}): {' | '.join(tail)}",
-                              where=str(log), fix="read the log, fix the cause and rerun: finished stages are kept")
-
-    def _one(self, step: Step) -> None:
-        why = self.done(step)
-        if why is not None:
-            self.echo(f"{step.name or step.stage}: done already ({why})")
-            return
-        self._start(step)
-
-    def _start(self, step: Step) -> None:
-        self.echo(f"$ {step.shown()}")
-        self.run_one(step)
-
-    def _parallel(self, group: list[Step]) -> None:
-        """Run ``group`` ``jobs`` at a time; after a failure start no more, let the running ones finish, report all."""
-        todo = []
-        for s in group:
-            why = self.done(s)
-            if why is None:
-                todo.append(s)
-            else:
-                self.echo(f"{s.name}: done already ({why})")
-        self.echo(f"{group[0].stage}: {len(todo)} run(s), {self.jobs} at a time")
-        stop = threading.Event()
-        failures: list[str] = []
-
-        def guarded(step: Step) -> None:
-            if stop.is_set():
-                return
-            try:
-                self._start(step)
-            except Exception as exc:
-                stop.set()  # set in the worker, before it can take the next queued step
-                failures.append(str(exc))
-
-        with ThreadPoolExecutor(max_workers=max(1, self.jobs)) as pool:
-            list(pool.map(guarded, todo))
-        if failures:
-            raise ConfigError(f"{len(failures)} training(s) failed: " + "; ".join(failures),
-                              fix="fix the cause and rerun: finished trainings are kept, the others resume")
-
-    def run(self, steps: Sequence[Step]) -> None:
-        (self.work / "logs").mkdir(parents=True, exist_ok=True)
-        self.steps = steps
-        i = 0
-        while i < len(steps):
-            stage = steps[i].stage
-            if steps[i].parallel:
-                group = list(takewhile(partial(_same_stage, stage), steps[i:]))
-                t0 = time.perf_counter()
-                self._parallel(group)
-                self.timing[stage + "_wall"] = time.perf_counter() - t0
-                i += len(group)
-            else:
-                self._one(steps[i])
-                i += 1
-
 
 def run_plan(o: Options, work: str | Path, jobs: int = 1, echo: Callable[[str], None] = print) -> dict[str, float]:
-    """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run in ``work``."""
+    """Run the plan in ``work``; returns the seconds each stage took, summed over every (resumed) run in ``work``
+    (the scratch folder's timing.json for preset ``cpu``, its preset's sub-folder's for another: each plan its
+    own)."""
     work = Path(work).expanduser().resolve()
     runner = Runner(work, jobs, echo)
-    before = _timing(work / o.tag)
-    try:
+    with timing_kept(runner, work / o.tag) as total:
         runner.run(plan(o))
-    finally:
-        total = {k: before.get(k, 0.0) + runner.timing.get(k, 0.0) for k in sorted({*before, *runner.timing})}
-        atomic_write_json(work / o.tag / "timing.json", total)
     return total
-
-
-def _timing(folder: Path) -> dict[str, float]:
-    """The seconds per stage that the earlier runs of a plan took, from its ``folder``'s timing.json (the
-    scratch folder for preset ``cpu``, its preset's sub-folder for another: each plan its own; none yet:
-    empty)."""
-    try:
-        return {k: float(v) for k, v in json.loads((folder / "timing.json").read_text(encoding="utf-8")).items()}
-    except (OSError, ValueError, TypeError, AttributeError):
-        return {}
 
 
 # ----------------------------------------------------------------------------------------------------------
 # collecting
-
-
-def _scrub(obj: Any, roots: Sequence[tuple[str, str]]) -> Any:
-    """``obj`` with machine paths (keys and values) replaced by their placeholders (``$W`` for the scratch
-    folder), so the committed files do not name this machine."""
-    if isinstance(obj, str):
-        for path, placeholder in roots:
-            obj = obj.replace(path, placeholder)
-        return obj
-    if isinstance(obj, list):
-        return [_scrub(x, roots) for x in obj]
-    if isinstance(obj, dict):
-        return {_scrub(k, roots): _scrub(v, roots) for k, v in obj.items()}
-    return obj
-
-
-def _roots(work: Path) -> list[tuple[str, str]]:
-    roots = {str(work): "$W", str(work.resolve()): "$W", str(PROTOCOLS_ROOT.parent): "$REPO"}
-    data = next(work.glob("egospt-*"), None)
-    if data is not None and data.is_symlink():
-        roots[str(data.resolve())] = f"$W/{data.name}"
-    return sorted(roots.items(), key=lambda kv: -len(kv[0]))  # longest first: a path inside another
-
-
-def _unscrub_roots(work: Path) -> list[tuple[str, str]]:
-    """The inverse of :func:`_roots` for a committed file brought into ``work``: placeholders -> paths."""
-    return [("$REPO", str(PROTOCOLS_ROOT.parent)), ("$W", str(work))]
 
 
 def _prediction_file(work: Path, variant: str, seed: int) -> Path:
@@ -647,30 +546,6 @@ def _prediction_file(work: Path, variant: str, seed: int) -> Path:
                           fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing")
     return f
 
-
-def _copy_predictions(src: Path, dest: Path, roots: Sequence[tuple[str, str]],
-                      columns: Sequence[str] | None = None) -> None:
-    """Copy a predictions (or per-sample) file, its columns (all, or ``columns``) as they are, its metadata with
-    machine paths replaced (the checkpoint path in ``spvtp.predictor_options``)."""
-    import pyarrow.parquet as pq
-
-    from ..io import atomic_path
-
-    table = pq.read_table(src, columns=None if columns is None else list(columns))
-    meta = {k: _scrub(v.decode("utf-8"), roots).encode("utf-8") for k, v in (table.schema.metadata or {}).items()}
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(dest, suffix=".parquet") as tmp:
-        pq.write_table(table.replace_schema_metadata(meta), tmp)
-
-
-def _read(path: Path, what: str) -> Any:
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"no {what}", where=str(path), fix="rerun `spvtp-bench spot reference` with the same "
-                          "options: it runs what is missing") from None
-    except ValueError as exc:
-        raise ConfigError(f"unreadable {what} ({exc})", where=str(path), fix="delete it and rerun") from None
 
 
 #: the steps between two losses of a run's record (its log.jsonl has one every 10 steps)
@@ -682,13 +557,13 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
 
     reused = run_dir / REUSED
     if reused.is_file():  # a committed run of an earlier regeneration (see reuse_committed)
-        return _read(reused, "reused run record")
-    run = _read(run_dir / "run.json", "training run")
+        return read_json(reused, "reused run record")
+    run = read_json(run_dir / "run.json", "training run")
     ck = _finished_run(run_dir)
     if ck is None:
         raise ConfigError("the training run has not finished", where=str(run_dir),
                           fix="rerun `spvtp-bench spot reference`: the training resumes")
-    state = _read(ck / "state.json", "checkpoint state")
+    state = read_json(ck / "state.json", "checkpoint state")
     by_epoch = {}  # a resumed run may validate an epoch twice: the last one stands
     for line in (run_dir / "val.jsonl").read_text(encoding="utf-8").splitlines():
         if line.strip():
@@ -720,31 +595,6 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
             "validation": [{"epoch": r["epoch"], "n_samples": r["n_samples"], "fde_cm": r["all"]["fde_cm"],
                             "pos_l2_cm": r["all"]["pos_l2_cm"]} for r in val]}
 
-
-def _checked(doc: dict[str, Any], seeds: Sequence[int], path: Path, command: str = "spot reference"
-             ) -> dict[str, Any]:
-    if sorted(doc.get("seeds") or []) != sorted(seeds):
-        raise ConfigError(f"holds seeds {doc.get('seeds')}, the plan {sorted(seeds)}", where=str(path),
-                          fix=f"rerun `spvtp-bench {command}` with the options that made this folder")
-    return doc
-
-
-def existing_work(work: str | Path, command: str = "spot reference") -> Path:
-    """The scratch folder of an earlier run of ``spvtp-bench <command>``, which must exist to be collected."""
-    work = Path(work).expanduser()
-    if not work.is_dir():
-        raise ConfigError("the work folder does not exist", where=str(work),
-                          fix=f"pass the --work folder of an earlier `spvtp-bench {command}`")
-    return work
-
-
-def score_files(ev: Path, prefix: str, seeds: Sequence[int], what: str, command: str = "spot reference"
-                ) -> dict[str, Any]:
-    """A score output folder's summaries as reference files ``<prefix>/<path in ev>``, once its
-    ``all/summary.json`` is checked to hold the plan's seeds (segmentation.json, the ground truth's, is left)."""
-    _checked(_read(ev / "all" / "summary.json", what), seeds, ev, command)
-    return {f"{prefix}/{f.relative_to(ev).as_posix()}": _read(f, "score output")
-            for f in sorted(ev.rglob("summary.json"))}
 
 
 def _finished_runs(o: Options, work: Path) -> list[tuple[str, int]]:
@@ -799,9 +649,9 @@ def _intervention_files(o: Options, work: Path, files: dict[str, Any]) -> dict[s
     wrote it, the phase summary; returns the per-sample file to commit (its ``SAMPLE_KEYS`` and values)."""
     name, ev = run_name(*INTERVENTION_RUN), _intervention_eval(o, work)
     f = ev / "all" / "summary.json"
-    files[f"interventions/{name}.json"] = _checked(_read(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
+    files[f"interventions/{name}.json"] = checked_seeds(read_json(f, "intervention scores"), [INTERVENTION_RUN[1]], f)
     if (ev / "phases" / "summary.json").is_file():
-        files[f"interventions/{name}/phases/summary.json"] = _read(ev / "phases" / "summary.json",
+        files[f"interventions/{name}/phases/summary.json"] = read_json(ev / "phases" / "summary.json",
                                                                    "intervention phase scores")
     per_sample = ev / "per_sample.parquet"
     return {f"interventions/{name}/per_sample.parquet": per_sample} if per_sample.is_file() else {}
@@ -820,7 +670,7 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         files.update(score_files(work / "eval" / f"{o.tag}{v}", v, seeds, f"scores of {v}"))
     for a, b in compares(o):
         f = work / "compare" / f"{o.tag}{a}-vs-{b}.json"
-        files[f"compare/{f.name}"] = _checked(_read(f, f"paired bootstrap {a} vs {b}"), _seeds(o, a), f)
+        files[f"compare/{f.name}"] = checked_seeds(read_json(f, f"paired bootstrap {a} vs {b}"), _seeds(o, a), f)
     samples = _intervention_files(o, work, files)
     for v, _ in o.runs:  # each sample's metric values: the claims and compares of the folders get intervals
         f = work / "eval" / f"{o.tag}{v}" / "per_sample.parquet"
@@ -835,11 +685,11 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         raise ConfigError("no claims report", where=str(work / f"{o.tag}claims.md"),
                           fix="rerun `spvtp-bench spot reference` with the same options: it runs what is missing") from None
     if timing is None:
-        timing = _timing(work / o.tag)
-    files["timing.json"] = {**{k: round(v, 1) for k, v in sorted(timing.items())},
-                            "note": "wall-clock seconds on the machine that ran the plan, summed over resumed "
-                                    "runs (reused committed runs cost nothing here: their wall_s in runs.json is "
-                                    "the session's that trained them); for the record, not compared by any test"}
+        timing = read_timing(work / o.tag)
+    files["timing.json"] = timing_record(timing, "wall-clock seconds on the machine that ran the plan, summed over "
+                                                 "resumed runs (reused committed runs cost nothing here: their wall_s "
+                                                 "in runs.json is the session's that trained them); for the record, "
+                                                 "not compared by any test")
     return _write_folder(o, work, reference_root, files, predictions, claims, samples)
 
 
@@ -848,55 +698,9 @@ def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dic
     """SPOT's reference folder from ``files`` (JSON), ``predictions``, per-sample ``samples``, the commands and
     the claims report."""
     texts = {"commands.md": commands_text(o),
-             **({"claims.md": _scrub(claims, _roots(work))} if claims is not None else {})}
+             **({"claims.md": scrub(claims, machine_roots(work))} if claims is not None else {})}
     return write_reference_folder(scale_dir(o.scale, reference_root) / reference_folder(o.preset), work, files,
                                   predictions, texts, samples)
-
-
-def write_reference_folder(dest: Path, work: Path, files: dict[str, Any], predictions: dict[str, Path],
-                           texts: dict[str, str], samples: dict[str, Path] | None = None) -> Path:
-    """Build a reference folder aside from ``files`` (JSON), ``predictions`` (copied) and ``samples``
-    (``score``'s per_sample.parquet files, their ``SAMPLE_KEYS`` and scalar values copied), the machine paths of
-    ``work`` in all of them scrubbed, and ``texts`` (written as given), then swap it in whole for ``dest``;
-    returns ``dest``."""
-    import tempfile
-
-    from ..metrics.core import VALUE_KEYS
-
-    roots = _roots(work)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}-new-", dir=dest.parent))
-    old = dest.with_name(f".{dest.name}-old-{os.getpid()}")
-    try:
-        for rel, src in predictions.items():
-            _copy_predictions(src, tmp / rel, roots)
-        for rel, doc in files.items():
-            if rel == "runs.json":  # each run's record names the sha256 of its committed file
-                doc = _with_predictions_sha(doc, tmp)
-            atomic_write_json(tmp / rel, _scrub(doc, roots))
-        for rel, src in (samples or {}).items():
-            _copy_predictions(src, tmp / rel, roots, (*SAMPLE_KEYS, *VALUE_KEYS))
-        for rel, text in texts.items():
-            atomic_write_text(tmp / rel, text)
-        if dest.exists():
-            dest.rename(old)
-        tmp.rename(dest)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-        shutil.rmtree(old, ignore_errors=True)
-    return dest
-
-
-def _with_predictions_sha(doc: dict[str, Any], folder: Path) -> dict[str, Any]:
-    """``runs.json``'s document with each run's ``predictions_sha256``: of the file it committed in ``folder``
-    (``predictions/<variant or policy>/seed<seed>.parquet``), so a later plan reuses it only while it is intact."""
-    from ..io import sha256_file
-
-    runs = []
-    for r in doc.get("runs") or []:
-        f = folder / PREDICTIONS_DIR / str(r.get("variant") or r.get("policy")) / f"seed{r.get('seed')}.parquet"
-        runs.append({**r, "predictions_sha256": sha256_file(f)} if f.is_file() else r)
-    return {**doc, "runs": runs}
 
 
 def regenerate(o: Options, work: str | Path, jobs: int = 1, reference_root: str | Path = REFERENCE_ROOT,
@@ -955,7 +759,7 @@ def verify_run(o: Options, variant: str, seed: int, work: str | Path, shas: Conf
                           where=str(folder / "runs.json"),
                           fix="pass the --set settings of its commands.md (by default the folder's are used)")
     committed = folder / PREDICTIONS_DIR / v / f"seed{s}.parquet"
-    if not _committed_file_ok(committed, record):
+    if not committed_file_ok(committed, record):
         raise ConfigError(f"the committed predictions of {v}:{s} are missing or not the file runs.json records",
                           where=str(committed), fix="restore reference_results/ from git")
     work = Path(work).expanduser().resolve()

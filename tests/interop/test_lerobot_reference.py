@@ -20,7 +20,7 @@ from spvtp_bench.cli import main
 from spvtp_bench.errors import ConfigError
 from spvtp_bench.paths import PROTOCOLS_ROOT, REFERENCE_ROOT
 from spvtp_bench.reference import lerobot as lr
-from spvtp_bench.reference import spot as sr
+from spvtp_bench.reference import plan as sr
 
 REPO = PROTOCOLS_ROOT.parent
 SEEDS = (42, 0, 1)
