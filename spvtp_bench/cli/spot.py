@@ -1,12 +1,15 @@
-"""``spvtp-bench spot train|features|presets``: the SPOT reference model (extra ``[spot]``).
+"""``spvtp-bench spot train|features|probe|migrate|presets|reference``: the SPOT reference model (extra ``[spot]``).
 
-Thin: each command parses options and calls one function of ``spvtp_baselines.spot``; torch is imported only
-when a command runs, so ``import spvtp_bench`` and scoring stay light.
+Thin: each command parses options and calls one library function: of ``spvtp_baselines.spot`` (train, features,
+probe, migrate, presets), or ``reference.request.SpotRequest`` (reference), which checks the options and runs the
+reference plan with SPOT's configuration from here (:func:`spot_configuration`: only the CLI imports the
+baselines). torch is imported only when a command runs, so ``import spvtp_bench`` and scoring stay light.
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from typing import Any
 
 import click
@@ -178,69 +181,30 @@ def presets_command() -> None:
     click.echo(json.dumps(out, indent=2, sort_keys=True))
 
 
-def _parse_run(text: str) -> tuple[str, tuple[int, ...]]:
-    variant, sep, seeds = text.partition(":")
-    if not sep or variant not in VARIANTS:
-        raise ConfigError(f"--run {text!r} is not VARIANT:SEED[,SEED...]", fix="write e.g. --run none:42,0,1")
-    try:
-        return variant, tuple(int(s) for s in seeds.split(","))
-    except ValueError:
-        raise ConfigError(f"--run {text!r}: seeds must be integers", fix="write e.g. --run none:42,0,1") from None
+def config_records(preset_name: str, variant: str, settings: Sequence[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """SPOT's configuration of a preset, variant and ``--set`` settings as a run's ``run.json`` records it (model,
+    training): ``reference.spot.ConfigRecords``."""
+    from spvtp_baselines.spot.configuration import parse_overrides, preset
+
+    cfg, tc = preset(preset_name, variant, parse_overrides(list(settings)))
+    return cfg.to_dict(), tc.to_dict()
+
+
+def spot_configuration() -> Any:
+    """SPOT's configuration as ``spot reference`` plans with it (``reference.spot.SpotConfiguration``)."""
+    from ..reference.spot import SpotConfiguration
+
+    return SpotConfiguration(config_records)
 
 
 def planned_config_shas(o: Any) -> dict[str, str]:
-    """The configuration hash each variant of a reference plan will record (the preset with ``--set`` applied),
-    for ``spot reference`` to recognise the committed runs it can reuse."""
-    from spvtp_baselines.spot.configuration import parse_overrides, preset
-
-    from ..reference.spot import config_sha
-
-    out = {}
-    for v, _ in o.runs:
-        cfg, tc = preset(o.preset, v, parse_overrides(list(o.settings)))
-        out[v] = config_sha(cfg.to_dict(), tc.to_dict())
-    return out
-
-
-def _verify(scale: str, work: str | None, runs: tuple[str, ...], text: str, root: Any, other: bool,
-            kw: dict[str, Any]) -> None:
-    """``spot reference --verify VARIANT:SEED``: see ``reference.verify``."""
-    from ..reference import spot as spot_reference
-    from ..reference import verify
-
-    if other or runs:
-        raise ConfigError("--verify retrains one run and writes nothing else: it goes with none of --run, --readme, "
-                          "--readme-only, --collect-only, --partial, --retrain, --dry-run", fix="drop them")
-    if work is None:
-        raise ConfigError("--verify needs a scratch folder", fix="pass --work /tmp/spot-verify (an empty folder)")
-    variant, seeds = _parse_run(text)
-    if len(seeds) != 1:
-        raise ConfigError(f"--verify {text!r} names {len(seeds)} seeds; it retrains one run",
-                          fix=f"pass --verify {variant}:{seeds[0]}")
-    settings = tuple(kw.pop("settings"))
-    probe = spot_reference.Options(scale=scale, preset=kw["preset"])
-    committed_runs, committed_settings = spot_reference.committed_plan(probe, root)
-    # the committed folder's plan and settings, as its commands.md ran them (unless --set says otherwise)
-    o = spot_reference.Options(scale=scale, runs=committed_runs, settings=settings or committed_settings, **kw)
-    spot_reference.check_options(o)
-    o = with_backbone_caching(o)
-    report = spot_reference.verify_run(o, variant, seeds[0], work, planned_config_shas(o), root, echo=click.echo)
-    click.echo(verify.verify_text(report))
-    if not verify.passed(report):
-        raise SystemExit(1)
+    """The configuration hash each variant of a reference plan will record, as ``spot reference`` reuses by."""
+    return spot_configuration().config_shas(o)  # type: ignore[no-any-return]
 
 
 def with_backbone_caching(o: Any) -> Any:
-    """``o`` with ``cached_features`` set from its preset's configuration: a trained backbone has no feature
-    cache, so its plan has no ``features`` steps."""
-    from dataclasses import replace
-
-    from spvtp_baselines.spot.configuration import parse_overrides, preset
-
-    from ..reference.spot import PROMPTED
-
-    cfg, _ = preset(o.preset, PROMPTED, parse_overrides(list(o.settings)))
-    return replace(o, cached_features=bool(cfg.freeze_backbone))
+    """``o`` with ``cached_features`` set from its preset's configuration, as ``spot reference`` plans it."""
+    return spot_configuration().with_backbone_caching(o)
 
 
 @command.command("reference")
@@ -273,50 +237,14 @@ def with_backbone_caching(o: Any) -> Any:
               help="Train every planned run, even those the committed folder already holds (by default those "
                    "with the plan's variant, seed, protocol, configuration and rendering are reused).")
 @click.option("--dry-run", is_flag=True, help="Print the commands and exit.")
-@click.option("--verify", "verify_run", default=None, metavar="VARIANT:SEED",
+@click.option("--verify", default=None, metavar="VARIANT:SEED",
               help="Retrain this one committed run from its commands in --work (an empty folder) and report how "
                    "far it lands from the committed record: bit-identical, within the committed seeds' spread "
                    "(exit 0), or outside it (exit 1).")
-def reference_command(scale: str, work: str | None, jobs: int, runs: tuple[str, ...], readme: str | None,
-                      readme_only: bool, collect_only: bool, partial: bool, retrain: bool, dry_run: bool,
-                      reference_root: str | None, verify_run: str | None, **kw: Any) -> None:
+def reference_command(**kw: Any) -> None:
     """Run SPOT's reference runs (train, predict, score, compare, interventions) and write
     reference_results/synthetic-SCALE/spot/ with the exact commands."""
-    from .. import reference
-    from ..reference import spot as spot_reference
+    from ..reference.request import SpotRequest
 
-    if verify_run is not None:
-        _verify(scale, work, runs, verify_run, reference_root or reference.REFERENCE_ROOT,
-                any((readme, readme_only, collect_only, partial, retrain, dry_run)), kw)
-        return
-    o = spot_reference.Options(scale=scale, runs=tuple(_parse_run(r) for r in runs)
-                               or spot_reference.default_runs(kw["preset"]),
-                               settings=tuple(kw.pop("settings")), **kw)
-    spot_reference.check_options(o)
-    o = with_backbone_caching(o)
-    if jobs < 1:
-        raise ConfigError("--jobs must be >= 1", fix="pass --jobs 2")
-    if partial and not collect_only:
-        raise ConfigError("--partial goes with --collect-only", fix="pass --collect-only --partial")
-    if retrain and (collect_only or dry_run or readme_only):
-        raise ConfigError("--retrain runs trainings: it goes with none of --collect-only, --dry-run, --readme-only",
-                          fix="drop one of them")
-    if readme_only and (collect_only or dry_run):
-        raise ConfigError("--readme-only runs nothing: it goes with neither --collect-only nor --dry-run",
-                          fix="pass one of them")
-    root = reference_root or reference.REFERENCE_ROOT
-    if dry_run:
-        click.echo(spot_reference.commands_text(o))
-        return
-    if not readme_only:
-        if work is None:
-            raise ConfigError("--work is required to run or collect", fix="pass --work /tmp/spot-ref")
-        if collect_only:
-            dest = (spot_reference.collect_partial if partial else spot_reference.collect)(o, work, root)
-        else:
-            shas = None if retrain else planned_config_shas(o)
-            dest = spot_reference.regenerate(o, work, jobs, root, echo=click.echo, reuse=shas)
-        click.echo(f"wrote {dest}")
-    if readme or readme_only:
-        names = reference.update_readme(readme or reference.README, reference_root=root)
-        click.echo(f"rewrote README blocks: {', '.join(names) or 'none'}")
+    if not SpotRequest(spot_configuration(), **kw).run(click.echo):
+        raise SystemExit(1)
