@@ -258,6 +258,9 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
                     defect: str | None | bool = True) -> TrajectoryPlan:
     """Sample one demonstration of moving ``obj`` into ``tgt``.
 
+    The draws from ``rng`` come in stages, always in this order: the waypoints, the motion (durations, arcs,
+    tremor, gripper widths), the behaviour (defect, hesitations and their sizes), the gripper's knots.
+
     Args:
         defect: True to draw a recording defect with ``DEFECT_P``; a name from ``DEFECT_P`` or None to force one
             (or none). The draws from ``rng`` are the same either way, so forcing changes only that choice.
@@ -265,10 +268,31 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
     fork = layout.objects[obj]
     rec = layout.objects[tgt]
     _, top = RECEPTACLE_DIMS[rec.kind]
-    start = np.array([rng.normal(0.0, 0.04), rng.uniform(0.36, 0.42), rng.uniform(-0.42, -0.34)])
-    fork_pt = np.array([fork.x, FORK_HEIGHT_M, fork.z])
-    tgt_pt = np.array([rec.x, top + 0.035, rec.z])
+    wp_pos, wp_ypr = _waypoints(np.array([fork.x, FORK_HEIGHT_M, fork.z]), np.array([rec.x, top + 0.035, rec.z]), rng)
+    durs, arcs, tremor, widths = _motion(rng, time_scale)
+    b = _Behaviour.draw(rng, time_scale, defect)
+    pauses, widths, squeeze = _behave(b, durs, widths, time_scale)
+    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+    end_s = float(starts[-1] + durs[-1])
+    knots_s, knots_m = _gripper_knots(starts, durs, widths, b.hesitations, squeeze, end_s, rng)
+    sensor = GripperSensor(noise_m=b.sensor_noise)
+    if b.defect == "gripper_flat":
+        sensor = GripperSensor(noise_m=b.sensor_noise, gain=b.flat_gain, center_m=0.5 * (widths[0] + widths[1]))
+    elif b.defect == "release_lost":
+        sensor = GripperSensor(noise_m=b.sensor_noise, stuck_from_s=float(starts[SEGMENTS.index("release")]))
+    return TrajectoryPlan(
+        seg_names=list(SEGMENTS), seg_start_s=starts, seg_dur_s=durs, wp_pos=wp_pos, wp_ypr=wp_ypr, arcs=arcs,
+        tremor=tremor, widths=widths, object_start=(fork.x, fork.z, fork.yaw), target_xz=(rec.x, rec.z),
+        target_top_m=top, pauses=pauses, grip_knots_s=knots_s, grip_knots_m=knots_m, sensor=sensor,
+        defect=b.defect, hesitations=tuple(n for n in HESITATION_P if n in b.hesitations),
+    )
 
+
+def _waypoints(fork_pt: Float64Array, tgt_pt: Float64Array, rng: np.random.Generator
+               ) -> tuple[Float64Array, Float64Array]:
+    """(S+1, 3) waypoint positions and (S+1, 3) yaw/pitch/roll of a demonstration that grasps at ``fork_pt`` and
+    places at ``tgt_pt`` (world, m): start, pre-grasp, grasp, lift, above the target, place, retreat."""
+    start = np.array([rng.normal(0.0, 0.04), rng.uniform(0.36, 0.42), rng.uniform(-0.42, -0.34)])
     yaw_g = _heading(start, fork_pt)
     ypr_start = np.array([0.5 * yaw_g + rng.normal(0, 0.05), np.radians(rng.normal(38, 4)), rng.normal(0, 0.04)])
     ypr_g = np.array([yaw_g + rng.normal(0, 0.05), np.radians(rng.normal(58, 5)), rng.normal(0, 0.05)])
@@ -291,6 +315,13 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
     wp_pos = np.stack([start, start, pregrasp, grasp, grasp, lift, above, place, place, retreat])
     wp_ypr = np.stack([ypr_start, ypr_start, ypr_g, ypr_g, ypr_g, ypr_l, ypr_a, ypr_p, ypr_p, ypr_r])
     wp_ypr[:, 0] = np.unwrap(wp_ypr[:, 0])
+    return wp_pos, wp_ypr
+
+
+def _motion(rng: np.random.Generator, time_scale: float
+            ) -> tuple[Float64Array, Float64Array, Float64Array, tuple[float, float, float]]:
+    """(S,) segment durations (s), (S, 2) arc amplitudes, (3, 3, 3) tremor and the open, closed and reopened
+    gripper widths (m) of a demonstration before its behaviour."""
     durs = np.array([max(rng.normal(*DURATIONS_S[n]), 0.4 * DURATIONS_S[n][0]) for n in SEGMENTS]) * time_scale
     mean_total_s = time_scale * sum(m for m, _ in DURATIONS_S.values())
     durs *= max(1.0, MIN_DURATION_SHARE * mean_total_s / float(durs.sum()))
@@ -301,42 +332,68 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
         [rng.uniform(0.0005, 0.0018, (3, 3)), rng.uniform(0.8, 3.5, (3, 3)), rng.uniform(0, 2 * np.pi, (3, 3))], -1
     )
     widths = (rng.uniform(0.065, 0.075), rng.uniform(0.009, 0.014), rng.uniform(0.048, 0.066))
+    return durs, arcs, tremor, widths
 
-    # behaviour: every draw happens whatever is chosen, so a forced defect changes nothing else
-    drawn = _sample_defect(rng)
-    chosen = drawn if defect is True else (defect or None)
-    if chosen is not None and chosen not in DEFECT_P:
-        raise ValueError(f"unknown defect {chosen!r}; use one of {sorted(DEFECT_P)}")
-    u = rng.random(len(HESITATION_P))
-    hes = {name for name, ui in zip(HESITATION_P, u) if ui < HESITATION_P[name]}
-    if "regrasp" in hes:
-        hes.discard("preclose")
-    if "partial_release" in hes:
-        hes.discard("release_pause")
-    pause_draw = rng.uniform(0.0, 1.0, (2, 2))
-    short_steps = rng.uniform(*SHORT_STEPS)
-    flat_gain = rng.uniform(0.06, 0.16)
-    squeeze_w = (rng.uniform(0.07, 0.078), rng.uniform(0.027, 0.0295), rng.uniform(0.001, 0.003))
-    sensor_noise = rng.uniform(0.0002, 0.0009)
-    partial_w = rng.uniform(0.22, 0.33)
-    slow_start_s = rng.uniform(0.8, 2.0) * time_scale
 
+@dataclass(frozen=True)
+class _Behaviour:
+    """A demonstration's behaviour: its defect (drawn or forced), its hesitations and the sizes of each, every one
+    drawn whatever is chosen, so a forced defect changes nothing else."""
+
+    defect: str | None
+    hesitations: set[str]
+    pause_draw: Float64Array  # (2, 2): the approach's and the transport's pause (length, position)
+    short_steps: float
+    flat_gain: float
+    squeeze_w: tuple[float, float, float]  # open and closed widths of an end_squeeze episode, its squeezed width
+    sensor_noise: float
+    partial_w: float
+    slow_start_s: float
+
+    @classmethod
+    def draw(cls, rng: np.random.Generator, time_scale: float, defect: str | None | bool) -> _Behaviour:
+        drawn = _sample_defect(rng)
+        chosen = drawn if defect is True else (defect or None)
+        if chosen is not None and chosen not in DEFECT_P:
+            raise ValueError(f"unknown defect {chosen!r}; use one of {sorted(DEFECT_P)}")
+        u = rng.random(len(HESITATION_P))
+        hes = {name for name, ui in zip(HESITATION_P, u) if ui < HESITATION_P[name]}
+        if "regrasp" in hes:
+            hes.discard("preclose")
+        if "partial_release" in hes:
+            hes.discard("release_pause")
+        pause_draw = rng.uniform(0.0, 1.0, (2, 2))
+        short_steps = rng.uniform(*SHORT_STEPS)
+        flat_gain = rng.uniform(0.06, 0.16)
+        squeeze_w = (rng.uniform(0.07, 0.078), rng.uniform(0.027, 0.0295), rng.uniform(0.001, 0.003))
+        sensor_noise = rng.uniform(0.0002, 0.0009)
+        partial_w = rng.uniform(0.22, 0.33)
+        slow_start_s = rng.uniform(0.8, 2.0) * time_scale
+        return cls(chosen, hes, pause_draw, short_steps, flat_gain, squeeze_w, sensor_noise, partial_w, slow_start_s)
+
+
+def _behave(b: _Behaviour, durs: Float64Array, widths: tuple[float, float, float], time_scale: float
+            ) -> tuple[Float64Array, tuple[float, float, float], tuple[float, float, float] | None]:
+    """Apply behaviour ``b`` to the motion: ``durs`` (S,) is changed in place (pauses, slower segments, a slow
+    start, an end squeeze, a short demonstration); returns the (S, 2) pauses, the gripper widths and the end
+    squeeze (start s, ramp s, width m; None without one)."""
+    hes, chosen = b.hesitations, b.defect
     pauses = np.zeros((len(SEGMENTS), 2))
     for k, (name, seg) in enumerate((("approach_pause", "approach"), ("transport_pause", "transport"))):
         if name in hes:
             i = SEGMENTS.index(seg)
-            p = 0.12 + 0.13 * pause_draw[k, 0]
-            pauses[i] = [(0.3 + 0.3 * pause_draw[k, 1]) * (1.0 - p), p]
+            p = 0.12 + 0.13 * b.pause_draw[k, 0]
+            pauses[i] = [(0.3 + 0.3 * b.pause_draw[k, 1]) * (1.0 - p), p]
             durs[i] /= 1.0 - p  # the moving part keeps its pace
     for name, seg, factor in (("preclose", "close", 1.6), ("regrasp", "close", 2.0), ("release_pause", "release", 1.6)):
         if name in hes:
             durs[SEGMENTS.index(seg)] *= factor
     if "slow_start" in hes:
-        durs[SEGMENTS.index("hold")] += slow_start_s
+        durs[SEGMENTS.index("hold")] += b.slow_start_s
     if chosen == "end_squeeze":
-        widths = (squeeze_w[0], squeeze_w[1], widths[2])
+        widths = (b.squeeze_w[0], b.squeeze_w[1], widths[2])
     if "partial_release" in hes:
-        widths = (widths[0], widths[1], widths[1] + partial_w * (widths[0] - widths[1]))
+        widths = (widths[0], widths[1], widths[1] + b.partial_w * (widths[0] - widths[1]))
     squeeze = None
     if chosen == "end_squeeze":
         # move away, then squeeze shut: closed for the last 15% of the episode, from about 82% on
@@ -347,21 +404,8 @@ def plan_trajectory(layout: Layout, obj: str, tgt: str, rng: np.random.Generator
         moving = durs[ri]
         durs[ri] = total - (base - moving)
         pauses[ri] = [moving / durs[ri], 1.0 - moving / durs[ri]]
-        squeeze = (base + 0.1 * time_scale, ramp, squeeze_w[2])
+        squeeze = (base + 0.1 * time_scale, ramp, b.squeeze_w[2])
     if chosen == "short":
         # a quick demonstration: (30 fps * T - ~2.5 first frames) * 0.98 kept / stride 3 = target steps
-        durs *= ((short_steps * 3.0 / 0.98 + 2.5) / 30.0) / float(durs.sum())
-    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
-    end_s = float(starts[-1] + durs[-1])
-    knots_s, knots_m = _gripper_knots(starts, durs, widths, hes, squeeze, end_s, rng)
-    sensor = GripperSensor(noise_m=sensor_noise)
-    if chosen == "gripper_flat":
-        sensor = GripperSensor(noise_m=sensor_noise, gain=flat_gain, center_m=0.5 * (widths[0] + widths[1]))
-    elif chosen == "release_lost":
-        sensor = GripperSensor(noise_m=sensor_noise, stuck_from_s=float(starts[SEGMENTS.index("release")]))
-    return TrajectoryPlan(
-        seg_names=list(SEGMENTS), seg_start_s=starts, seg_dur_s=durs, wp_pos=wp_pos, wp_ypr=wp_ypr, arcs=arcs,
-        tremor=tremor, widths=widths, object_start=(fork.x, fork.z, fork.yaw), target_xz=(rec.x, rec.z),
-        target_top_m=top, pauses=pauses, grip_knots_s=knots_s, grip_knots_m=knots_m, sensor=sensor,
-        defect=chosen, hesitations=tuple(n for n in HESITATION_P if n in hes),
-    )
+        durs *= ((b.short_steps * 3.0 / 0.98 + 2.5) / 30.0) / float(durs.sum())
+    return pauses, widths, squeeze
