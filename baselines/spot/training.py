@@ -185,18 +185,16 @@ def run_conditions(device: torch.device, cfg: SpotConfig) -> dict[str, Any]:
 
 def train(job: TrainJob) -> TrainResult:
     """Train (or resume) one SPOT run; returns where it stands. See the module docstring."""
-    from accelerate import Accelerator
-    from diffusers.optimization import get_scheduler
-    from tqdm import tqdm
+    _begin(job)
+    run = _Training(job)
+    run.prepare()
+    finished = run.optimiser()
+    return finished if finished is not None else run.epochs()
 
-    from spvtp_bench.data.frames import default_cache_dir
-    from spvtp_bench.submission import dataset_protocol_id
 
-    from .backbone import state_sha256
-    from .features import FeatureStore, TokenMemo, build_features, cache_identity, default_feature_dir
-    from .modeling import SpotPolicy
-
-    cfg, tc, sc = job.model, job.train, job.sample_config
+def _begin(job: TrainJob) -> None:
+    """Refuse a job that cannot run, before anything is written; set the process's torch threads."""
+    cfg, sc = job.model, job.sample_config
     refuse_cache_location(job.feature_cache, "SPOT feature cache", option="--feature-cache")  # before any write
     if job.threads:
         torch.set_num_threads(job.threads)
@@ -206,197 +204,262 @@ def train(job: TrainJob) -> TrainResult:
     if cfg.horizon != sc.horizon:
         raise ConfigError(f"the model predicts H = {cfg.horizon} but samples carry H = {sc.horizon}",
                           fix=f"pass --horizon {cfg.horizon}")
-    acc = Accelerator(mixed_precision=resolve_mixed_precision(tc.mixed_precision), cpu=job.device == "cpu")
-    rank, world, main = acc.process_index, acc.num_processes, acc.is_main_process
-    progress = job.progress and main
-    manifest = _load_manifest(job.manifest)
-    frame_cache = job.frame_cache_dir or str(default_cache_dir())
-    run_dir = Path(job.out)
 
-    val = HarnessSamples(str(job.data_root), manifest, "val", cfg.variant, sc, frame_cache)
-    protocol_id = dataset_protocol_id(val.ds)
-    data = HarnessSamples(str(job.data_root), manifest, "train", cfg.variant, sc, frame_cache, protocol_id)
 
-    model_layout(cfg, "SPOT config")  # a configuration too large to build is one line, before any allocation
-    torch.manual_seed(job.seed)
-    model = SpotPolicy(cfg, job.backbone_weights)
-    weights_sha = state_sha256(model.backbone.model)
-    run = {
-        "format": "spot-run", "version": 1, "created_with": f"spvtp-bench {__version__}",
-        "model": cfg.to_dict(), "train": tc.to_dict(), "seed": job.seed,
-        "data": {"manifest_sha256": manifest.sha256, "protocol_id": protocol_id, "variant": cfg.variant,
-                 "sample_config": sc.to_dict(), "n_train_samples": len(data), "n_val_samples": len(val)},
-        "backbone": {"weights_file_name": Path(job.backbone_weights).name if job.backbone_weights else None,
-                     "weights_sha256": weights_sha},
-        # what decides the run's bits beyond its configuration (not compared on --resume: see checkpoint.start_run)
-        "conditions": run_conditions(acc.device, cfg),
-    }
-    resuming = start_run(run_dir, run, job.resume, write=False)  # every process checks before any writes
-    acc.wait_for_everyone()
-    if main and not resuming:
-        write_run(run_dir, run)
-    acc.wait_for_everyone()
+class _Training:
+    """One training process between the stages of :func:`train`: opened (accelerator, data, model, ``run.json``),
+    :meth:`prepare` (frames, normalisation, feature cache), :meth:`optimiser` (and the resume), :meth:`epochs`."""
 
-    # frames, normalisation, features
-    if main:
-        data.prepare(progress=progress)
-        val.prepare(progress=progress)
-    acc.wait_for_everyone()
-    mean, std = action_statistics(data.all_futures())
-    model.set_normalization(mean, std)
-    model.to(acc.device)
-    if main and cfg.freeze_backbone:
-        save_backbone(run_dir, model)
-    store = None
-    encoded = 0
-    if cfg.freeze_backbone and job.use_feature_cache:
-        identity = cache_identity(cfg, weights_sha, model.backbone)
-        fdir = Path(job.feature_cache) if job.feature_cache else default_feature_dir(identity)
-        if main:
-            FeatureStore(fdir, identity)  # checks or writes cache.json first
+    def __init__(self, job: TrainJob) -> None:
+        from accelerate import Accelerator
+
+        from spvtp_bench.data.frames import default_cache_dir
+        from spvtp_bench.submission import dataset_protocol_id
+
+        from .backbone import state_sha256
+        from .modeling import SpotPolicy
+
+        self.job, self.cfg, self.tc, self.sc = job, job.model, job.train, job.sample_config
+        self.acc = Accelerator(mixed_precision=resolve_mixed_precision(self.tc.mixed_precision), cpu=job.device == "cpu")
+        self.rank, self.world, self.main = self.acc.process_index, self.acc.num_processes, self.acc.is_main_process
+        self.progress = job.progress and self.main
+        self.manifest = _load_manifest(job.manifest)
+        frame_cache = job.frame_cache_dir or str(default_cache_dir())
+        self.run_dir = Path(job.out)
+
+        self.val = HarnessSamples(str(job.data_root), self.manifest, "val", self.cfg.variant, self.sc, frame_cache)
+        self.protocol_id = dataset_protocol_id(self.val.ds)
+        self.data = HarnessSamples(str(job.data_root), self.manifest, "train", self.cfg.variant, self.sc, frame_cache,
+                                   self.protocol_id)
+
+        model_layout(self.cfg, "SPOT config")  # a configuration too large to build is one line, before any allocation
+        torch.manual_seed(job.seed)
+        self.model = SpotPolicy(self.cfg, job.backbone_weights)
+        self.weights_sha = state_sha256(self.model.backbone.model)
+        self.run = self._run_record()
+        self.resuming = start_run(self.run_dir, self.run, job.resume, write=False)  # every process checks first
+        self.acc.wait_for_everyone()
+        if self.main and not self.resuming:
+            write_run(self.run_dir, self.run)
+        self.acc.wait_for_everyone()
+
+    def _run_record(self) -> dict[str, Any]:
+        """``run.json``: what the run is (configuration, seed, data, backbone) and what decides its bits."""
+        job, cfg, sc = self.job, self.cfg, self.sc
+        return {
+            "format": "spot-run", "version": 1, "created_with": f"spvtp-bench {__version__}",
+            "model": cfg.to_dict(), "train": self.tc.to_dict(), "seed": job.seed,
+            "data": {"manifest_sha256": self.manifest.sha256, "protocol_id": self.protocol_id, "variant": cfg.variant,
+                     "sample_config": sc.to_dict(), "n_train_samples": len(self.data), "n_val_samples": len(self.val)},
+            "backbone": {"weights_file_name": Path(job.backbone_weights).name if job.backbone_weights else None,
+                         "weights_sha256": self.weights_sha},
+            # what decides the run's bits beyond its configuration (not compared on --resume: see checkpoint.start_run)
+            "conditions": run_conditions(self.acc.device, cfg),
+        }
+
+    def prepare(self) -> None:
+        """The frames, the action normalisation (train futures) and, for a frozen backbone, the feature cache."""
+        from .features import FeatureStore, build_features, cache_identity, default_feature_dir
+
+        acc, cfg, model, job = self.acc, self.cfg, self.model, self.job
+        if self.main:
+            self.data.prepare(progress=self.progress)
+            self.val.prepare(progress=self.progress)
         acc.wait_for_everyone()
-        store = FeatureStore(fdir, identity)
-        tag = sha256_bytes(json.dumps([manifest.sha256, sc.to_dict()], sort_keys=True).encode())[:10]
-        for split, src in (("train", data), ("val", val)):
-            encoded += build_features(store, src, model.backbone, f"{split}-{cfg.variant}-{tag}", shard=(rank, world),
-                                      progress=progress)
-        acc.wait_for_everyone()
-        store.refresh()
-    items = TrainItems(data, cfg, job.seed, store)
+        self.mean, self.std = action_statistics(self.data.all_futures())
+        model.set_normalization(self.mean, self.std)
+        model.to(acc.device)
+        if self.main and cfg.freeze_backbone:
+            save_backbone(self.run_dir, model)
+        self.store: Any = None
+        self.encoded = 0
+        if cfg.freeze_backbone and job.use_feature_cache:
+            identity = cache_identity(cfg, self.weights_sha, model.backbone)
+            fdir = Path(job.feature_cache) if job.feature_cache else default_feature_dir(identity)
+            if self.main:
+                FeatureStore(fdir, identity)  # checks or writes cache.json first
+            acc.wait_for_everyone()
+            self.store = FeatureStore(fdir, identity)
+            tag = sha256_bytes(json.dumps([self.manifest.sha256, self.sc.to_dict()], sort_keys=True).encode())[:10]
+            for split, src in (("train", self.data), ("val", self.val)):
+                self.encoded += build_features(self.store, src, model.backbone, f"{split}-{cfg.variant}-{tag}",
+                                               shard=(self.rank, self.world), progress=self.progress)
+            acc.wait_for_everyone()
+            self.store.refresh()
+        self.items = TrainItems(self.data, cfg, job.seed, self.store)
 
-    # optimisation
-    G = tc.global_batch
-    steps_per_epoch = GlobalBatchSampler.steps_per_epoch(len(data), G)
-    if steps_per_epoch == 0:
-        raise ConfigError(f"the training split has {len(data)} samples, fewer than one global batch ({G})",
-                          fix="lower global_batch (--set global_batch=...)")
-    params = model.trainable_parameters()
-    optimizer = torch.optim.AdamW(params, lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
-    scheduler = get_scheduler(tc.scheduler, optimizer, num_warmup_steps=tc.warmup_steps,
-                              num_training_steps=tc.epochs * steps_per_epoch)
-    epoch, step_in_epoch, global_step = 0, 0, 0
-    if resuming:
-        ck = latest_checkpoint(run_dir)
-        if ck is not None:
-            state = verify_checkpoint(ck)
-            from safetensors.torch import load_file
+    def optimiser(self) -> TrainResult | None:
+        """AdamW over the trainable parameters and the scheduler, restored from the newest checkpoint when the run
+        resumes; the result of a run already finished, else None."""
+        from diffusers.optimization import get_scheduler
 
-            try:
-                sd = load_file(str(ck / MODEL_FILE), device=str(acc.device))
-            except Exception as exc:
-                raise ConfigError(f"cannot read the checkpoint weights ({type(exc).__name__})", where=str(ck),
-                                  fix="delete this checkpoint or train into another --out") from None
-            check_tensors(model.state_dict(), sd, ck, strict=not cfg.freeze_backbone)
-            model.load_state_dict(sd, strict=False)
-            ts = read_training_state(ck)
-            try:
-                optimizer.load_state_dict(ts["optimizer"])
-                scheduler.load_state_dict(ts["scheduler"])
-                torch.random.set_rng_state(ts["rng_cpu"])
-                if torch.cuda.is_available() and ts.get("rng_cuda"):
-                    torch.cuda.set_rng_state_all(ts["rng_cuda"])
-            except Exception as exc:
-                raise ConfigError(f"the checkpoint's optimiser or RNG state does not fit this run ({type(exc).__name__})",
-                                  where=str(ck), fix="delete this checkpoint or train into another --out") from None
-            epoch, step_in_epoch, global_step = state["epoch"], state["step_in_epoch"], state["global_step"]
-            if state.get("finished"):
-                return TrainResult(run_dir, global_step, True, float(state.get("last_loss", float("nan"))))
-    ddp, optimizer = acc.prepare(model, optimizer)
+        tc, G = self.tc, self.tc.global_batch
+        self.steps_per_epoch = GlobalBatchSampler.steps_per_epoch(len(self.data), G)
+        if self.steps_per_epoch == 0:
+            raise ConfigError(f"the training split has {len(self.data)} samples, fewer than one global batch ({G})",
+                              fix="lower global_batch (--set global_batch=...)")
+        self.params = self.model.trainable_parameters()
+        self.optimizer = torch.optim.AdamW(self.params, lr=tc.lr, betas=tc.betas, weight_decay=tc.weight_decay)
+        self.scheduler = get_scheduler(tc.scheduler, self.optimizer, num_warmup_steps=tc.warmup_steps,
+                                       num_training_steps=tc.epochs * self.steps_per_epoch)
+        self.epoch, self.step_in_epoch, self.global_step = 0, 0, 0
+        if self.resuming:
+            ck = latest_checkpoint(self.run_dir)
+            if ck is not None:
+                state = self._restore(ck)
+                self.epoch, self.step_in_epoch, self.global_step = (state["epoch"], state["step_in_epoch"],
+                                                                    state["global_step"])
+                if state.get("finished"):
+                    return TrainResult(self.run_dir, self.global_step, True, float(state.get("last_loss", float("nan"))))
+        self.ddp, self.optimizer = self.acc.prepare(self.model, self.optimizer)
+        return None
 
-    def checkpoint(finished: bool, last_loss: float) -> None:
-        if main:
-            name = f"step-{global_step:08d}"
-            save_checkpoint(run_dir, name, policy_state(model), {
-                "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+    def _restore(self, ck: Path) -> dict[str, Any]:
+        """Load checkpoint ``ck``'s weights, optimiser, scheduler and RNG states; returns its state."""
+        state = verify_checkpoint(ck)
+        from safetensors.torch import load_file
+
+        try:
+            sd = load_file(str(ck / MODEL_FILE), device=str(self.acc.device))
+        except Exception as exc:
+            raise ConfigError(f"cannot read the checkpoint weights ({type(exc).__name__})", where=str(ck),
+                              fix="delete this checkpoint or train into another --out") from None
+        check_tensors(self.model.state_dict(), sd, ck, strict=not self.cfg.freeze_backbone)
+        self.model.load_state_dict(sd, strict=False)
+        ts = read_training_state(ck)
+        try:
+            self.optimizer.load_state_dict(ts["optimizer"])
+            self.scheduler.load_state_dict(ts["scheduler"])
+            torch.random.set_rng_state(ts["rng_cpu"])
+            if torch.cuda.is_available() and ts.get("rng_cuda"):
+                torch.cuda.set_rng_state_all(ts["rng_cuda"])
+        except Exception as exc:
+            raise ConfigError(f"the checkpoint's optimiser or RNG state does not fit this run ({type(exc).__name__})",
+                              where=str(ck), fix="delete this checkpoint or train into another --out") from None
+        return state
+
+    def checkpoint(self, finished: bool) -> None:
+        """Save the weights, optimiser, scheduler, RNG and position (the main process; all wait)."""
+        if self.main:
+            name = f"step-{self.global_step:08d}"
+            save_checkpoint(self.run_dir, name, policy_state(self.model), {
+                "optimizer": self.optimizer.state_dict(), "scheduler": self.scheduler.state_dict(),
                 "rng_cpu": torch.random.get_rng_state(),
                 "rng_cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
-                {"epoch": epoch, "step_in_epoch": step_in_epoch, "global_step": global_step, "finished": finished,
-                 "last_loss": last_loss, "protocol_id": protocol_id, "variant": cfg.variant,
-                 "conditions": run["conditions"],
-                 "normalization": {"mean": mean.tolist(), "std": std.tolist()}}, tc.keep_checkpoints)
-        acc.wait_for_everyone()
+                {"epoch": self.epoch, "step_in_epoch": self.step_in_epoch, "global_step": self.global_step,
+                 "finished": finished, "last_loss": self.last_loss, "protocol_id": self.protocol_id,
+                 "variant": self.cfg.variant, "conditions": self.run["conditions"],
+                 "normalization": {"mean": self.mean.tolist(), "std": self.std.tolist()}}, self.tc.keep_checkpoints)
+        self.acc.wait_for_everyone()
 
-    memo = TokenMemo(model.backbone, store)
-    result = TrainResult(run_dir, global_step, False, float("nan"), frames_encoded=encoded,
-                         feature_dir=str(store.directory) if store else None)
-    bar = tqdm(total=tc.epochs * steps_per_epoch, initial=global_step, desc=f"train {cfg.variant} seed {job.seed}",
-               unit="step", disable=not progress)
-    last_loss = float("nan")
-    frames_before = model.backbone.frames_encoded
+    def epochs(self) -> TrainResult:
+        """The epochs from where the run stands: steps, validation every ``val_every`` epochs, checkpoints."""
+        from tqdm import tqdm
 
-    def finish(finished: bool) -> TrainResult:
-        bar.close()
-        result.global_step, result.last_loss, result.finished = global_step, last_loss, finished
-        result.backbone_frames_in_steps = model.backbone.frames_encoded - frames_before
+        from .features import TokenMemo
+
+        tc = self.tc
+        memo = TokenMemo(self.model.backbone, self.store)
+        self.result = TrainResult(self.run_dir, self.global_step, False, float("nan"), frames_encoded=self.encoded,
+                                  feature_dir=str(self.store.directory) if self.store else None)
+        self.bar = tqdm(total=tc.epochs * self.steps_per_epoch, initial=self.global_step,
+                        desc=f"train {self.cfg.variant} seed {self.job.seed}", unit="step", disable=not self.progress)
+        self.last_loss = float("nan")
+        self.frames_before = self.model.backbone.frames_encoded
+        while self.epoch < tc.epochs:
+            if self._steps():
+                return self._finish(False)
+            if self.step_in_epoch == self.steps_per_epoch:
+                self.epoch, self.step_in_epoch = self.epoch + 1, 0
+            done = self.epoch >= tc.epochs
+            if self.main and (self.epoch % tc.val_every == 0 or done):
+                self._validation(memo)
+            self.acc.wait_for_everyone()
+            if done or self.epoch % tc.checkpoint_every == 0:
+                self.checkpoint(done)
+        return self._finish(True)
+
+    def _finish(self, finished: bool) -> TrainResult:
+        self.bar.close()
+        result = self.result
+        result.global_step, result.last_loss, result.finished = self.global_step, self.last_loss, finished
+        result.backbone_frames_in_steps = self.model.backbone.frames_encoded - self.frames_before
         return result
 
-    while epoch < tc.epochs:
-        sampler = GlobalBatchSampler(len(items), G, rank, world, job.seed, epoch, step_in_epoch)
+    def _steps(self) -> bool:
+        """The current epoch's steps from ``step_in_epoch`` on, or until a step checkpoint rolls the epoch over;
+        True when the job's ``stop_after_steps`` is reached (a checkpoint written)."""
+        tc, job, G = self.tc, self.job, self.tc.global_batch
+        sampler = GlobalBatchSampler(len(self.items), G, self.rank, self.world, job.seed, self.epoch, self.step_in_epoch)
         # the loader's own generator: each new iterator draws a base seed from it, and drawing it from the global
         # RNG would shift dropout after a resume (a resumed epoch opens one iterator more than a straight one)
-        loader = torch.utils.data.DataLoader(items, batch_sampler=sampler, num_workers=tc.num_workers,
-                                             pin_memory=acc.device.type == "cuda",
-                                             generator=torch.Generator().manual_seed(stable_int("spot-loader", job.seed, epoch) % (1 << 63)))
-        ddp.train()
+        loader = torch.utils.data.DataLoader(self.items, batch_sampler=sampler, num_workers=tc.num_workers,
+                                             pin_memory=self.acc.device.type == "cuda",
+                                             generator=torch.Generator().manual_seed(stable_int("spot-loader", job.seed, self.epoch) % (1 << 63)))
+        self.ddp.train()
         t_wait = time.perf_counter()
         for batch in loader:
             t_got = time.perf_counter()
-            batch = _to(batch, acc.device)
-            with acc.autocast():
-                loss = ddp(batch)
-            acc.backward(loss)
-            if tc.grad_clip > 0 and acc.sync_gradients:
-                acc.clip_grad_norm_(params, tc.grad_clip)
-            optimizer.step()
-            scheduler.step()
-            optimizer.zero_grad(set_to_none=True)
-            last_loss = float(acc.reduce(loss.detach(), reduction="mean").item())
-            global_step += 1
-            step_in_epoch += 1
-            if not np.isfinite(last_loss):  # every process sees the same reduced loss, so all stop here
-                if main:
-                    _append_jsonl(run_dir / "log.jsonl", {"step": global_step, "epoch": epoch, "loss": last_loss,
-                                                          "lr": scheduler.get_last_lr()[0]})
-                bar.close()
-                raise diverged(global_step, f"the training loss is {last_loss}", run_dir)
+            self._step(batch)
             t_done = time.perf_counter()
-            result.seconds_data += t_got - t_wait
-            result.seconds_compute += t_done - t_got
-            result.samples += G
-            bar.update(1)
-            bar.set_postfix(loss=f"{last_loss:.4f}", samples_s=f"{G / max(t_done - t_wait, 1e-9):.0f}")
-            if main and (global_step % 10 == 0 or global_step == 1):
-                _append_jsonl(run_dir / "log.jsonl", {"step": global_step, "epoch": epoch, "loss": last_loss,
-                                                      "lr": scheduler.get_last_lr()[0]})
-            stop = job.stop_after_steps is not None and global_step >= job.stop_after_steps
-            if stop or (tc.checkpoint_every_steps and global_step % tc.checkpoint_every_steps == 0):
-                if step_in_epoch == steps_per_epoch:  # the position after an epoch's last step is the next epoch
-                    epoch, step_in_epoch = epoch + 1, 0
-                checkpoint(False, last_loss)
+            self.result.seconds_data += t_got - t_wait
+            self.result.seconds_compute += t_done - t_got
+            self.result.samples += G
+            self.bar.update(1)
+            self.bar.set_postfix(loss=f"{self.last_loss:.4f}", samples_s=f"{G / max(t_done - t_wait, 1e-9):.0f}")
+            if self.main and (self.global_step % 10 == 0 or self.global_step == 1):
+                self._log_loss()
+            stop = job.stop_after_steps is not None and self.global_step >= job.stop_after_steps
+            if stop or (tc.checkpoint_every_steps and self.global_step % tc.checkpoint_every_steps == 0):
+                if self.step_in_epoch == self.steps_per_epoch:  # the position after an epoch's last step is the next epoch
+                    self.epoch, self.step_in_epoch = self.epoch + 1, 0
+                self.checkpoint(False)
             if stop:
-                return finish(False)
-            if step_in_epoch == 0:  # a step checkpoint just rolled the epoch over
+                return True
+            if self.step_in_epoch == 0:  # a step checkpoint just rolled the epoch over
                 break
             t_wait = time.perf_counter()
-        if step_in_epoch == steps_per_epoch:
-            epoch, step_in_epoch = epoch + 1, 0
-        done = epoch >= tc.epochs
-        if main and (epoch % tc.val_every == 0 or done):
-            metrics = validate(model, val, max(1, G // world), tc.val_batches, memo, acc.autocast)
-            _append_jsonl(run_dir / "val.jsonl", {"epoch": epoch, "step": global_step, **metrics})
-            a = metrics["all"]
-            bad = [k for k in ("fde_cm", "pos_l2_cm", "s10_pct") if not isinstance(a.get(k), (int, float))
-                   or not np.isfinite(a[k])]
-            if bad:
-                bar.close()
-                raise diverged(global_step, f"the validation {', '.join(bad)} is not a finite number "
-                                            "(the model predicts NaN or Inf)", run_dir)
-            bar.write(f"epoch {epoch}: val FDE {a['fde_cm']:.2f} cm, Pos.L2 {a['pos_l2_cm']:.2f} cm, "
-                      f"S@10 {a['s10_pct']:.1f}% ({metrics['n_samples']} samples)")
-        acc.wait_for_everyone()
-        if done or epoch % tc.checkpoint_every == 0:
-            checkpoint(done, last_loss)
-    return finish(True)
+        return False
+
+    def _step(self, batch: dict[str, torch.Tensor]) -> None:
+        """One optimiser step on one global batch; a loss that is no longer finite stops the training."""
+        acc, tc = self.acc, self.tc
+        batch = _to(batch, acc.device)
+        with acc.autocast():
+            loss = self.ddp(batch)
+        acc.backward(loss)
+        if tc.grad_clip > 0 and acc.sync_gradients:
+            acc.clip_grad_norm_(self.params, tc.grad_clip)
+        self.optimizer.step()
+        self.scheduler.step()
+        self.optimizer.zero_grad(set_to_none=True)
+        self.last_loss = float(acc.reduce(loss.detach(), reduction="mean").item())
+        self.global_step += 1
+        self.step_in_epoch += 1
+        if not np.isfinite(self.last_loss):  # every process sees the same reduced loss, so all stop here
+            if self.main:
+                self._log_loss()
+            self.bar.close()
+            raise diverged(self.global_step, f"the training loss is {self.last_loss}", self.run_dir)
+
+    def _log_loss(self) -> None:
+        _append_jsonl(self.run_dir / "log.jsonl", {"step": self.global_step, "epoch": self.epoch, "loss": self.last_loss,
+                                                   "lr": self.scheduler.get_last_lr()[0]})
+
+    def _validation(self, memo: Any) -> None:
+        """Validate (capped batches), record it in ``val.jsonl`` and print it; non-finite metrics stop the run."""
+        metrics = validate(self.model, self.val, max(1, self.tc.global_batch // self.world), self.tc.val_batches, memo,
+                           self.acc.autocast)
+        _append_jsonl(self.run_dir / "val.jsonl", {"epoch": self.epoch, "step": self.global_step, **metrics})
+        a = metrics["all"]
+        bad = [k for k in ("fde_cm", "pos_l2_cm", "s10_pct") if not isinstance(a.get(k), (int, float))
+               or not np.isfinite(a[k])]
+        if bad:
+            self.bar.close()
+            raise diverged(self.global_step, f"the validation {', '.join(bad)} is not a finite number "
+                                             "(the model predicts NaN or Inf)", self.run_dir)
+        self.bar.write(f"epoch {self.epoch}: val FDE {a['fde_cm']:.2f} cm, Pos.L2 {a['pos_l2_cm']:.2f} cm, "
+                       f"S@10 {a['s10_pct']:.1f}% ({metrics['n_samples']} samples)")
 
 
 def build_feature_cache(data_root: str, manifest: Any, cfg: SpotConfig, sample_config: SampleConfig | None = None,
