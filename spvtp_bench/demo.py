@@ -104,38 +104,62 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
 
     timing = {} if timing is None else timing
     t0 = time.perf_counter()
-    from .data.check import check_data_root
-    from .data.stats import compute_stats
-    from .errors import DataError
-    from .harness.registry import load_predictor, model_name
-    from .harness.runner import RunSpec, open_validation, run_predictor
-    from .protocol import write_manifest
-    from .reporting.text import leaderboard_table
-    from .scoring import score
-    from .submission import build_gt, register_gt
-    from .synth import generate, synthetic_manifest
-
     out = Path(out)
     root = out / f"egospt-{scale}"
+    _synthesised(out, root, scale, seed, width, height, frames, timing, t0, echo)
+    manifest = _checked_split(out, root, scale, seed, echo)
+    protocol = _ground_truth(out, root, manifest, timing, echo)
+    summaries = _baseline_rows(out, root, manifest, variant, baselines, timing, echo)
+    spot = {} if variant != "vision_bbox_and_bbox" else reference_model_rows(out / "gt", out / "eval",
+                                                                            str(protocol["protocol_id"]), echo)
+    _leaderboard(out, variant, summaries, spot, echo)
+    if reference_dir is not None:
+        from .io import atomic_write_json
+
+        for name, s in summaries.items():
+            atomic_write_json(Path(reference_dir) / f"{name}.json", s)
+        echo(f"wrote reference summaries to {reference_dir}")
+    return summaries
+
+
+def _synthesised(out: Path, root: Path, scale: str, seed: int, width: int | None, height: int | None, frames: str,
+                 timing: dict[str, float], t0: float, echo: Any) -> None:
+    """[1/6] The synthetic data in ``root``: reused when it matches, else generated (``timing["synth_s"]``: how
+    long it took, counted from ``t0``, or took when it was made)."""
+    import time
+
+    from .synth import generate
+
     if _reusable(root, scale, seed, width, height, frames):
         echo(f"[1/6] reusing synthetic EgoSPT ({scale}, seed {seed}) at {root}")
         try:  # how long the reused data took to make, for the record
             timing["synth_s"] = float(json.loads((out / "synth_timing.json").read_text())["synth_s"])
         except (OSError, ValueError, KeyError, TypeError):
             pass
-    else:
-        from tqdm import tqdm
+        return
+    from tqdm import tqdm
 
-        from .synth import plan_episodes
+    from .synth import plan_episodes
 
-        echo(f"[1/6] synthesising EgoSPT ({scale}, seed {seed}{', blank frames' if frames == 'blank' else ''}) into {root}")
-        with tqdm(total=len(plan_episodes(scale, seed)), desc="synth", unit="ep") as bar:
-            generate(root, scale=scale, seed=seed, force=True, progress=lambda i, n: bar.update(1),
-                     workers=os.cpu_count() or 1, width=width, height=height, frames=frames)
-        timing["synth_s"] = time.perf_counter() - t0
-        from .io import atomic_write_json
+    echo(f"[1/6] synthesising EgoSPT ({scale}, seed {seed}{', blank frames' if frames == 'blank' else ''}) into {root}")
+    with tqdm(total=len(plan_episodes(scale, seed)), desc="synth", unit="ep") as bar:
+        generate(root, scale=scale, seed=seed, force=True, progress=lambda i, n: bar.update(1),
+                 workers=os.cpu_count() or 1, width=width, height=height, frames=frames)
+    timing["synth_s"] = time.perf_counter() - t0
+    from .io import atomic_write_json
 
-        atomic_write_json(out / "synth_timing.json", {"synth_s": round(timing["synth_s"], 1), "workers": os.cpu_count()})
+    atomic_write_json(out / "synth_timing.json", {"synth_s": round(timing["synth_s"], 1), "workers": os.cpu_count()})
+
+
+def _checked_split(out: Path, root: Path, scale: str, seed: int, echo: Any) -> Any:
+    """[2/6] the data's checks, [3/6] its split manifest (the frozen protocol's for seed 0), written with the
+    dataset statistics; returns the manifest."""
+    from .data.check import check_data_root
+    from .data.stats import compute_stats
+    from .errors import DataError
+    from .protocol import write_manifest
+    from .synth import synthetic_manifest
+
     report = check_data_root(root)
     if not report.ok:
         raise DataError(f"synthetic data failed its checks: {report.problems[0].line()}", where=str(root))
@@ -155,6 +179,16 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
     n = manifest.content["n_episodes"]
     echo(f"[3/6] split: {n['train']} train / {n['val']} val episodes, manifest sha256 {manifest.sha256[:16]}")
     compute_stats(root, manifest, out / "stats", image_stats=False)
+    return manifest
+
+
+def _ground_truth(out: Path, root: Path, manifest: Any, timing: dict[str, float], echo: Any) -> dict[str, Any]:
+    """[4/6] The ground-truth bundle in ``out/gt`` (registered unless this protocol's already is); returns its
+    protocol record."""
+    import time
+
+    from .submission import build_gt, register_gt
+
     t1 = time.perf_counter()
     protocol = build_gt(root, manifest, out / "gt", register=False)
     kept = register_gt(str(protocol["protocol_id"]), out / "gt", replace=False)  # never re-point silently
@@ -164,6 +198,19 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
              f"{out / 'gt'} (the registry is $SPVTP_HOME/gt_registry.json, shared by every user of $SPVTP_HOME)")
     timing["gt_s"] = time.perf_counter() - t1
     echo(f"[4/6] ground truth: {protocol['n_samples']} validation samples, protocol {protocol['protocol_id'][:16]}")
+    return protocol
+
+
+def _baseline_rows(out: Path, root: Path, manifest: Any, variant: str, baselines: tuple[str, ...],
+                   timing: dict[str, float], echo: Any) -> dict[str, dict[str, Any]]:
+    """[5/6] Each baseline's predictions under ``variant``'s prompts, scored: its overall summary, by name."""
+    import time
+
+    from .errors import DataError
+    from .harness.registry import load_predictor, model_name
+    from .harness.runner import RunSpec, open_validation, run_predictor
+    from .scoring import score
+
     spec = RunSpec(data_root=str(root), manifest=manifest, variant=variant, cache_dir=str(out / "cache"))
     prepared = open_validation(spec)
     summaries: dict[str, dict[str, Any]] = {}
@@ -176,18 +223,17 @@ def run_demo(out: str | Path = "spvtp_demo", scale: str = "small", seed: int = 0
         path = run_predictor(p, spec, out / "predictions" / f"{name}.parquet", model_name(p, name), prepared=prepared)
         summaries[name] = score([path], gt_dir=out / "gt", out=out / "eval" / name)["all"]
     timing["baselines_s"] = time.perf_counter() - t2
-    spot = {} if variant != "vision_bbox_and_bbox" else reference_model_rows(out / "gt", out / "eval",
-                                                                            str(protocol["protocol_id"]), echo)
+    return summaries
+
+
+def _leaderboard(out: Path, variant: str, summaries: dict[str, dict[str, Any]], spot: dict[str, dict[str, Any]],
+                 echo: Any) -> None:
+    """[6/6] The leaderboard of the baselines and the reference models' rows."""
+    from .reporting.text import leaderboard_table
+
     echo(f"[6/6] leaderboard (validation, correct prompt; the baselines with {variant}'s prompts, each reference "
          "model's row names its prompt variant)" if spot else f"[6/6] leaderboard (validation, correct prompt, {variant})")
     echo(leaderboard_table({**summaries, **spot}))
     if any(name.startswith("SPOT") for name in spot):
         echo(f"note: {ENCODER_NOTE}")
     echo(f"outputs in {out}/ (eval/<baseline>/all/summary.json, stats/, gt/)")
-    if reference_dir is not None:
-        from .io import atomic_write_json
-
-        for name, s in summaries.items():
-            atomic_write_json(Path(reference_dir) / f"{name}.json", s)
-        echo(f"wrote reference summaries to {reference_dir}")
-    return summaries
