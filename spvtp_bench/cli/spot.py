@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import json
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
 from ..errors import ConfigError
 from ..harness.prompts import VARIANTS
 from .options import config_from, sample_options
+
+if TYPE_CHECKING:
+    from ..reference.spot import Options, SpotConfiguration
 
 
 def _spot() -> Any:
@@ -190,19 +193,19 @@ def config_records(preset_name: str, variant: str, settings: Sequence[str]) -> t
     return cfg.to_dict(), tc.to_dict()
 
 
-def spot_configuration() -> Any:
-    """SPOT's configuration as ``spot reference`` plans with it (``reference.spot.SpotConfiguration``)."""
+def spot_configuration() -> SpotConfiguration:
+    """SPOT's configuration as ``spot reference`` plans with it."""
     from ..reference.spot import SpotConfiguration
 
     return SpotConfiguration(config_records)
 
 
-def planned_config_shas(o: Any) -> dict[str, str]:
+def planned_config_shas(o: Options) -> dict[str, str]:
     """The configuration hash each variant of a reference plan will record, as ``spot reference`` reuses by."""
-    return spot_configuration().config_shas(o)  # type: ignore[no-any-return]
+    return spot_configuration().config_shas(o)
 
 
-def with_backbone_caching(o: Any) -> Any:
+def with_backbone_caching(o: Options) -> Options:
     """``o`` with ``cached_features`` set from its preset's configuration, as ``spot reference`` plans it."""
     return spot_configuration().with_backbone_caching(o)
 

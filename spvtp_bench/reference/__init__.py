@@ -1,10 +1,11 @@
 """Regenerate the committed reference results and the README passages that quote them.
 
 Everything under ``reference_results/synthetic-<scale>/`` and every generated block of ``README.md`` comes from
-:func:`regenerate` (``baselines``), ``spot.regenerate`` (SPOT's runs, ``spot/``) and :func:`readme_blocks`
-(``readme``); nothing is typed in by hand. This package stands above ``demo``: it orchestrates whole commands.
-``tests/test_reference.py`` runs the same code on the tiny scale and compares with the committed files, and
-checks that the README's blocks are the rendering of the committed JSON.
+:func:`regenerate` (``baselines``), ``spot.regenerate`` (SPOT's runs, ``spot/``), ``lerobot.regenerate``
+(LeRobot's, ``lerobot/``) and :func:`readme_blocks` (``readme``); nothing is typed in by hand. This package
+stands above ``demo``: it orchestrates whole commands. ``tests/test_reference.py`` runs the same code on the tiny
+scale and compares with the committed files, and checks that the README's blocks are the rendering of the
+committed JSON.
 
 Regenerate (see CONTRIBUTING.md, "Golden files")::
 
@@ -14,7 +15,14 @@ Regenerate (see CONTRIBUTING.md, "Golden files")::
 
 - ``baselines``: the simple baselines' folder (``<baseline>.json``, ``stats.json``, ``timing.json``,
   ``interventions/``), the frozen synthetic manifests, and the README passages that quote them.
-- ``spot``: SPOT's reference runs: the plan of commands, running it, collecting ``spot/``, its README blocks.
+- ``plan``: the plan engine the reference runs share: a plan's steps (commands), the runner (resumable, the
+  trainings ``--jobs`` at a time, timed), ``commands.md``, the committed folder written whole.
+- ``spot``: SPOT's reference runs on the engine: the plan, its rules of completeness, reusing committed runs,
+  collecting ``spot/``, verifying one run, its README blocks.
+- ``lerobot``: LeRobot's round trip on the engine: the plan, ``lerobot-train``'s resume, collecting ``lerobot/``,
+  verifying one run, its README blocks.
+- ``request``: what ``spot reference`` and ``lerobot reference`` ask for, checked, then run.
+- ``verify``: how far a retrained run is from the committed one; ``probe``: the probe's README block.
 - ``readme``: every generated README block, and rewriting them in place.
 """
 
