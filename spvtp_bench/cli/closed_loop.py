@@ -130,3 +130,30 @@ def calibrate_command(**kw: Any) -> None:
         click.echo(f"{row['check']}: success {100 * row['success']:.1f}% ({row['n']} rollouts; "
                    f"{row['expect']})")
     click.echo(f"wrote {Path(kw['out']) / 'calibration.json'}")
+
+
+@command.command("reference")
+@click.option("--scale", default="small", show_default=True, type=click.Choice(["tiny", "small"]))
+@click.option("--work", required=True, type=click.Path(file_okay=False),
+              help="Work folder (share the SPOT reference's: its finished checkpoints are used).")
+@click.option("--jobs", default=1, show_default=True, help="Trainings at a time.")
+@click.option("--threads", default=1, show_default=True, help="Threads per training and rollout.")
+@click.option("--no-train", "no_train", is_flag=True, help="Train nothing: models without a checkpoint stay missing.")
+@click.option("--resamples", default=10_000, show_default=True, help="Bootstrap resamples of the agreement.")
+@click.option("--dry-run", is_flag=True, help="Print the commands and stop.")
+@click.option("--collect-only", is_flag=True, help="Only write the reference folder from what is finished.")
+def reference_command(scale: str, work: str, jobs: int, threads: int, no_train: bool, resamples: int, dry_run: bool,
+                      collect_only: bool) -> None:
+    """Roll every reference model out in the synthetic twin and write reference_results/synthetic-SCALE/closed-loop/:
+    the calibration, each model's rollouts and open-loop score, the agreement of the open-loop metrics with
+    closed-loop success, and the paper's findings in the loop. Resumable; a model not finished is listed as such."""
+    from ..reference import closed_loop as ref
+
+    o = ref.Options(scale=scale, train=not no_train, threads=threads, resamples=resamples)
+    if dry_run:
+        click.echo(ref.commands_text(o, work))
+        return
+    if not collect_only:
+        ref.run_plan(o, work, jobs=jobs, echo=click.echo)
+    dest = ref.collect(o, work)
+    click.echo(f"wrote {dest}")
