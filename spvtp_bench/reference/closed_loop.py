@@ -111,11 +111,12 @@ def finished_run(run_dir: Path) -> bool:
 
 
 def checkpoint(work: Path, m: Model, seed: int) -> tuple[str, str]:
-    """(the run folder with ``{W}``, where it comes from): the SPOT plan's when finished, else this plan's."""
+    """(the run folder with ``{W}``, where it comes from): the SPOT plan's when it holds a training of its own
+    (finished, or still running there: never start a second training of it), else this plan's."""
     from .spot import run_name
 
     spot = f"{W}/runs/{m.tag}{run_name(m.variant, seed)}"
-    if finished_run(Path(spot.replace(W, str(work)))):
+    if (Path(spot.replace(W, str(work))) / "run.json").is_file():
         return spot, "spot reference"
     return f"{W}/{FOLDER}/runs/{m.tag}{run_name(m.variant, seed)}", FOLDER
 
@@ -148,7 +149,7 @@ def plan(o: Options, work: str | Path) -> list[Step]:
     for m in models():
         for s in m.seeds if m.predictor == "spot" and o.train else ():
             run, source = checkpoint(work, m, s)
-            if source == FOLDER and run not in trains:
+            if source == FOLDER and run not in trains:  # a SPOT plan's training is left to that plan
                 trains[run] = Step("train", ("spot", "train", *common, "--variant", m.variant, "--seed", str(s),
                                              "--preset", str(m.preset), "--threads", str(o.threads), "--quiet",
                                              "--out", run, "--resume"), name=f"train-{Path(run).name}-{m.preset}")
