@@ -1,0 +1,54 @@
+"""The closed-loop reference plan: its commands, and end to end at tiny (the simple baselines only: no SPOT
+checkpoint exists there, so those models are listed as missing, and the agreement is over the baselines)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from spvtp_bench.reference import closed_loop as ref
+
+
+def test_the_plan_names_every_model_and_trains_only_what_the_spot_plan_does_not(tmp_path: Path) -> None:
+    names = [m.name for m in ref.models()]
+    assert len(names) == len(set(names)) == 5 + 7 + 4 + 4
+    steps = ref.plan(ref.Options(scale="tiny"), tmp_path)
+    trains = [s for s in steps if s.stage == "train"]
+    assert len(trains) == 7 + 4 * 3  # every SPOT checkpoint, none trained by a SPOT plan here
+    run = tmp_path / "runs" / "bbox-s42"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text("{}")  # the SPOT plan trains it (running or finished): never a second training
+    again = [s for s in ref.plan(ref.Options(scale="tiny"), tmp_path) if s.stage == "train"]
+    assert len(again) == len(trains) - 1
+    assert all("$W/runs/bbox-s42" not in s.shown() for s in again)
+    assert not [s for s in ref.plan(ref.Options(scale="tiny", train=False), tmp_path) if s.stage == "train"]
+    rollouts = [s for s in steps if s.stage == "rollout"]
+    assert len(rollouts) == 5 + 7 + 4 * 3 + 4
+    assert any("--condition swap" in s.shown() for s in rollouts)
+
+
+@pytest.mark.slow
+def test_end_to_end_at_tiny_without_trainings(tmp_path: Path) -> None:
+    work, root = tmp_path / "w", tmp_path / "reference_results"
+    o = ref.Options(scale="tiny", train=False)
+    lines: list[str] = []
+    ref.run_plan(o, work, echo=lines.append)
+    assert any("not yet (no finished checkpoint" in x for x in lines)
+    dest = ref.collect(o, work, reference_root=root, n_resamples=200)
+    listed = json.loads((dest / "models.json").read_text())["models"]
+    assert [m["model"] for m in listed if m["finished"]] == list(ref.BASELINES)
+    ag = json.loads((dest / "agreement.json").read_text())
+    assert ag["n_models"] == 5 and [r["metric"] for r in ag["metrics"]] == ["fde_cm", "pos_l2_cm", "s10_pct",
+                                                                           "combined10_pct"]
+    assert json.loads((dest / "calibration" / "calibration.json").read_text())["checks"][0]["check"] == "replay"
+    assert (dest / "models" / "zero-motion" / "seed0" / "rollouts.parquet").is_file()
+    findings = json.loads((dest / "findings.json").read_text())["findings"]
+    assert all("missing" in f for f in findings)  # every finding needs SPOT
+    text = ref.readme_block(dest)
+    assert "| zero-motion | `vision_bbox_and_bbox` | correct | 0 |" in text and "not finished yet" in text
+    assert str(work) not in (dest / "models.json").read_text() + (dest / "commands.md").read_text()
+    lines.clear()
+    ref.run_plan(o, work, echo=lines.append)  # a rerun does nothing new
+    assert not any(x.startswith("$ ") for x in lines)
