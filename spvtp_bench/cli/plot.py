@@ -126,3 +126,13 @@ def rollouts(runs: tuple[str, ...], out: str, episode: str | None, data_root: st
     from ..reporting.rollouts import plot_rollouts
 
     _done(plot_rollouts(list(runs), out, episode=episode, data_root=data_root))
+
+
+@command.command("agreement")
+@click.argument("folder", type=click.Path())
+@_out_option
+def agreement(folder: str, out: str) -> None:
+    """A closed-loop reference folder: each open-loop metric against closed-loop success, one point per model."""
+    from ..reporting.rollouts import plot_agreement
+
+    _done(plot_agreement(folder, out))

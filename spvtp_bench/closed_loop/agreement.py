@@ -185,3 +185,17 @@ def paired_success(a: ModelRecord, b: ModelRecord, n_resamples: int = 10_000, se
     return {"a": a.name, "b": b.name, "seeds": [list(a.seeds[:S]), list(b.seeds[:S])],
             "difference_pp": float(r.point[0]), "lo": float(r.lo[0]), "hi": float(r.hi[0]),
             "excludes_zero": bool(r.excludes_zero[0])}
+
+
+def model_intervals(m: ModelRecord, n_resamples: int = 2_000, seed: int = 0) -> dict[str, tuple[float, float]]:
+    """95% episode-bootstrap intervals of one model's success rate and of each open-loop metric (the bars of the
+    agreement figure), by column name and ``success``."""
+    E = len(m.episodes)
+    _, ep_idx = draw_resamples(n_resamples, 1, E, seed)
+    M = np.zeros((n_resamples, E))
+    np.add.at(M, (np.repeat(np.arange(n_resamples), E), ep_idx.ravel()), 1.0)
+    out = {"success": tuple(np.percentile(M @ m.success.mean(0) / E, [2.5, 97.5]))}
+    for column, _, _ in OPEN_LOOP_METRICS:
+        v = (M @ m.open_sums[column]) / (M @ m.open_counts)
+        out[column] = tuple(np.percentile(v, [2.5, 97.5]))
+    return {k: (float(a), float(b)) for k, (a, b) in out.items()}

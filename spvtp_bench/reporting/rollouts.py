@@ -106,3 +106,45 @@ def _circle(x: float, z: float, r: float) -> Any:
     from matplotlib.patches import Circle
 
     return Circle((x, z), r, fill=False, ls="--", color="tab:green")
+
+
+def plot_agreement(folder: str | Path, out: str | Path) -> list[Path]:
+    """OUT/closed-loop-agreement.png/.pdf from a ``closed-loop reference`` folder: each open-loop metric (x) against
+    closed-loop success (y), one point per model with the correct prompt, 95% episode-bootstrap intervals as bars,
+    Spearman's rho in each panel's title."""
+    import pandas as pd
+
+    from ..closed_loop.agreement import OPEN_LOOP_METRICS, model_intervals, model_record
+
+    folder = Path(folder).expanduser()
+    if not (folder / "agreement.json").is_file():
+        raise ConfigError(f"{folder} holds no agreement.json", where=str(folder),
+                          fix="pass a reference_results/synthetic-<scale>/closed-loop folder")
+    ag = json.loads((folder / "agreement.json").read_text())
+    listed = json.loads((folder / "models.json").read_text())["models"]
+    recs = []
+    for e in listed:
+        if not e["finished"] or e["condition"] != "correct":
+            continue
+        rows = [r for s in e["seeds"] for r in read_rollouts(folder / "models" / e["model"] / f"seed{s}")]
+        ps = pd.read_parquet(folder / "open-loop" / e["model"] / "per_sample.parquet")
+        recs.append(model_record(e["model"], ps, rows))
+    by = {r["metric"]: r for r in ag.get("metrics", [])}
+    fig = new_figure(14.0, 4.2)
+    axes = fig.subplots(1, len(OPEN_LOOP_METRICS), sharey=True)
+    for ax, (column, label, _) in zip(axes, OPEN_LOOP_METRICS):
+        for rec in recs:
+            iv = model_intervals(rec)
+            x, y = rec.open_metric(column), 100 * rec.success_rate
+            ax.errorbar([x], [y], xerr=[[x - iv[column][0]], [iv[column][1] - x]],
+                        yerr=[[y - 100 * iv["success"][0]], [100 * iv["success"][1] - y]], fmt="o", ms=4,
+                        capsize=2, label=rec.name)
+        rho = by.get(column, {}).get("spearman", {}).get("point")
+        ax.set_title(f"{label}: Spearman {rho:.2f}" if rho is not None else label, fontsize=9)
+        ax.set_xlabel(f"open-loop {label}")
+    axes[0].set_ylabel("closed-loop success (%)")
+    axes[-1].legend(fontsize=6, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    try:
+        return save_figure(fig, out, "closed-loop-agreement")
+    finally:
+        close(fig)

@@ -49,6 +49,15 @@ def test_end_to_end_at_tiny_without_trainings(tmp_path: Path) -> None:
     text = ref.readme_block(dest)
     assert "| zero-motion | `vision_bbox_and_bbox` | correct | 0 |" in text and "not finished yet" in text
     assert str(work) not in (dest / "models.json").read_text() + (dest / "commands.md").read_text()
+    from click.testing import CliRunner
+
+    from spvtp_bench.cli import main
+
+    r = CliRunner().invoke(main, ["plot", "agreement", str(dest), "--out", str(tmp_path / "fig")])
+    assert r.exit_code == 0, r.output
+    assert (tmp_path / "fig" / "closed-loop-agreement.png").read_bytes()[:4] == b"\x89PNG"
+    bad = CliRunner().invoke(main, ["plot", "agreement", str(tmp_path), "--out", str(tmp_path / "f2")])
+    assert bad.exit_code != 0 and "holds no agreement.json" in bad.output
     lines.clear()
     ref.run_plan(o, work, echo=lines.append)  # a rerun does nothing new
     assert not any(x.startswith("$ ") for x in lines)
