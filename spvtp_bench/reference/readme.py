@@ -10,6 +10,7 @@ from pathlib import Path
 from ..io import atomic_write_text
 from ..paths import README, REFERENCE_ROOT
 from .baselines import INTERVENTION_MODEL, intervention_sentence, reference_table, scale_dir, stats_sentence
+from .closed_loop import readme_block as closed_loop_block
 from .lerobot import lerobot_blocks
 from .probe import probe_blocks
 from .spot import spot_blocks
@@ -28,6 +29,10 @@ def readme_blocks(reference_root: str | Path = REFERENCE_ROOT) -> dict[str, str]
     blocks.update(spot_blocks(reference_root))
     blocks.update(lerobot_blocks(reference_root))
     blocks.update(probe_blocks(reference_root))
+    for scale in ("small",):
+        cl = scale_dir(scale, reference_root) / "closed-loop"
+        if (cl / "agreement.json").is_file():
+            blocks[f"closed-loop-{scale}"] = closed_loop_block(cl)
     return blocks
 
 
