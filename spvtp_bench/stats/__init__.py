@@ -1,6 +1,8 @@
-"""Multi-seed aggregation and the hierarchical paired bootstrap."""
+"""Multi-seed aggregation, the pairing of two sets of per-sample values, and the hierarchical paired bootstrap."""
 
 from .bootstrap import BootstrapResult, draw_resamples, episode_totals, paired_bootstrap
+from .pairing import PairedValues, SeedSet, UnpairedSeeds, UnpairedSeedsError, pair
 from .seeds import mean_std_over_seeds
 
-__all__ = ["BootstrapResult", "draw_resamples", "episode_totals", "mean_std_over_seeds", "paired_bootstrap"]
+__all__ = ["BootstrapResult", "PairedValues", "SeedSet", "UnpairedSeeds", "UnpairedSeedsError", "draw_resamples",
+           "episode_totals", "mean_std_over_seeds", "pair", "paired_bootstrap"]
