@@ -1,8 +1,8 @@
 """Score predictions files: every metric overall, per scene and per condition, over seeds; compare two sets.
 
-``score`` is what ``spvtp-bench score`` calls and ``compare`` what ``spvtp-bench compare`` calls (the paired
-bootstrap arithmetic itself is ``stats.bootstrap``). Both read files through ``expand_paths``, ``resolve_gt``
-and ``validated``, and score a condition through ``condition_values``.
+``score`` is what ``spvtp-bench score`` calls and ``compare`` what ``spvtp-bench compare`` calls (the pairing of
+seeds and samples is ``stats.pairing``, the paired bootstrap arithmetic ``stats.bootstrap``). Both read files
+through ``expand_paths``, ``resolve_gt`` and ``validated``, and score a condition through ``condition_values``.
 
 Outputs of ``score`` are groups written by ``write_outputs``: per scope (``all`` and each scene) a
 ``summary.json`` and a ``metrics.csv``, and one ``per_sample.parquet``. A further group (per phase, say) is a
@@ -38,7 +38,17 @@ from .metrics.core import (
     summarize,
     values_from_errors,
 )
-from .stats.bootstrap import paired_bootstrap
+from .stats.bootstrap import BootstrapResult, paired_bootstrap
+from .stats.pairing import (
+    PairedValues,
+    SeedSet,
+    UnpairedSeeds,
+    UnpairedSeedsError,
+    common_rows,
+    pair,
+    row_positions,
+    seed_list,
+)
 from .stats.seeds import mean_std_over_seeds
 from .submission import (
     DEFAULT_CONDITION,
@@ -182,30 +192,14 @@ class ConditionValues:
     errors: list[dict[str, np.ndarray]]
 
 
-def _seed_list(seeds: Sequence[int | None]) -> str:
-    return ", ".join(str(s) for s in sorted(seeds, key=lambda s: (s is None, s)))
-
-
-def _at_seeds(cv: ConditionValues, keep: set[int | None]) -> ConditionValues:
-    """``cv`` restricted to the seeds in ``keep`` (on the rows all its seeds covered)."""
-    idx = [i for i, s in enumerate(cv.seeds) if s in keep]
-    return ConditionValues(cv.condition, [cv.seeds[i] for i in idx], cv.rows, cv.values[idx],
-                           [cv.errors[i] for i in idx])
-
-
 def condition_values(preds: Predictions, gt: GroundTruth, condition: str) -> ConditionValues:
     """Score every seed of one condition on the samples all its seeds cover (``rows``, sorted)."""
     seeds = preds.seeds(condition)
-    rows = preds.groups[(condition, seeds[0])][0]
-    for s in seeds[1:]:
-        rows = np.intersect1d(rows, preds.groups[(condition, s)][0])
-    rows = np.unique(rows).astype(np.int64)
+    rows = common_rows(*(preds.groups[(condition, s)][0] for s in seeds))
     vals, errs = [], []
     for s in seeds:
         r, acts = preds.groups[(condition, s)]
-        order = np.argsort(r, kind="stable")
-        aligned = acts[order[np.searchsorted(r, rows, sorter=order)]]
-        err = per_sample_errors(aligned, gt.actions[rows])
+        err = per_sample_errors(acts[row_positions(r, rows)], gt.actions[rows])
         errs.append(err)
         vals.append(values_from_errors(err))
     return ConditionValues(condition, seeds, rows, np.stack(vals), errs)
@@ -477,6 +471,126 @@ def _unsigned_zero(x: Any) -> float:
     return float(x) + 0.0
 
 
+@dataclass(frozen=True)
+class ComparedSides:
+    """The two sides of a comparison, validated: each side's files, predictions and condition."""
+
+    gt: GroundTruth
+    files_a: list[Path]
+    files_b: list[Path]
+    preds_a: Predictions
+    preds_b: Predictions
+    condition_a: str
+    condition_b: str
+
+
+def compared_sides(a: str | Path, b: str | Path, gt_dir: str | Path | None, condition: str | None,
+                   condition_b: str | None, allow_partial: bool) -> ComparedSides:
+    """Read and validate both sides of ``compare`` and choose their conditions (see ``compare``'s arguments).
+
+    Raises:
+        SubmissionError: a side without rows for its condition, or the same predictions under the same condition.
+    """
+    files_a, files_b = expand_paths([a]), expand_paths([b])
+    gt = resolve_gt(list(files_a), gt_dir)
+    pa_, pb_ = validated(files_a, gt, allow_partial), validated(files_b, gt, allow_partial)
+    cond_a = condition or primary_condition(pa_.conditions)
+    cond_b = condition_b or (condition if condition else primary_condition(pb_.conditions))
+    for name, p, c, path in (("A", pa_, cond_a, a), ("B", pb_, cond_b, b)):
+        if c not in p.conditions:
+            raise SubmissionError(f"{name} has no rows for condition {c!r} (it has {', '.join(p.conditions)})",
+                                  where=str(path), fix="pass --condition (A) / --condition-b (B) naming one it has")
+    if [str(f) for f in files_a] == [str(f) for f in files_b] and cond_a == cond_b:
+        raise SubmissionError(f"A and B are the same predictions under the same condition {cond_a!r}",
+                              where=str(a), fix="compare two models, or two conditions with --condition-b")
+    return ComparedSides(gt, files_a, files_b, pa_, pb_, cond_a, cond_b)
+
+
+def pair_conditions(cva: ConditionValues, cvb: ConditionValues,
+                    common_seeds: bool) -> tuple[PairedValues, list[str]]:
+    """A's and B's values paired by ``stats.pairing.pair`` (the same seeds, or with ``common_seeds`` the seeds both
+    have; the samples both cover), and the warning that names the seeds left out (empty when none is).
+
+    Raises:
+        SubmissionError: the seeds differ (without ``common_seeds``) or share none.
+    """
+    unpaired = UnpairedSeeds.COMMON if common_seeds else UnpairedSeeds.REFUSE
+    try:
+        paired = pair(SeedSet(tuple(cva.seeds), cva.rows, cva.values), SeedSet(tuple(cvb.seeds), cvb.rows, cvb.values),
+                      unpaired)
+    except UnpairedSeedsError as exc:
+        raise SubmissionError(
+            exc.what, fix="give both models predictions for the same seed values (the seed column or one file per seed)"
+            + ("" if common_seeds or not exc.common else f", or pass --common-seeds to compare at {seed_list(exc.common)} "
+               "only")) from None
+    if set(cva.seeds) == set(cvb.seeds):
+        return paired, []
+    both = set(paired.seeds or ())
+    return paired, [f"compared at the seeds both have, {seed_list(both)} (A also has "
+                    f"{seed_list(set(cva.seeds) - both) or 'none'}, B also has {seed_list(set(cvb.seeds) - both) or 'none'})"]
+
+
+def shared_episodes(gt: GroundTruth, rows: np.ndarray, allow_few_episodes: bool) -> tuple[np.ndarray, int, bool]:
+    """(n,) episode index (0..E-1) of each of the compared ``rows``, E, and whether E < ``MIN_EPISODES``.
+
+    Raises:
+        SubmissionError: fewer than ``MIN_EPISODES`` episodes, unless ``allow_few_episodes``.
+    """
+    _, ep_idx = np.unique(gt.episode_keys[rows].astype(str), return_inverse=True)
+    n_episodes = int(ep_idx.max() + 1)
+    few = n_episodes < MIN_EPISODES
+    if few and not allow_few_episodes:
+        raise SubmissionError(
+            f"only {n_episodes} validation episodes are shared; an episode bootstrap needs at least {MIN_EPISODES} "
+            "for a trustworthy interval",
+            fix="compare on a larger validation split, or pass --allow-few-episodes to get a flagged interval")
+    return ep_idx, n_episodes, few
+
+
+def interval_metrics(r: BootstrapResult, few_episodes: bool) -> dict[str, dict[str, Any]]:
+    """Every metric's ``delta``, 95% interval, ``zero_width`` and ``excludes_zero`` from one bootstrap.
+
+    A group over fewer than ``MIN_EPISODES`` episodes (``few_episodes``) is never called significant: with one or
+    two episodes the resampled interval collapses onto the point estimate; a zero-width interval never is
+    (``BootstrapResult.excludes_zero``), the overall one included.
+    """
+    return {k: {"delta": _unsigned_zero(r.point[j]), "ci_low": _unsigned_zero(r.lo[j]),
+                "ci_high": _unsigned_zero(r.hi[j]), "zero_width": bool(r.zero_width[j]),
+                "excludes_zero": bool(r.excludes_zero[j]) and not few_episodes} for j, k in enumerate(VALUE_KEYS)}
+
+
+def group_intervals(masks: dict[str, np.ndarray], paired: PairedValues, ep_idx: np.ndarray, resamples: int,
+                    seed: int) -> dict[str, Any]:
+    """One bootstrap per named (N,) mask over the GT rows, on the paired samples in it (flagged when few)."""
+    out: dict[str, Any] = {}
+    for name, mask in masks.items():
+        sel = np.asarray(mask, dtype=bool)[paired.rows]
+        if not sel.any():
+            out[name] = {"n_samples": 0, "n_episodes": 0, "few_episodes": True, "metrics": None}
+            continue
+        _, g_ep = np.unique(ep_idx[sel], return_inverse=True)
+        g_res = paired_bootstrap(paired.a[:, sel], paired.b[:, sel], g_ep, n_resamples=resamples, seed=seed)
+        g_few = bool(g_ep.max() + 1 < MIN_EPISODES)
+        out[name] = {"n_samples": int(sel.sum()), "n_episodes": int(g_ep.max() + 1), "few_episodes": g_few,
+                     "metrics": interval_metrics(g_res, g_few)}
+    return out
+
+
+def compare_warnings(n_episodes: int, n_samples: int, n_total: int, metrics: dict[str, dict[str, Any]]) -> list[str]:
+    """The warnings of a comparison about its size: few episodes, partial coverage, zero-width intervals."""
+    warnings = []
+    if n_episodes < MIN_EPISODES:
+        warnings.append(f"interval over {n_episodes} validation episodes, fewer than the minimum of {MIN_EPISODES}: "
+                        "not trustworthy")
+    if n_samples < n_total:
+        warnings.append(f"partial: compared on {n_samples} of {n_total} samples (those both A and B cover)")
+    flat = [k for k, m in metrics.items() if m["zero_width"] and (m["ci_low"] > 0 or m["ci_high"] < 0)]
+    if flat:
+        warnings.append(f"zero-width interval for {', '.join(flat)}: every resample gave the same difference (e.g. one "
+                        "episode under one seed), so it is never marked as excluding zero")
+    return warnings
+
+
 def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resamples: int = 10_000, seed: int = 0,
             condition: str | None = None, condition_b: str | None = None, allow_partial: bool = False,
             allow_few_episodes: bool = False, out: str | Path | None = None,
@@ -496,104 +610,41 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
             its own bootstrap on the shared samples in it, under ``result["groups"]``.
         common_seeds: where A and B were run at different seeds, compare them at the seeds both have (named in
             a warning) instead of refusing them as unpaired.
+
+    The stages: ``compared_sides`` (read, validate), ``condition_values`` (score), ``pair_conditions`` (the
+    pairing rule of ``stats.pairing``), ``shared_episodes``, ``paired_bootstrap`` overall and per group
+    (``group_intervals``), ``compare_warnings``.
     """
     check_bootstrap_options(resamples, seed)
     if out is not None:
         check_compare_output(out, (a, b, gt_dir))
-    files_a, files_b = expand_paths([a]), expand_paths([b])
-    gt = resolve_gt(list(files_a), gt_dir)
-    pa_, pb_ = validated(files_a, gt, allow_partial), validated(files_b, gt, allow_partial)
-    cond_a = condition or primary_condition(pa_.conditions)
-    cond_b = condition_b or (condition if condition else primary_condition(pb_.conditions))
-    for name, p, c, path in (("A", pa_, cond_a, a), ("B", pb_, cond_b, b)):
-        if c not in p.conditions:
-            raise SubmissionError(f"{name} has no rows for condition {c!r} (it has {', '.join(p.conditions)})",
-                                  where=str(path), fix="pass --condition (A) / --condition-b (B) naming one it has")
-    if [str(f) for f in files_a] == [str(f) for f in files_b] and cond_a == cond_b:
-        raise SubmissionError(f"A and B are the same predictions under the same condition {cond_a!r}",
-                              where=str(a), fix="compare two models, or two conditions with --condition-b")
+    sides = compared_sides(a, b, gt_dir, condition, condition_b, allow_partial)
+    gt, pa_, pb_, cond_a, cond_b = sides.gt, sides.preds_a, sides.preds_b, sides.condition_a, sides.condition_b
     cva, cvb = condition_values(pa_, gt, cond_a), condition_values(pb_, gt, cond_b)
-    rules = rule_notes([*files_a, *files_b])
-    seed_note = []
-    if set(cva.seeds) != set(cvb.seeds):
-        both = set(cva.seeds) & set(cvb.seeds)
-        if not common_seeds or not both:
-            raise SubmissionError(
-                f"seeds are unpaired: A has {_seed_list(cva.seeds)}, B has {_seed_list(cvb.seeds)}"
-                + (" and they share none" if common_seeds else ""),
-                fix="give both models predictions for the same seed values (the seed column or one file per seed)"
-                    + ("" if common_seeds or not both else
-                       f", or pass --common-seeds to compare at {_seed_list(list(both))} only"))
-        seed_note = [f"compared at the seeds both have, {_seed_list(list(both))} (A also has "
-                     f"{_seed_list(list(set(cva.seeds) - both)) or 'none'}, B also has "
-                     f"{_seed_list(list(set(cvb.seeds) - both)) or 'none'})"]
-        cva, cvb = _at_seeds(cva, both), _at_seeds(cvb, both)
-    common = np.intersect1d(cva.rows, cvb.rows)
+    rules = rule_notes([*sides.files_a, *sides.files_b])
+    paired, seed_note = pair_conditions(cva, cvb, common_seeds)
+    common = paired.rows
     if len(common) == 0:
         raise SubmissionError("A and B share no scored samples", fix="score both on the same protocol")
-    _, ep_idx = np.unique(gt.episode_keys[common].astype(str), return_inverse=True)
-    n_episodes = int(ep_idx.max() + 1)
-    few = n_episodes < MIN_EPISODES
-    if few and not allow_few_episodes:
-        raise SubmissionError(
-            f"only {n_episodes} validation episodes are shared; an episode bootstrap needs at least {MIN_EPISODES} "
-            "for a trustworthy interval",
-            fix="compare on a larger validation split, or pass --allow-few-episodes to get a flagged interval")
-
-    def aligned(cv: ConditionValues) -> np.ndarray:
-        pos = np.searchsorted(cv.rows, common)
-        order = sorted(range(len(cv.seeds)), key=lambda i: (cv.seeds[i] is None, cv.seeds[i]))
-        return cv.values[order][:, pos]
-
-    va, vb = aligned(cva), aligned(cvb)
-    res = paired_bootstrap(va, vb, ep_idx, n_resamples=resamples, seed=seed)
-
-    def as_metrics(r: Any, few_episodes: bool) -> dict[str, Any]:
-        # a group over fewer than MIN_EPISODES episodes (flagged) is never called significant: with one or two
-        # episodes the resampled interval collapses onto the point estimate; a zero-width interval never is
-        # (BootstrapResult.excludes_zero), the overall one included
-        return {k: {"delta": _unsigned_zero(r.point[j]), "ci_low": _unsigned_zero(r.lo[j]),
-                    "ci_high": _unsigned_zero(r.hi[j]), "zero_width": bool(r.zero_width[j]),
-                    "excludes_zero": bool(r.excludes_zero[j]) and not few_episodes} for j, k in enumerate(VALUE_KEYS)}
-
-    metrics = as_metrics(res, False)  # the overall interval: refused when few unless the user asked for it, then flagged
-    group_results: dict[str, Any] = {}
-    for name, mask in (groups(gt) if groups is not None else {}).items():
-        sel = np.asarray(mask, dtype=bool)[common]
-        if not sel.any():
-            group_results[name] = {"n_samples": 0, "n_episodes": 0, "few_episodes": True, "metrics": None}
-            continue
-        _, g_ep = np.unique(ep_idx[sel], return_inverse=True)
-        g_res = paired_bootstrap(va[:, sel], vb[:, sel], g_ep, n_resamples=resamples, seed=seed)
-        g_few = bool(g_ep.max() + 1 < MIN_EPISODES)
-        group_results[name] = {"n_samples": int(sel.sum()), "n_episodes": int(g_ep.max() + 1),
-                               "few_episodes": g_few, "metrics": as_metrics(g_res, g_few)}
+    ep_idx, n_episodes, few = shared_episodes(gt, common, allow_few_episodes)
+    res = paired_bootstrap(paired.a, paired.b, ep_idx, n_resamples=resamples, seed=seed)
+    metrics = interval_metrics(res, False)  # the overall interval: refused when few unless asked for, then flagged
     n_total = len(gt.sample_ids)
-    warnings = []
-    if few:
-        warnings.append(f"interval over {n_episodes} validation episodes, fewer than the minimum of {MIN_EPISODES}: "
-                        "not trustworthy")
-    if len(common) < n_total:
-        warnings.append(f"partial: compared on {len(common)} of {n_total} samples (those both A and B cover)")
-    flat = [k for k, m in metrics.items() if m["zero_width"] and (m["ci_low"] > 0 or m["ci_high"] < 0)]
-    if flat:
-        warnings.append(f"zero-width interval for {', '.join(flat)}: every resample gave the same difference (e.g. one "
-                        "episode under one seed), so it is never marked as excluding zero")
-    warnings += seed_note + rules
     result = {
         "tool_version": __version__, "protocol_id": gt.protocol_id,
         "model_a": pa_.model, "model_b": pb_.model, "variant_a": pa_.variant, "variant_b": pb_.variant,
         "label_a": f"{pa_.label} [{cond_a}]", "label_b": f"{pb_.label} [{cond_b}]",
         "condition": cond_a if cond_a == cond_b else f"{cond_a} vs {cond_b}", "condition_a": cond_a,
-        "condition_b": cond_b, "seeds": sorted(cva.seeds, key=lambda s: (s is None, s)),
+        "condition_b": cond_b, "seeds": list(paired.seeds or ()),
         "n_samples": int(len(common)), "n_episodes": n_episodes, "min_episodes": MIN_EPISODES, "few_episodes": few,
         "coverage": _coverage(len(common), n_total),
         "coverage_a": _coverage(len(cva.rows), n_total), "coverage_b": _coverage(len(cvb.rows), n_total),
-        "partial": len(common) < n_total, "warnings": warnings,
+        "partial": len(common) < n_total,
+        "warnings": compare_warnings(n_episodes, len(common), n_total, metrics) + seed_note + rules,
         "resamples": resamples, "seed": seed, "level": 0.95, "difference": "A - B", "metrics": metrics,
     }
     if groups is not None:
-        result["groups"] = group_results
+        result["groups"] = group_intervals(groups(gt), paired, ep_idx, resamples, seed)
     if out is not None:
         atomic_write_json(Path(out).expanduser(), result)
     return result

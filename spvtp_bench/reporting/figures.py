@@ -661,22 +661,18 @@ def plot_horizon(models: Sequence[str | Path], out: str | Path, gt_dir: str | Pa
 
 
 def model_effects(preds: Any, gt: Any, resamples: int, seed: int) -> dict[str, dict[str, Any]]:
-    """Every condition's FDE change against the correct prompt with its paired bootstrap interval."""
+    """Every condition's FDE change against the correct prompt with its paired bootstrap interval, on the samples
+    every condition covers (``stats.pairing.common_rows``; seeds paired as ``ranking.condition_effects`` pairs)."""
     from ..metrics.core import VALUE_KEYS
     from ..scoring import condition_values
+    from ..stats.pairing import common_rows
     from .ranking import condition_effects
 
     j = VALUE_KEYS.index("fde_cm")
-    N = len(gt.sample_ids)
-    values = {}
-    for c in preds.conditions:
-        cv = condition_values(preds, gt, c)
-        arr = np.full((len(cv.seeds), N), np.nan)
-        arr[:, cv.rows] = cv.values[..., j]
-        values[c] = (tuple(cv.seeds), arr)
-    common = np.all([~np.isnan(v[1]).any(axis=0) for v in values.values()], axis=0)
-    values = {c: (s, a[:, common]) for c, (s, a) in values.items()}
-    return condition_effects(values, gt.episode_keys[common], resamples, seed)
+    cvs = [condition_values(preds, gt, c) for c in preds.conditions]
+    rows = common_rows(*(cv.rows for cv in cvs))
+    values = {cv.condition: (tuple(cv.seeds), cv.values[:, np.searchsorted(cv.rows, rows), j]) for cv in cvs}
+    return condition_effects(values, gt.episode_keys[rows], resamples, seed)
 
 
 def plot_interventions(models: Sequence[str | Path], out: str | Path, gt_dir: str | Path | None = None,

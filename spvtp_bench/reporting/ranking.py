@@ -1,5 +1,7 @@
 """Paired differences, significance tiers and prompt-condition effects: the statistics the leaderboard ranks by and
 the figures draw, computed as ``spvtp-bench compare`` computes one pair (``stats.bootstrap.paired_bootstrap``).
+
+Seeds and samples are paired by ``stats.pairing`` (``seed_key`` is re-exported from there).
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from typing import Any
 import numpy as np
 
 from ..stats.bootstrap import paired_bootstrap
+from ..stats.pairing import UnpairedSeeds, at_seeds, paired_seeds
+from ..stats.pairing import seed_key as seed_key
 from ..submission import DEFAULT_CONDITION, KNOWN_CONDITIONS
 from .text import higher_is_better
 
@@ -35,48 +39,29 @@ class PairResult:
                 "excludes_zero": self.excludes_zero, "paired_on": self.paired_on}
 
 
+#: (seeds (S,), (S, n) per-sample values of one metric under each seed)
 SeedValues = tuple[tuple[int | None, ...], np.ndarray]
-
-
-def seed_key(s: Any) -> tuple[bool, int]:
-    """Sort key of a seed: integers in order, None (no seed column) last."""
-    return (s is None, 0 if s is None else int(s))
-
-
-def _pairing(a: tuple[int | None, ...], b: tuple[int | None, ...]) -> tuple[int | None, ...] | None:
-    """The seeds two sets are paired on (sorted, None last), or None when they share no seed."""
-    common = sorted(set(a) & set(b), key=seed_key)
-    return tuple(common) if common else None
-
-
-def _on_seeds(sv: SeedValues, on: tuple[int | None, ...] | None) -> np.ndarray:
-    """(S', n) values of the seeds ``on`` in that order, or (1, n) per-sample means over seeds when None."""
-    seeds, vals = sv
-    if on is None:
-        return vals.mean(axis=0, keepdims=True)
-    pos = {s: j for j, s in enumerate(seeds)}
-    return vals[[pos[s] for s in on]]
 
 
 def paired_differences(pairs: Sequence[tuple[SeedValues, SeedValues]], episode_idx: np.ndarray, resamples: int,
                        seed: int) -> list[PairResult]:
-    """The hierarchical paired bootstrap of A - B for many pairs, as ``scoring.compare`` pairs two models.
+    """The hierarchical paired bootstrap of A - B for many pairs, each paired by ``stats.pairing``'s rule under
+    ``UnpairedSeeds.COMMON_OR_MEANS``: at the seeds both have, else over each side's per-sample mean over its seeds.
 
     Args:
         pairs: per pair, A's and B's (seeds, (S, n) per-sample values of one metric on the same n samples).
         episode_idx: (n,) episode index (0..E-1) of each sample.
 
-    Pairs that share the same seeds are stacked as the metric axis of one ``paired_bootstrap`` call (its draws
-    depend only on the seed count, the episode count and ``seed``, so each pair gets what ``compare`` gives it);
-    a pair with no common seed is bootstrapped over each side's per-sample mean over its seeds.
+    Pairs paired on the same seeds are stacked as the metric axis of one ``paired_bootstrap`` call (its draws
+    depend only on the seed count, the episode count and ``seed``, so each pair gets what ``compare`` gives it).
     """
     out: list[PairResult | None] = [None] * len(pairs)
     groups: dict[Any, list[int]] = {}
     for i, ((sa, _), (sb, _)) in enumerate(pairs):
-        groups.setdefault(_pairing(sa, sb), []).append(i)
+        groups.setdefault(paired_seeds(sa, sb, UnpairedSeeds.COMMON_OR_MEANS), []).append(i)
     for on, idx in groups.items():
-        A = np.stack([_on_seeds(pairs[i][0], on) for i in idx], axis=-1)
-        B = np.stack([_on_seeds(pairs[i][1], on) for i in idx], axis=-1)
+        A = np.stack([at_seeds(*pairs[i][0], on) for i in idx], axis=-1)
+        B = np.stack([at_seeds(*pairs[i][1], on) for i in idx], axis=-1)
         res = paired_bootstrap(A, B, episode_idx, n_resamples=resamples, seed=seed)
         text = "per-sample seed means (no common seed)" if on is None else \
             "seeds " + ", ".join("none" if s is None else str(s) for s in on)

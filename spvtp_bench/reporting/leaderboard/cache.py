@@ -25,8 +25,8 @@ import numpy as np
 from ... import __version__
 from ...errors import SpvtpError
 from ...io import atomic_write_json, canonical_json, ensure_dir, sha256_bytes, sha256_file
+from ...stats.pairing import seed_key
 from ...submission import GroundTruth, Issue
-from ..ranking import seed_key
 from ..submissions import VariantScore, _clip, _issue, _relative
 
 #: bump when what a cache entry holds changes (2: self-verifying entries, paths relative to the submission)
