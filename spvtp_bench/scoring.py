@@ -62,8 +62,8 @@ from .submission import (
     validate_predictions,
 )
 from .values import quote
+from .wording import SUMMARY_SCHEMA
 
-SUMMARY_SCHEMA = "spvtp-summary"
 SUMMARY_VERSION = 2
 #: what ``+-`` / ``±`` means wherever a mean over seeds is shown
 STD_NOTE = "a ± b: mean and sample standard deviation (ddof = 1) over seeds; no ± with one seed"

@@ -1,11 +1,13 @@
 """The layering of ``spvtp_bench/``, written once: every import (top level, inside a function, under
 ``TYPE_CHECKING``) points down the layers of ``LAYERS``, and no two modules import each other, even through others.
 
-``LAYERS`` runs from the bottom up. Each entry is one layer: the units in it, each a module or a package (a
-package holds every module under it unless a longer unit names one). A module may import modules of its own unit
-and of units in lower layers, never a unit of its own layer or above. A new module lands in the unit of its
-package; a new top-level module or package has to be placed here first. The design behind the order is in
-``../shared/DESIGN.md`` ("Layers point down").
+``LAYERS`` runs from the bottom up. Each entry is one layer: the units in it, each a top-level module or a
+top-level package (folder) of ``spvtp_bench``, so every folder is one layer and the folder tree shows the layers.
+A module may import modules of its own unit and of units in lower layers, never a unit of its own layer or above.
+Inside a folder, ``WITHIN`` orders its modules and sub-folders the same way (bottom up), so a renderer never
+imports another renderer above it. A new module lands in the unit of its folder; a new top-level module or
+package has to be placed here first. The design behind the order is in ``../shared/DESIGN.md`` ("Layers point
+down").
 """
 
 from __future__ import annotations
@@ -25,18 +27,25 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("spvtp_bench.data", "spvtp_bench.metrics", "spvtp_bench.stats"),
     ("spvtp_bench.protocol",),
     ("spvtp_bench.synth", "spvtp_bench.submission"),
+    ("spvtp_bench.wording",),  # metric columns, schema names, condition order, number formats: every renderer's words
     ("spvtp_bench.harness", "spvtp_bench.scoring"),
     ("spvtp_bench.interop",),  # other toolkits' dataset formats (LeRobot): data and harness frames, written out
-    ("spvtp_bench.reporting.text",),  # labels, number formats, terminal tables: every renderer's wording
     ("spvtp_bench.analysis",),
-    ("spvtp_bench.reporting.ranking", "spvtp_bench.reporting.submissions"),
-    ("spvtp_bench.reporting.figures",),
-    ("spvtp_bench.reporting", "spvtp_bench.reporting.leaderboard", "spvtp_bench.reporting.paper"),
+    ("spvtp_bench.reporting",),
     ("spvtp_bench.demo",),
     ("spvtp_bench.reference",),  # regenerates reference_results/ and the README blocks: runs whole commands
     ("spvtp_bench.cli",),
     ("spvtp_bench.__main__",),
 )
+#: the order inside a folder of ``LAYERS``, bottom first: its modules and sub-folders as sub-units (the folder's
+#: ``__init__`` is the sub-unit named after the folder); units in one sub-layer are independent of each other
+WITHIN: dict[str, tuple[tuple[str, ...], ...]] = {
+    "spvtp_bench.reporting": (
+        ("spvtp_bench.reporting.text", "spvtp_bench.reporting.ranking", "spvtp_bench.reporting.submissions"),
+        ("spvtp_bench.reporting.figures",),
+        ("spvtp_bench.reporting", "spvtp_bench.reporting.leaderboard", "spvtp_bench.reporting.paper"),
+    ),
+}
 #: the baselines (``spvtp_baselines``) stand above the harness: only the CLI imports them
 BASELINES = "spvtp_baselines"
 IMPORTS_BASELINES = ("spvtp_bench.cli",)
@@ -97,6 +106,20 @@ def layer_of(unit: str) -> int:
     return next(i for i, layer in enumerate(LAYERS) if unit in layer)
 
 
+def sub_unit_of(module: str, unit: str) -> str | None:
+    """The sub-unit of ``WITHIN[unit]`` that holds ``module`` (the longest naming it or a package above it)."""
+    hits = [u for layer in WITHIN.get(unit, ()) for u in layer if module == u or module.startswith(u + ".")]
+    return max(hits, key=len) if hits else None
+
+
+def sub_layer_of(unit: str, sub: str) -> int:
+    return next(i for i, layer in enumerate(WITHIN[unit]) if sub in layer)
+
+
+def _direction(lower: int, upper: int) -> str:
+    return "its own layer" if lower == upper else "a higher layer"
+
+
 def graph() -> dict[str, list[tuple[str, int]]]:
     known = modules()
     return {name: imports(name, path, known) for name, path in known.items()}
@@ -119,11 +142,20 @@ def layering_problems(edges: dict[str, list[tuple[str, int]]]) -> list[str]:
             if not target.startswith(ROOT) or target == module:
                 continue
             other = unit_of(target)
-            if other is None or other == unit:
+            if other is None:
                 continue
-            if layer_of(other) >= layer_of(unit):
-                where = "its own layer" if layer_of(other) == layer_of(unit) else "a higher layer"
-                problems.append(f"{module}:{line} imports {target} ({other}, {where})")
+            if other != unit:
+                if layer_of(other) >= layer_of(unit):
+                    problems.append(f"{module}:{line} imports {target} ({other}, "
+                                    f"{_direction(layer_of(other), layer_of(unit))})")
+                continue
+            mine, theirs = sub_unit_of(module, unit), sub_unit_of(target, unit)
+            if unit in WITHIN and (mine is None or theirs is None):
+                problems.append(f"{module}:{line}: in no sub-layer of {unit}; add it to WITHIN in tests/test_layering.py")
+            elif mine is not None and theirs is not None and mine != theirs and \
+                    sub_layer_of(unit, theirs) >= sub_layer_of(unit, mine):
+                problems.append(f"{module}:{line} imports {target} ({theirs}, "
+                                f"{_direction(sub_layer_of(unit, theirs), sub_layer_of(unit, mine))} of {unit})")
     return problems
 
 
@@ -176,6 +208,24 @@ def test_the_layers_name_each_unit_once() -> None:
     assert len(units) == len(set(units))
     known = modules()
     assert [u for u in units if u not in known] == []
+    for unit, layers in WITHIN.items():
+        subs = [u for layer in layers for u in layer]
+        assert unit in units and len(subs) == len(set(subs))
+        assert [u for u in subs if u not in known or not (u == unit or u.startswith(unit + "."))] == []
+
+
+def test_every_folder_is_one_layer() -> None:
+    """A unit of ``LAYERS`` is a top-level module or folder, never a module inside a folder, so no folder spans
+    two layers; every module of a folder with a ``WITHIN`` order is in one of its sub-units."""
+    assert [u for layer in LAYERS for u in layer if u != ROOT and u.count(".") != 1] == []
+    for unit in WITHIN:
+        assert [m for m in modules() if m.startswith(unit + ".") and sub_unit_of(m, unit) is None] == []
+
+
+def test_wording_is_below_everything_that_speaks() -> None:
+    """The shared wording sits under scoring, analysis and reporting (and imports none of them)."""
+    below = layer_of("spvtp_bench.wording")
+    assert all(below < layer_of(u) for u in ("spvtp_bench.scoring", "spvtp_bench.analysis", "spvtp_bench.reporting"))
 
 
 @pytest.mark.parametrize(("module", "target", "expect"), [
@@ -185,8 +235,11 @@ def test_the_layers_name_each_unit_once() -> None:
     ("spvtp_bench.reporting.figures", "spvtp_bench.reporting.leaderboard.build", "a higher layer"),
     ("spvtp_bench.data.dataset", "spvtp_bench.protocol", "a higher layer"),
     ("spvtp_bench.reporting.text", "spvtp_baselines.common", "only spvtp_bench.cli may import the baselines"),
+    ("spvtp_bench.analysis.tables", "spvtp_bench.reporting.text", "a higher layer"),
+    ("spvtp_bench.wording", "spvtp_bench.scoring", "a higher layer"),
+    ("spvtp_bench.reporting.ranking", "spvtp_bench.reporting.submissions", "its own layer of spvtp_bench.reporting"),
 ], ids=["protocol->synth", "analysis->figures", "scoring->harness", "figures->leaderboard", "data->protocol",
-        "text->baselines"])
+        "text->baselines", "analysis->text", "wording->scoring", "ranking->submissions"])
 def test_an_upward_import_is_caught(module: str, target: str, expect: str) -> None:
     """The check itself: a planted upward or sideways import is reported."""
     edges = graph()

@@ -27,13 +27,12 @@ from ..scoring import (
     write_outputs,
 )
 from ..stats.seeds import mean_std_over_seeds
+from ..wording import PHASE_SCHEMA, PICK_PLACE_SCHEMA
 from .five_phase import FIVE_PHASE_VERSION, PHASE_LABELS, PHASES
 from .phase_scoring import HORIZON_METRICS, horizon_curves, phase_metrics, stage_metrics
 from .pick_place import PICK_PLACE_VERSION
 from .segmentation import STAGES, BundleSegmentation, SampleLabels, segment_bundle
 
-PHASE_SCHEMA = "spvtp-phase-summary"
-PICK_PLACE_SCHEMA = "spvtp-pick-place-summary"
 REPORT_VERSION = 1
 SPLITS = ("task_half", "contact_window")
 SUBSETS = ("all", "high_confidence")

@@ -1,12 +1,12 @@
 """Plain-text tables of the phase analysis, in the form of the paper's Tables ``phase-analysis``,
 ``pick-place-analysis`` and ``pick-place-high-confidence``; and the segmentation diagnostics. Numbers go through
-``reporting.text.fmt_num`` (never a signed zero), conditions are in the paper's order."""
+``wording.fmt_num`` (never a signed zero), conditions are in the paper's order."""
 
 from __future__ import annotations
 
 from typing import Any
 
-from ..reporting.text import condition_order, fmt_num, render
+from ..wording import condition_order, fmt_num, metric_column, render
 from .five_phase import PHASE_LABELS, PHASES
 
 
@@ -89,7 +89,7 @@ def compare_groups_table(result: dict[str, Any], metrics: tuple[str, ...] = ("fd
                          f"{fmt_num(r['delta'], dec, True)} [{fmt_num(r['ci_low'], dec, True)}, "
                          f"{fmt_num(r['ci_high'], dec, True)}]{'*' if r['excludes_zero'] else ''}")
         rows.append([name, f"{g['n_episodes']}{' (few)' if g['few_episodes'] else ''}", str(g["n_samples"]), *cells])
-    labels = {"fde_cm": "dFDE cm", "s10_pct": "dS@10 pp", "pos_l2_cm": "dPos.L2 cm"}
+    labels = {k: metric_column(k).delta_header for k in ("fde_cm", "s10_pct", "pos_l2_cm")}
     head = "per group (chunks by endpoint; * the 95% interval excludes zero)"
     return head + "\n" + render(rows, ["group", "episodes", "chunks", *[labels.get(k, k) for k in metrics]])
 

@@ -19,14 +19,19 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.phase_scoring import HORIZON_METRICS
 from ..errors import ConfigError, SubmissionError
 from ..io import atomic_path, ensure_dir, refuse_protected_output
 from ..types import FloatArray, IntArray
 from ..values import quote
+from ..wording import metric_label
 
 #: bump when a figure's content changes (the leaderboard caches figures by it)
 PLOTS_VERSION = 1
-HORIZON_LABELS = ("Pos.L2 (cm)", "Rot.geo (deg)", "Grip.L1 (mm)")
+#: the panel titles of the horizon figure, in ``analysis.phase_scoring.HORIZON_METRICS`` order
+HORIZON_LABELS = tuple(metric_label(k) for k in HORIZON_METRICS)
+#: the x label of the interventions figure
+FDE_CHANGE_LABEL = f"Δ{metric_label('fde_cm')}"
 STITCH_NOTE = "each chunk composed with the ground-truth pose at its t (no drift accumulates)"
 KINDS = ("episode", "chunk", "horizon", "interventions", "phases", "prompts")
 _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#7f7f7f", "#17becf")
@@ -261,7 +266,7 @@ def horizon_figure(curves: dict[str, FloatArray]) -> Any:
     return fig
 
 
-def interventions_figure(effects: dict[str, dict[str, dict[str, Any]]], metric_label: str = "ΔFDE (cm)") -> Any:
+def interventions_figure(effects: dict[str, dict[str, dict[str, Any]]], metric_label: str = FDE_CHANGE_LABEL) -> Any:
     """FDE change per prompt condition against the correct prompt, with 95% paired bootstrap intervals.
 
     Args:

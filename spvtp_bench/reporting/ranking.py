@@ -1,7 +1,8 @@
 """Paired differences, significance tiers and prompt-condition effects: the statistics the leaderboard ranks by and
 the figures draw, computed as ``spvtp-bench compare`` computes one pair (``stats.bootstrap.paired_bootstrap``).
 
-Seeds and samples are paired by ``stats.pairing`` (``seed_key`` is re-exported from there).
+Seeds and samples are paired by ``stats.pairing`` (``seed_key`` and ``condition_key`` are re-exported from
+``stats.pairing`` and ``wording``).
 """
 
 from __future__ import annotations
@@ -15,8 +16,9 @@ import numpy as np
 from ..stats.bootstrap import paired_bootstrap
 from ..stats.pairing import UnpairedSeeds, at_seeds, paired_seeds
 from ..stats.pairing import seed_key as seed_key
-from ..submission import DEFAULT_CONDITION, KNOWN_CONDITIONS
-from .text import higher_is_better
+from ..submission import DEFAULT_CONDITION
+from ..wording import condition_key as condition_key
+from ..wording import higher_is_better
 
 
 @dataclass(frozen=True)
@@ -123,11 +125,6 @@ def rank_view(ids: Sequence[str], means: Sequence[float], values: Sequence[SeedV
     return {"order": [ids[i] for i in order], "rank": {ids[i]: ranks[p] for p, i in enumerate(order)},
             "tier": {ids[i]: tier_of[p] for p, i in enumerate(order)}, "pairs": pairs, "n_episodes": n_ep,
             "few_episodes": n_ep < MIN_EPISODES}
-
-
-def condition_key(c: str) -> tuple[int, str]:
-    """Sort key of a prompt condition: the contract's order (``KNOWN_CONDITIONS``), unknown ones last by name."""
-    return (KNOWN_CONDITIONS.index(c) if c in KNOWN_CONDITIONS else len(KNOWN_CONDITIONS), c)
 
 
 def condition_effects(values: dict[str, SeedValues], episode_keys: np.ndarray, resamples: int, seed: int,

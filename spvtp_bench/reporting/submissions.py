@@ -28,7 +28,7 @@ from ..submission import (
     Issue,
 )
 from ..values import QUOTE_LIMIT, control_characters, quote
-from .text import fmt_cell
+from ..wording import fmt_cell
 
 SUBMISSION_FILE = "submission.json"
 #: a model card larger than this is refused unread

@@ -1,52 +1,40 @@
-"""Shared wording of every renderer: metric and condition labels, number formats, and the terminal tables.
+"""The terminal tables of ``score``, ``compare``, ``leaderboard`` and ``interventions``.
 
-The one low module the renderers use (``analysis.tables``, the leaderboard, the figures, the paper's tables), so
-no renderer imports another. Every number goes through ``fmt_num``, so no table prints a signed zero
-(``-0.00``); prompt conditions are listed in the paper's order (``condition_order``: correct, shuffles, swap,
-jitters, scales, missing prompts).
+Their words and formats come from ``spvtp_bench.wording`` (the table of metric columns, ``fmt_num``, the order
+of the conditions), whose shared names (``fmt_num``, ``fmt_cell``, ``render``, ``metric_label``,
+``higher_is_better``, ``condition_order``, ``condition_key``) this module re-exports; ``MAIN_COLUMNS``, ``METRICS``
+and ``COMPARE_LABELS`` are tuple and dict views of ``wording.METRIC_COLUMNS``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 from typing import Any
 
-
-def fmt_num(value: float, decimals: int, signed: bool = False) -> str:
-    """``value`` with ``decimals`` decimals (and its sign when ``signed``), never a signed zero: a value that rounds
-    to zero prints as ``0.00`` (``+0.00`` when signed), whatever side of zero it lies on."""
-    text = f"{value:+.{decimals}f}" if signed else f"{value:.{decimals}f}"
-    if text[:1] == "-" and float(text) == 0.0:
-        text = ("+" if signed else "") + text[1:]
-    return text
-
-
-def condition_order(conditions: Iterable[str]) -> list[str]:
-    """The conditions in the paper's order (``harness.prompts.CONDITIONS``), unknown ones last by name."""
-    from ..harness.prompts import CONDITIONS
-
-    return sorted(conditions, key=lambda c: (CONDITIONS.index(c) if c in CONDITIONS else len(CONDITIONS), c))
-
-#: (summary key, column header, decimals)
-MAIN_COLUMNS = (
-    ("pos_l2_cm", "Pos.L2 cm", 2), ("fde_cm", "FDE cm", 2), ("rot_geo_deg", "Rot.geo deg", 2),
-    ("grip_l1_mm", "Grip.L1 mm", 2), ("s2_pct", "S@2 %", 2), ("s5_pct", "S@5 %", 2), ("s10_pct", "S@10 %", 2),
-    ("g_end_pct", "G-end %", 2), ("combined10_pct", "C@10 %", 2),
+from ..wording import (
+    METRIC_COLUMNS,
+    N_MAIN_COLUMNS,
+    UNIFORM_DECIMALS,
+    condition_key,
+    condition_order,
+    fmt_cell,
+    fmt_num,
+    higher_is_better,
+    metric_label,
+    render,
 )
 
-COMPARE_LABELS = {
-    "pos_l2_cm": "dPos.L2 (cm)", "fde_cm": "dFDE (cm)", "rot_geo_deg": "dRot.geo (deg)",
-    "rot_geo_end_deg": "dRot.geo end (deg)", "grip_l1_mm": "dGrip.L1 (mm)", "rot6d_l2": "dRot6D L2",
-    "s2_pct": "dS@2 (pp)", "s5_pct": "dS@5 (pp)", "s10_pct": "dS@10 (pp)", "r10_pct": "dR@10 (pp)",
-    "r20_pct": "dR@20 (pp)", "g_end_pct": "dG-end (pp)", "combined5_pct": "dCombined@5 (pp)",
-    "combined10_pct": "dCombined@10 (pp)",
-}
+__all__ = [
+    "COMPARE_LABELS", "MAIN_COLUMNS", "METRICS", "compare_table", "condition_key", "condition_order", "fmt_cell",
+    "fmt_num", "higher_is_better", "intervention_table", "leaderboard_table", "metric_label", "render",
+    "score_head", "score_table",
+]
 
-
-def render(rows: list[list[str]], header: list[str]) -> str:
-    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
-    line = lambda r: "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(r, widths)))  # noqa: E731
-    return "\n".join([line(header), "  ".join("-" * w for w in widths), *map(line, rows)])
+#: (summary key, column header, decimals) of the main table's metrics, as the terminal tables print them
+MAIN_COLUMNS = tuple((c.key, c.header, UNIFORM_DECIMALS) for c in METRIC_COLUMNS[:N_MAIN_COLUMNS])
+#: (key, label, unit, decimals) of every metric of the paper, in table order, with its own precision
+METRICS = tuple((c.key, c.label, c.unit, c.decimals) for c in METRIC_COLUMNS)
+#: metric key -> the label of its difference in ``compare_table``
+COMPARE_LABELS = {c.key: c.compare_label for c in METRIC_COLUMNS}
 
 
 def _cell(mean: float | None, std: float | None, dec: int) -> str:
@@ -136,30 +124,3 @@ def intervention_table(summary: dict[str, Any]) -> str:
         rows.append([cond, fmt_num(m["fde_cm"], 4), delta, num(m["rot_geo_deg"], 2), num(m["g_end_pct"], 2),
                      f"{num(m['combined5_pct'], 2)} / {num(m['combined10_pct'], 2)}"])
     return render(rows, ["condition", "FDE cm", "dFDE %", "Rot.geo deg", "G-end %", "Combined@5/10 %"])
-
-
-#: (key, label, unit, decimals) of every metric of the paper, in table order: the main table's metrics first
-METRICS = (
-    ("pos_l2_cm", "Pos.L2", "cm", 2), ("fde_cm", "FDE", "cm", 2), ("rot_geo_deg", "Rot.geo", "deg", 2),
-    ("grip_l1_mm", "Grip.L1", "mm", 2), ("s2_pct", "S@2", "%", 1), ("s5_pct", "S@5", "%", 1),
-    ("s10_pct", "S@10", "%", 1), ("g_end_pct", "G-end", "%", 1), ("combined10_pct", "C@10", "%", 1),
-    ("rot_geo_end_deg", "Rot.geo end", "deg", 2), ("rot6d_l2", "Rot6D L2", "", 4), ("r10_pct", "R@10", "%", 1),
-    ("r20_pct", "R@20", "%", 1), ("combined5_pct", "C@5", "%", 1),
-)
-
-
-def higher_is_better(metric: str) -> bool:
-    """Success rates (``*_pct``) rank high first; errors rank low first."""
-    return metric.endswith("_pct")
-
-
-def metric_label(metric: str) -> str:
-    for k, label, unit, _ in METRICS:
-        if k == metric:
-            return f"{label} ({unit})" if unit else label
-    return metric
-
-
-def fmt_cell(value: Any, decimals: int) -> str:
-    """A leaderboard cell: ``value`` with ``decimals`` decimals, or an en dash when there is none."""
-    return "–" if value is None else f"{value:.{decimals}f}"

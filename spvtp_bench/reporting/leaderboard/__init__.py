@@ -24,6 +24,7 @@ A submission folder is read by ``reporting.submissions``, the tiers come from ``
 below are the public ones, whatever module they live in.
 """
 
+from ...wording import higher_is_better, metric_label
 from ..ranking import PairResult, SeedValues, condition_effects, paired_differences, rank_view, tier_ranks, tiers
 from ..submissions import (
     CODES,
@@ -41,7 +42,7 @@ from ..submissions import (
     rows_digest,
     scan_folder,
 )
-from ..text import METRICS, higher_is_better, metric_label
+from ..text import METRICS
 from .build import (
     DEFAULT_METRIC,
     LEADERBOARD_SCHEMA,

@@ -22,7 +22,8 @@ from ...io import atomic_write_text, canonical_json, ensure_dir, refuse_cache_lo
 from ...metrics.core import VALUE_KEYS
 from ...submission import DEFAULT_CONDITION, GroundTruth, Issue
 from ...values import parse_int, quote
-from ..ranking import SeedValues, condition_effects, condition_key, rank_view
+from ...wording import METRIC_COLUMNS, N_MAIN_COLUMNS, condition_key, higher_is_better, metric_label
+from ..ranking import SeedValues, condition_effects, rank_view
 from ..submissions import (
     SUBMISSION_FILE,
     SubmissionCheck,
@@ -37,7 +38,6 @@ from ..submissions import (
     inspect_submission,
     predictions_files,
 )
-from ..text import METRICS, higher_is_better, metric_label
 from .cache import FIGURES_DIR, default_cache_dir, read_entry, score_cached, strict_json
 
 LEADERBOARD_SCHEMA = "spvtp-leaderboard"
@@ -46,8 +46,8 @@ LEADERBOARD_VERSION = 2
 DEFAULT_METRIC = "fde_cm"
 #: the prompt-reliance columns: FDE change under these conditions against the correct prompt
 RELIANCE_CONDITIONS = ("shuffle-target", "swap", "missing-target")
-#: how many of ``METRICS`` the table shows before the prompt-reliance columns
-N_MAIN_METRICS = 9
+#: how many of ``wording.METRIC_COLUMNS`` the table shows before the prompt-reliance columns
+N_MAIN_METRICS = N_MAIN_COLUMNS
 
 RANKING_RULE = (
     "Submissions are ordered by the mean over seeds of the primary metric ({metric}, {direction} is better; equal "
@@ -398,8 +398,9 @@ def build_leaderboard(submissions_dir: str | Path, gt_dir: str | Path | None = N
         "bootstrap": {"resamples": resamples, "seed": seed, "level": 0.95},
         "ranking_rule": RANKING_RULE.format(metric=metric_label(metric), resamples=resamples, seed=seed,
                                             direction="higher" if higher_is_better(metric) else "lower"),
-        "metrics": [{"key": k, "label": label, "unit": unit, "decimals": d, "higher_is_better": higher_is_better(k),
-                     "main": j < N_MAIN_METRICS} for j, (k, label, unit, d) in enumerate(METRICS)],
+        "metrics": [{"key": c.key, "label": c.label, "unit": c.unit, "decimals": c.decimals,
+                     "higher_is_better": higher_is_better(c.key), "main": j < N_MAIN_METRICS}
+                    for j, c in enumerate(METRIC_COLUMNS)],
         "reliance_conditions": list(RELIANCE_CONDITIONS), "scopes": scopes, "conditions": conditions,
         "phases": _phase_names(entries), "entries": entries, "rankings": rankings, "invalid": invalid,
     }

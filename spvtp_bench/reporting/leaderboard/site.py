@@ -13,7 +13,7 @@ from typing import Any
 from ...errors import OutputError
 from ...io import atomic_write_json, atomic_write_text, ensure_dir, refuse_protected_output
 from ...submission import DEFAULT_CONDITION
-from ..text import fmt_cell
+from ...wording import fmt_cell
 from .build import Leaderboard
 
 

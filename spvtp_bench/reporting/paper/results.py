@@ -22,11 +22,9 @@ from typing import Any
 from ...errors import ConfigError, SubmissionError
 from ...paths import REFERENCE_ROOT
 from ...values import check_text, quote
+from ...wording import PHASE_SCHEMA, PICK_PLACE_SCHEMA, SUMMARY_SCHEMA
 from .tables import load_paper_table
 
-SUMMARY_SCHEMA = "spvtp-summary"
-PHASE_SCHEMA = "spvtp-phase-summary"
-PICK_PLACE_SCHEMA = "spvtp-pick-place-summary"
 #: folders a score output holds that are not scenes
 NOT_SCENES = ("all", "phases", "pick_place")
 #: the model run under every prompt condition in a reference folder (``interventions/<model>.json``)

@@ -22,7 +22,7 @@ from typing import Any
 from ...errors import ConfigError
 from ...paths import REFERENCE_ROOT
 from ...values import control_characters
-from ..text import fmt_num
+from ...wording import fmt_num
 
 PAPER_DIR = REFERENCE_ROOT / "paper"
 
