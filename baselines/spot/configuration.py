@@ -198,13 +198,13 @@ class SpotConfig:
     @property
     def coordinate_kind(self) -> str:
         """``box``, ``point`` or ``none``: the coordinate prompts of the variant."""
-        return VARIANTS[self.variant][4]
+        return VARIANTS[self.variant].coordinate_kind
 
     @property
     def coordinate_roles(self) -> tuple[bool, bool]:
         """(object, target): which roles carry coordinate tokens."""
-        _, _, obj, tgt, kind = VARIANTS[self.variant]
-        return (obj, tgt) if kind != "none" else (False, False)
+        v = VARIANTS[self.variant]
+        return (v.object_coordinates, v.target_coordinates) if v.coordinate_kind != "none" else (False, False)
 
     @property
     def tokens_per_role(self) -> int:

@@ -130,7 +130,7 @@ def run_probe(data_root: str, manifest: Any, cfg: Any, weights: str | None, sc: 
     backbone = Backbone(cfg, weights).to(device).eval()
     rows = []
     for variant in variants:
-        drawn = VARIANTS[variant][0] or VARIANTS[variant][1]
+        drawn = VARIANTS[variant].renders
         feats = {}
         for split in ("train", "val"):
             frames, centres = _first_frames(data_root, manifest, split, variant, sc, frame_cache_dir)

@@ -104,11 +104,11 @@ class Annotation:
     image_width: int
     image_height: int
 
-    def normalised(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    def normalised(self) -> tuple[tuple[float, float, float, float], tuple[float, float, float, float]]:
         """Object and target boxes divided by the source image width/height, in [0, 1] if valid."""
         w, h = float(self.image_width), float(self.image_height)
 
-        def norm(b: tuple[float, float, float, float]) -> tuple[float, ...]:
+        def norm(b: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
             return (b[0] / w, b[1] / h, b[2] / w, b[3] / h)
 
         return norm(self.object_box_px), norm(self.target_box_px)

@@ -34,22 +34,69 @@ Interventions (randomness from ``stable_int(protocol_id, sample_id, condition, s
 from __future__ import annotations
 
 import difflib
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from ..errors import ConfigError
 from ..io import stable_int
 
-VARIANTS: dict[str, tuple[bool, bool, bool, bool, str]] = {
-    # name: (render object, render target, object coords, target coords, coordinate kind)
-    "bbox": (False, False, True, True, "box"),
-    "point": (False, False, True, True, "point"),
-    "none": (False, False, False, False, "none"),
-    "vision_bbox": (True, True, False, False, "none"),
-    "vision_bbox_and_bbox": (True, True, True, True, "box"),
-    "object_only": (True, False, True, False, "box"),
-    "target_only": (False, True, False, True, "box"),
+
+@dataclass(frozen=True)
+class Variant:
+    """What one prompt variant gives a predictor: the roles whose box is drawn on the first frame, the roles whose
+    coordinates it receives, and as what (``coordinate_kind``: ``box`` xyxy, ``point`` the box centre, or ``none``).
+
+    Also a 5-tuple ``(render_object, render_target, object_coordinates, target_coordinates, coordinate_kind)``:
+    indexing and unpacking give the fields in that order.
+    """
+
+    render_object: bool
+    render_target: bool
+    object_coordinates: bool
+    target_coordinates: bool
+    coordinate_kind: Literal["box", "point", "none"]
+
+    def __post_init__(self) -> None:
+        if self.coordinate_kind not in ("box", "point", "none"):
+            raise ValueError(f"Variant.coordinate_kind must be 'box', 'point' or 'none', not {self.coordinate_kind!r}")
+
+    @property
+    def renders(self) -> bool:
+        """Whether any box is drawn on the first frame."""
+        return self.render_object or self.render_target
+
+    def _fields(self) -> tuple[bool, bool, bool, bool, str]:
+        return (self.render_object, self.render_target, self.object_coordinates, self.target_coordinates,
+                self.coordinate_kind)
+
+    def __iter__(self) -> Iterator[bool | str]:
+        return iter(self._fields())
+
+    def __getitem__(self, index: int) -> bool | str:
+        return self._fields()[index]
+
+    def __len__(self) -> int:
+        return 5
+
+
+VARIANTS: dict[str, Variant] = {
+    "bbox": Variant(render_object=False, render_target=False, object_coordinates=True, target_coordinates=True,
+                    coordinate_kind="box"),
+    "point": Variant(render_object=False, render_target=False, object_coordinates=True, target_coordinates=True,
+                     coordinate_kind="point"),
+    "none": Variant(render_object=False, render_target=False, object_coordinates=False, target_coordinates=False,
+                    coordinate_kind="none"),
+    "vision_bbox": Variant(render_object=True, render_target=True, object_coordinates=False,
+                           target_coordinates=False, coordinate_kind="none"),
+    "vision_bbox_and_bbox": Variant(render_object=True, render_target=True, object_coordinates=True,
+                                    target_coordinates=True, coordinate_kind="box"),
+    "object_only": Variant(render_object=True, render_target=False, object_coordinates=True,
+                           target_coordinates=False, coordinate_kind="box"),
+    "target_only": Variant(render_object=False, render_target=True, object_coordinates=False,
+                           target_coordinates=True, coordinate_kind="box"),
 }
 JITTERS = ("0.02", "0.05", "0.10", "0.20")
 SCALES = ("0.8", "0.9", "1.1", "1.2")
@@ -164,9 +211,9 @@ class PromptConditioner:
 
 #: the encoder input side the outline is sized for (the paper's DINOv2 input)
 OUTLINE_INPUT_PX = 224
-#: the version of the rendering rule (colours, outline width and place): 3 since the outline lies outside the box;
+#: the version of the rendering rule of the module docstring (colours, outline width, the outline outside the box);
 #: results of a visual variant made under another version are not comparable (SPOT's reference runs and the
-#: predictions' ``spvtp.notes`` record it; CHANGELOG.md has the earlier rules)
+#: predictions' ``spvtp.notes`` record it; CHANGELOG.md lists the versions)
 RENDERING = 3
 
 
@@ -208,7 +255,8 @@ def render_boxes(frame: np.ndarray, object_box: Box | None, target_box: Box | No
 
 def coordinate_prompts(variant: str, prompts: list[Prompts]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(prompt_object, prompt_target, prompt_mask) arrays of a batch under ``variant``."""
-    _, _, use_obj, use_tgt, kind = VARIANTS[variant]
+    v = VARIANTS[variant]
+    use_obj, use_tgt, kind = v.object_coordinates, v.target_coordinates, v.coordinate_kind
     B = len(prompts)
     width = {"box": 4, "point": 2, "none": 0}[kind]
     po = np.zeros((B, width), np.float32)
@@ -228,7 +276,7 @@ def coordinate_prompts(variant: str, prompts: list[Prompts]) -> tuple[np.ndarray
 
 def rendered_roles(variant: str, p: Prompts) -> tuple[Box | None, Box | None] | None:
     """The boxes to draw on the first frame under ``variant``, or None when nothing is rendered."""
-    r_obj, r_tgt, *_ = VARIANTS[variant]
-    if not (r_obj or r_tgt):
+    v = VARIANTS[variant]
+    if not v.renders:
         return None
-    return (p.object_box if r_obj else None, p.target_box if r_tgt else None)
+    return (p.object_box if v.render_object else None, p.target_box if v.render_target else None)

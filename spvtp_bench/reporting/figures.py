@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -25,6 +25,10 @@ from ..io import atomic_path, ensure_dir, refuse_protected_output
 from ..types import FloatArray, IntArray
 from ..values import quote
 from ..wording import metric_label
+
+if TYPE_CHECKING:
+    from ..data.episodes import Episode
+    from ..submission import GroundTruth, Predictions
 
 #: bump when a figure's content changes (the leaderboard caches figures by it)
 PLOTS_VERSION = 1
@@ -375,7 +379,7 @@ def prompts_figure(frame: np.ndarray, panels: dict[str, dict[str, Any]], variant
             roles = rendered_roles(variant, p)
             ax.imshow(frame if roles is None else render_boxes(frame, *roles))
             po, pt, mask = coordinate_prompts(variant, [p])
-            kind = VARIANTS[variant][4]
+            kind = VARIANTS[variant].coordinate_kind
             for j, arr in enumerate((po, pt)):
                 if not mask[0, j]:
                     continue
@@ -406,7 +410,7 @@ def _rect(box: np.ndarray, w: int, h: int, color: np.ndarray) -> Any:
 # gathering the arrays
 
 
-def load_predictions(paths: Sequence[str | Path], gt: Any, what: str = "plot episode") -> Any:
+def load_predictions(paths: Sequence[str | Path], gt: GroundTruth, what: str = "plot episode") -> Predictions:
     """Validated ``Predictions`` of files or folders of one model (the checks of ``spvtp-bench validate``); files
     of two models are refused in one line naming the plots that set models side by side."""
     import pyarrow.parquet as pq
@@ -431,7 +435,7 @@ def load_predictions(paths: Sequence[str | Path], gt: Any, what: str = "plot epi
     return validated(files, gt, allow_partial=True)
 
 
-def model_label(path: str | Path, preds: Any, taken: Sequence[str]) -> str:
+def model_label(path: str | Path, preds: Predictions, taken: Sequence[str]) -> str:
     """A model argument's legend label: a submission folder's card name, else the files' model name; the
     folder's name is added where another argument already took the label."""
     from .submissions import SUBMISSION_FILE, read_card
@@ -483,14 +487,14 @@ def model_files(path: str | Path) -> list[Path]:
     return drop_identical_duplicates(chk.variants[chk.primary])[0]
 
 
-def load_model(path: str | Path, gt: Any) -> Any:
+def load_model(path: str | Path, gt: GroundTruth) -> Predictions:
     """Validated ``Predictions`` of one model argument (``model_files``)."""
     from ..scoring import validated
 
     return validated(model_files(path), gt, allow_partial=True)
 
 
-def pick_group(preds: Any, condition: str, seed: int | None) -> tuple[int | None, np.ndarray, np.ndarray]:
+def pick_group(preds: Predictions, condition: str, seed: int | None) -> tuple[int | None, np.ndarray, np.ndarray]:
     """(seed, GT rows (n,), actions (n, H, 10)) of one condition and seed (default: the first seed)."""
     if condition not in preds.conditions:
         raise SubmissionError(f"the predictions have no rows under condition {quote(condition, 80)} "
@@ -504,7 +508,7 @@ def pick_group(preds: Any, condition: str, seed: int | None) -> tuple[int | None
     return s, np.asarray(rows), np.asarray(acts)
 
 
-def episode_arrays(gt: Any, key: str | None) -> tuple[str, dict[str, Any]]:
+def episode_arrays(gt: GroundTruth, key: str | None) -> tuple[str, dict[str, Any]]:
     """The bundle's per-step arrays of episode ``key`` (default: the first validation episode)."""
     keys = sorted(gt.episodes)
     key = key or keys[0]
@@ -517,7 +521,7 @@ def episode_arrays(gt: Any, key: str | None) -> tuple[str, dict[str, Any]]:
     return key, gt.episodes[key]
 
 
-def source_episode(data_root: str | Path, key: str) -> Any:
+def source_episode(data_root: str | Path, key: str) -> Episode:
     """The data root's ``Episode`` of ``key`` (for pictures)."""
     from ..data.episodes import scan_data_root
     from ..errors import DataError
@@ -529,16 +533,16 @@ def source_episode(data_root: str | Path, key: str) -> Any:
     return eps[0]
 
 
-def first_frame_with_prompts(episode: Any) -> np.ndarray:
+def first_frame_with_prompts(episode: Episode) -> np.ndarray:
     """(h, w, 3) source-resolution first frame with the correct prompt boxes drawn (protocol style)."""
     from ..data.dataset import EpisodeReader
     from ..harness.prompts import render_boxes
 
     obj, tgt = episode.annotation.normalised()
-    return render_boxes(EpisodeReader(episode).first_frame_source_resolution(), tuple(obj), tuple(tgt))
+    return render_boxes(EpisodeReader(episode).first_frame_source_resolution(), obj, tgt)
 
 
-def frame_at_step(episode: Any, step: int) -> np.ndarray:
+def frame_at_step(episode: Episode, step: int) -> np.ndarray:
     """(h, w, 3) source-resolution frame of strided step ``step``."""
     from ..data.video import decode_frames
 
@@ -565,7 +569,7 @@ def synthetic_truth(data_root: str | Path | None, key: str) -> dict[str, int] | 
 # one call per figure kind (what ``spvtp-bench plot KIND`` runs)
 
 
-def _gt(gt_dir: str | Path | None, predictions: Sequence[str | Path] = (), models: bool = False) -> Any:
+def _gt(gt_dir: str | Path | None, predictions: Sequence[str | Path] = (), models: bool = False) -> GroundTruth:
     """``gt_dir``, or the registered bundle of the predictions' protocol (``models``: each a model argument)."""
     from ..scoring import expand_paths, resolve_gt
     from ..submission import load_gt
@@ -637,7 +641,7 @@ def plot_chunk(predictions: Sequence[str | Path], out: str | Path, gt_dir: str |
         close(fig)
 
 
-def model_horizon(preds: Any, gt: Any, condition: str) -> FloatArray:
+def model_horizon(preds: Predictions, gt: GroundTruth, condition: str) -> FloatArray:
     """(H, 3) Pos.L2 cm, Rot.geo deg, Grip.L1 mm at each future step: per seed over the samples, then mean."""
     from ..analysis.phase_scoring import horizon_curves
     from ..scoring import condition_values
@@ -665,7 +669,7 @@ def plot_horizon(models: Sequence[str | Path], out: str | Path, gt_dir: str | Pa
         close(fig)
 
 
-def model_effects(preds: Any, gt: Any, resamples: int, seed: int) -> dict[str, dict[str, Any]]:
+def model_effects(preds: Predictions, gt: GroundTruth, resamples: int, seed: int) -> dict[str, dict[str, Any]]:
     """Every condition's FDE change against the correct prompt with its paired bootstrap interval, on the samples
     every condition covers (``stats.pairing.common_rows``; seeds paired as ``ranking.condition_effects`` pairs)."""
     from ..metrics.core import VALUE_KEYS
@@ -758,7 +762,7 @@ def plot_prompts(data_root: str | Path, manifest: str | Path, out: str | Path, e
     if key not in keys:
         raise SubmissionError(f"episode {quote(key, 80)} is not a usable validation episode", fix="pass --episode KEY")
     boxes = {str(e.key): e.annotation.normalised() for e in ds.episodes}
-    cond = PromptConditioner(boxes, dataset_protocol_id(ds), seed)  # type: ignore[arg-type]
+    cond = PromptConditioner(boxes, dataset_protocol_id(ds), seed)
     frame = EpisodeReader(ds.episodes[keys.index(key)], ds.config).first_frame_source_resolution()
     sid = f"{key}@{ds.config.history}"
     panels = {c: {"prompts": cond.prompts(c, sid, key)} for c in conds}

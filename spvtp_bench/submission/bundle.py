@@ -15,7 +15,7 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,11 @@ from ..io import (
 from ..metrics.core import DEFAULT_THRESHOLDS
 from ..values import quote, shown
 from .contract import ACTION_DIM, META_PROTOCOL
+
+if TYPE_CHECKING:
+    from ..data.dataset import EgoSPTDataset
+    from ..data.episodes import Episode
+    from ..data.manifest import SplitManifest
 
 GT_FORMAT = "spvtp-gt-bundle"
 
@@ -243,7 +248,7 @@ def bundle_sha256(protocol: dict[str, Any], samples: Any, episodes: Any) -> str:
     return d.hexdigest()
 
 
-def source_sha256(episodes: Sequence[Any]) -> str:
+def source_sha256(episodes: Sequence[Episode]) -> str:
     """sha256 over the validation episodes' source data, exactly as stored: per episode (sorted by key) the
     key, the bytes of ``valid_indices`` (<i8), ``pose_interp`` and ``gripper_widths`` (<f8), and the
     first-frame prompt boxes. No computed value enters, so every machine gets the same hash."""
@@ -270,7 +275,7 @@ def make_protocol_id(manifest_sha256: str, source_sha: str, params: dict[str, An
                                         "params": params}))
 
 
-def _missing_validation_episodes(ds: Any) -> None:
+def _missing_validation_episodes(ds: EgoSPTDataset) -> None:
     wanted = ds.manifest.keys("val") if ds.manifest else []
     have = {str(e.key) for e in ds.episodes}
     missing = [k for k in wanted if k not in have]
@@ -286,7 +291,7 @@ def _missing_validation_episodes(ds: Any) -> None:
         )
 
 
-def protocol_params(ds: Any) -> dict[str, Any]:
+def protocol_params(ds: EgoSPTDataset) -> dict[str, Any]:
     """The protocol parameters of a validation ``EgoSPTDataset`` (the ``PARAM_FIELDS`` of protocol.json)."""
     cfg = ds.config
     return {"horizon": cfg.horizon, "history": cfg.history, "stride": cfg.stride, "image_size": cfg.image_size,
@@ -294,7 +299,7 @@ def protocol_params(ds: Any) -> dict[str, Any]:
             "split": ds.manifest.params if ds.manifest else {}}
 
 
-def dataset_protocol_id(ds: Any) -> str:
+def dataset_protocol_id(ds: EgoSPTDataset) -> str:
     """The protocol id of a validation ``EgoSPTDataset``, without computing any target."""
     _missing_validation_episodes(ds)
     return make_protocol_id(ds.manifest.sha256 if ds.manifest else "", source_sha256(ds.episodes), protocol_params(ds))
@@ -326,7 +331,7 @@ def _tables(c: dict[str, Any], protocol_id: str, H: int) -> tuple[Any, Any]:
     return samples, eps
 
 
-def gt_content(ds: Any) -> dict[str, Any]:
+def gt_content(ds: EgoSPTDataset) -> dict[str, Any]:
     """Ground-truth arrays, tables and ``protocol.json`` content of a validation ``EgoSPTDataset``.
 
     Used by ``build_gt``; the harness needs only the protocol id (``dataset_protocol_id``).
@@ -422,7 +427,7 @@ def check_gt_output(out: str | Path, protocol_id: str | None = None, overwrite: 
     return path
 
 
-def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig | None = None,
+def build_gt(root: str | Path, manifest: SplitManifest | str | Path, out: str | Path, cfg: SampleConfig | None = None,
              register: bool = True, overwrite: bool = True) -> dict[str, Any]:
     """Write the ground-truth bundle of the manifest's validation split; returns ``protocol.json``.
 
@@ -437,7 +442,7 @@ def build_gt(root: str | Path, manifest: Any, out: str | Path, cfg: SampleConfig
                     out, register, overwrite=overwrite)
 
 
-def write_gt(ds: Any, out: str | Path, register: bool = True, overwrite: bool = True) -> dict[str, Any]:
+def write_gt(ds: EgoSPTDataset, out: str | Path, register: bool = True, overwrite: bool = True) -> dict[str, Any]:
     """Write the bundle of a validation-split dataset (read from a data root, or simulated without video by
     ``synth.simulated_index``); returns ``protocol.json``. ``out`` and ``overwrite`` as for ``build_gt``."""
     import pyarrow.parquet as pq
