@@ -97,7 +97,7 @@ def at_seeds(seeds: Sequence[Seed], values: FloatArray, on: Sequence[Seed] | Non
 
 
 def common_rows(*rows: IntArray) -> IntArray:
-    """(n,) the sorted rows (sample indices) that every one of ``rows`` holds.
+    """(n,) the sorted rows that every one of ``rows`` holds: GT row indices (returned as int64) or sample ids.
 
     Args:
         rows: one or more (n_i,) arrays of rows, in any order.
@@ -105,7 +105,8 @@ def common_rows(*rows: IntArray) -> IntArray:
     out = rows[0]
     for r in rows[1:]:
         out = np.intersect1d(out, r)
-    return np.unique(out).astype(np.int64)
+    out = np.unique(out)
+    return out.astype(np.int64) if np.issubdtype(out.dtype, np.integer) else out
 
 
 def row_positions(rows: IntArray, on: IntArray) -> IntArray:
@@ -148,8 +149,11 @@ class SeedSet:
         """The set of the seeds of ``per_seed``, in ``seed_key`` order, on the rows all of them cover.
 
         Args:
-            per_seed: seed -> ((n_s,) distinct rows in any order, (n_s, ...) values on them).
+            per_seed: seed -> ((n_s,) distinct rows in any order, (n_s, ...) values on them); empty for a set
+                with no seed and no row (it pairs only with another empty set, on no row).
         """
+        if not per_seed:
+            return cls((), np.zeros(0, np.int64), np.zeros((0, 0)))
         seeds = sorted_seeds(per_seed)
         rows = common_rows(*(np.asarray(per_seed[s][0]) for s in seeds))
         values = np.stack([np.asarray(per_seed[s][1])[row_positions(np.asarray(per_seed[s][0]), rows)]

@@ -161,9 +161,20 @@ def test_a_set_covers_the_rows_all_its_seeds_cover() -> None:
     assert s.values.tolist() == [[2.0, 3.0], [20.0, 30.0]]
 
 
+def test_an_empty_set_pairs_only_with_an_empty_set() -> None:
+    empty = SeedSet.of({})
+    assert empty.seeds == () and len(empty.rows) == 0
+    got = pair(empty, SeedSet.of({}), UnpairedSeeds.REFUSE)
+    assert got.seeds == () and len(got.rows) == 0
+    with pytest.raises(UnpairedSeedsError):
+        pair(empty, _set((0,), [1], [[2.0]]), UnpairedSeeds.REFUSE)
+
+
 def test_the_small_pieces() -> None:
     assert common_rows(np.array([5, 1, 3, 3]), np.array([3, 5, 9])).tolist() == [3, 5]
     assert common_rows(np.array([2, 0])).tolist() == [0, 2]
+    assert common_rows(np.array([2, 0], np.int32)).dtype == np.int64
+    assert common_rows(np.array(["b@1", "a@3"]), np.array(["a@3", "c@0", "b@1"])).tolist() == ["a@3", "b@1"]
     rows = np.array([7, 3, 5])
     assert rows[row_positions(rows, np.array([5, 7]))].tolist() == [5, 7]
     v = np.array([[1.0, 2.0], [3.0, 4.0]])
