@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..metrics.core import VALUE_KEYS
 from ..wording import (
     METRIC_COLUMNS,
     N_MAIN_COLUMNS,
@@ -19,6 +20,7 @@ from ..wording import (
     fmt_cell,
     fmt_num,
     higher_is_better,
+    metric_column,
     metric_label,
     render,
 )
@@ -33,8 +35,8 @@ __all__ = [
 MAIN_COLUMNS = tuple((c.key, c.header, UNIFORM_DECIMALS) for c in METRIC_COLUMNS[:N_MAIN_COLUMNS])
 #: (key, label, unit, decimals) of every metric of the paper, in table order, with its own precision
 METRICS = tuple((c.key, c.label, c.unit, c.decimals) for c in METRIC_COLUMNS)
-#: metric key -> the label of its difference in ``compare_table``
-COMPARE_LABELS = {c.key: c.compare_label for c in METRIC_COLUMNS}
+#: metric key -> the label of its difference in ``compare_table``, in ``VALUE_KEYS`` order (a compare report's)
+COMPARE_LABELS = {k: metric_column(k).compare_label for k in VALUE_KEYS}
 
 
 def _cell(mean: float | None, std: float | None, dec: int) -> str:
