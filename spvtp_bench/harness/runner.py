@@ -35,7 +35,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -55,6 +55,9 @@ from .api import (
 )
 from .first_frame import FirstFrames
 from .prompts import PromptConditioner, check_condition, check_variant, coordinate_prompts
+
+if TYPE_CHECKING:
+    from ..data.dataset import EgoSPTDataset
 
 PART_SIZE = 512
 MAX_SEED = 2**32 - 1  # what every consumer of a seed takes: numpy (legacy and Generator), torch, Python's random
@@ -155,13 +158,13 @@ class RunSpec:
 class BatchBuilder:
     """Builds ``SampleBatch`` objects for one dataset, prompt variant and condition."""
 
-    def __init__(self, ds: Any, protocol_id: str, variant: str, condition: str, seed: int,
+    def __init__(self, ds: EgoSPTDataset, protocol_id: str, variant: str, condition: str, seed: int,
                  source_first_frame: bool = False) -> None:
         self.ds = ds
         self.variant = check_variant(variant)
         self.condition = check_condition(condition)
         boxes = {str(e.key): e.annotation.normalised() for e in ds.episodes}
-        self.conditioner = PromptConditioner(boxes, protocol_id, seed)  # type: ignore[arg-type]
+        self.conditioner = PromptConditioner(boxes, protocol_id, seed)
         self.source_first_frame = source_first_frame
         self.first_frames = FirstFrames(ds, self.variant, keep_source=source_first_frame)
         self._state_cache: dict[int, np.ndarray] = {}
@@ -210,7 +213,7 @@ def open_validation(spec: RunSpec) -> tuple[Any, dict[str, Any]]:
     return ds, {"protocol_id": dataset_protocol_id(ds)}
 
 
-def make_context(spec: RunSpec, ds: Any, protocol_id: str) -> PredictorContext:
+def make_context(spec: RunSpec, ds: EgoSPTDataset, protocol_id: str) -> PredictorContext:
     """The ``PredictorContext`` of a run (what ``setup`` receives)."""
     return PredictorContext(str(ds.root), ds.manifest, ds.config, protocol_id, seed=spec.seed, variant=spec.variant,
                             cache_dir=spec.cache_dir)
@@ -615,7 +618,7 @@ def run_predictor(predictor: Any, spec: RunSpec, out: str | Path, model: str, pr
     return state.finish(len(parts), lambda dest: write_predictions(dest, [], np.zeros((0, horizon, 10)), **write_kw))
 
 
-def _run_parts(predictor: Any, spec: RunSpec, ds: Any, pid: str, todo: list[int], parts: list[list[int]],
+def _run_parts(predictor: Any, spec: RunSpec, ds: EgoSPTDataset, pid: str, todo: list[int], parts: list[list[int]],
                state: _RankState, write_kw: dict[str, Any], horizon: int, progress: bool) -> None:
     """Predict and write the parts ``todo`` of this rank (see :func:`run_predictor`)."""
     from tqdm import tqdm

@@ -42,6 +42,7 @@ def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> Paired
     the seeds the two cells average over (``Located.seeds``; all the file holds where they are not given)."""
     from ....scoring import MIN_EPISODES
     from ....stats.bootstrap import paired_bootstrap
+    from ....stats.pairing import SeedSet, UnpairedSeeds, UnpairedSeedsError, pair
 
     if not a.scope or not b.scope:
         return "no interval: phase and pick/place cells have no per-sample file to resample"
@@ -63,34 +64,25 @@ def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> Paired
             df = df[df["scene"] == scenes[k - 1]]
         frames.append(df)
     da, db = frames
-    seeds = sorted(int(x) for x in set(da["seed"]))
-    if seeds != sorted(int(x) for x in set(db["seed"])):
-        return f"no interval: unpaired seeds ({sorted(set(da['seed']))} vs {sorted(set(db['seed']))})"
-    common: set[str] | None = None
-    for df in (da, db):
-        for s in seeds:
-            have = set(df.loc[df["seed"] == s, "sample_id"])
-            common = have if common is None else common & have
-    if not common:
-        return "no interval: no samples in common"
-    ids = sorted(common)
-
-    def stack(df: Any) -> np.ndarray:
-        rows = []
-        for s in seeds:
-            d = df[df["seed"] == s].set_index("sample_id").loc[ids]
-            rows.append(d[[a.metric]].to_numpy(np.float64))
-        return np.stack(rows)
-
-    eps = da[da["seed"] == seeds[0]].set_index("sample_id").loc[ids, "episode_key"].astype(str).to_numpy()
-    _, ep_idx = np.unique(eps, return_inverse=True)
     scale = 1.0
     if a.table is not None:
         for p in a.table.parts:
             for c in p.columns:
                 if a.metric in c.metrics:
                     scale = c.scale
-    r = paired_bootstrap(stack(da) * scale, stack(db) * scale, ep_idx, n_resamples=resamples, seed=seed)
+    sides = [SeedSet.of({int(s): (g["sample_id"].to_numpy(str), g[[a.metric]].to_numpy(np.float64) * scale)
+                         for s, g in df.groupby("seed")}) for df in (da, db)]
+    try:  # the one pairing rule of stats.pairing; the claims refuse unpaired seeds
+        paired = pair(sides[0], sides[1], UnpairedSeeds.REFUSE)
+    except UnpairedSeedsError:
+        return f"no interval: unpaired seeds ({sorted(set(da['seed']))} vs {sorted(set(db['seed']))})"
+    if not len(paired.rows):
+        return "no interval: no samples in common"
+    ids = paired.rows
+    seeds = [-1 if x is None else int(x) for x in paired.seeds or ()]  # every seed is an int here
+    eps = da.drop_duplicates("sample_id").set_index("sample_id").loc[ids, "episode_key"].astype(str).to_numpy()
+    _, ep_idx = np.unique(eps, return_inverse=True)
+    r = paired_bootstrap(paired.a, paired.b, ep_idx, n_resamples=resamples, seed=seed)
     n_ep = int(ep_idx.max()) + 1
     return {"delta": float(r.point[0]), "ci_low": float(r.lo[0]), "ci_high": float(r.hi[0]), "n_episodes": n_ep,
             "n_samples": len(ids), "seeds": seeds, "few_episodes": n_ep < MIN_EPISODES}
