@@ -45,6 +45,7 @@ class ModelRecord:
         open_counts: (E,) samples per episode.
         success: (S, E) closed-loop success (0/1) of each seed and episode.
         seeds: (S,) the closed-loop seeds.
+        grasp: (S, E) whether the task's fork was grasped (0/1), the loop's intermediate outcome.
     """
 
     name: str
@@ -53,6 +54,14 @@ class ModelRecord:
     open_counts: np.ndarray
     success: np.ndarray
     seeds: tuple[int, ...]
+    grasp: np.ndarray | None = None
+
+    def outcome(self, name: str) -> np.ndarray:
+        """(S, E) the closed-loop outcome ``success`` or ``grasp``."""
+        out = self.success if name == "success" else self.grasp
+        if out is None:
+            raise ConfigError(f"{self.name}: no {name} outcome recorded", fix="rebuild the record from rollouts")
+        return out
 
     def open_metric(self, column: str) -> float:
         return float(self.open_sums[column].sum() / self.open_counts.sum())
@@ -85,11 +94,14 @@ def model_record(name: str, per_sample: Any, rollouts: Sequence[Mapping[str, Any
             for c, _, _ in OPEN_LOOP_METRICS}
     seeds = tuple(sorted({int(r["seed"]) for r in rollouts}))
     success = np.full((len(seeds), E), np.nan)
+    grasp = np.full((len(seeds), E), np.nan)
     for r in rollouts:
-        success[seeds.index(int(r["seed"])), index[str(r["episode"])]] = float(bool(r["success"]))
+        at = seeds.index(int(r["seed"])), index[str(r["episode"])]
+        success[at] = float(bool(r["success"]))
+        grasp[at] = float(bool(r.get("grasped_task_fork", False)))
     if np.isnan(success).any():
         raise ConfigError(f"{name}: a seed's rollouts miss an episode", fix="finish the closed-loop run")
-    return ModelRecord(name, episodes, sums, counts, success, seeds)
+    return ModelRecord(name, episodes, sums, counts, success, seeds, grasp)
 
 
 def pearson(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -125,9 +137,10 @@ def _interval(samples: np.ndarray) -> dict[str, Any]:
     return {"lo": float(lo), "hi": float(hi), "undefined_resamples": int(samples.size - ok.size)}
 
 
-def agreement(models: Sequence[ModelRecord], n_resamples: int = 10_000, seed: int = 0) -> dict[str, Any]:
-    """Each open-loop metric against closed-loop success across ``models``: Pearson, Spearman, MMRV with intervals,
-    and which metric ranks models most like success.
+def agreement(models: Sequence[ModelRecord], n_resamples: int = 10_000, seed: int = 0,
+              outcome: str = "success") -> dict[str, Any]:
+    """Each open-loop metric against the closed-loop ``outcome`` (``success``, or ``grasp``: the task's fork
+    grasped) across ``models``: Pearson, Spearman, MMRV with intervals, and which metric ranks models most like it.
 
     Raises:
         ConfigError: fewer than three models, or models on different episodes.
@@ -143,7 +156,7 @@ def agreement(models: Sequence[ModelRecord], n_resamples: int = 10_000, seed: in
     _, ep_idx = draw_resamples(n_resamples, 1, E, seed)
     M = np.zeros((n_resamples, E))
     np.add.at(M, (np.repeat(np.arange(n_resamples), E), ep_idx.ravel()), 1.0)
-    succ_e = np.stack([m.success.mean(0) for m in models])  # (N, E) over seeds
+    succ_e = np.stack([m.outcome(outcome).mean(0) for m in models])  # (N, E) over seeds
     success = succ_e.mean(1)
     success_b = (M @ succ_e.T) / E  # (B, N)
     counts = np.stack([m.open_counts for m in models])  # (N, E)
@@ -159,8 +172,8 @@ def agreement(models: Sequence[ModelRecord], n_resamples: int = 10_000, seed: in
         rows.append(row)
     best = max(rows, key=lambda r: (-np.inf if r["spearman"]["point"] is None else r["spearman"]["point"],
                                     -(r["mmrv"]["point"] or 0.0)))
-    return {"n_models": len(models), "n_episodes": E, "n_resamples": n_resamples, "bootstrap_seed": seed,
-            "success": {m.name: float(s) for m, s in zip(models, success)}, "metrics": rows,
+    return {"outcome": outcome, "n_models": len(models), "n_episodes": E, "n_resamples": n_resamples,
+            "bootstrap_seed": seed, "rates": {m.name: float(s) for m, s in zip(models, success)}, "metrics": rows,
             "ranks_most_like_success": best["metric"]}
 
 

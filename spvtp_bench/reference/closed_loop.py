@@ -17,9 +17,10 @@ The committed folder::
     closed-loop/
       calibration/                   `closed-loop calibrate` (replay, zero motion, the oracle expert)
       models/<model>/seed<S>/        one closed-loop run: summary.json, rollouts.parquet
-      open-loop/<model>/             the open-loop score of the same checkpoints: all/summary.json, per_sample.parquet
-                                     (scalar values only)
-      agreement.json                 Pearson, Spearman, MMRV of each open-loop metric against success, intervals
+      open-loop/<model>/             the open-loop score of the same checkpoints: seed<S>/all/summary.json, and
+                                     per_sample.parquet (every finished seed's scalar values)
+      agreement.json                 Pearson, Spearman, MMRV of each open-loop metric against success (and against
+                                     the grasp of the task's fork), with intervals
       findings.json                  the paper's findings as paired bootstraps of success over episodes
       models.json                    every planned model: finished or missing, and where its checkpoint came from
       commands.md, timing.json
@@ -131,6 +132,10 @@ def open_loop_dir(m: Model) -> str:
     return f"{W}/{FOLDER}/open-loop/{m.name}"
 
 
+def score_dir(m: Model, seed: int) -> str:
+    return f"{open_loop_dir(m)}-eval/seed{seed}"
+
+
 def rollout_dir(m: Model, seed: int) -> str:
     return f"{W}/{FOLDER}/rollouts/{m.name}/seed{seed}"
 
@@ -160,9 +165,10 @@ def plan(o: Options, work: str | Path) -> list[Step]:
             steps.append(Step("predict", ("predict", *_predictor_args(work, m, s), *common, "--variant", m.variant,
                                           "--condition", m.condition, "--seed", str(s), "--quiet", "--out", pred),
                               pred, f"predict-{m.name}-s{s}"))
-        steps.append(Step("score", ("score", open_loop_dir(m), "--gt", f"{W}/gt", "--no-phases", "--out",
-                                    f"{open_loop_dir(m)}-eval"), f"{open_loop_dir(m)}-eval/all/summary.json",
-                          f"score-{m.name}"))
+        for s in m.seeds:
+            steps.append(Step("score", ("score", f"{open_loop_dir(m)}/seed{s}.parquet", "--gt", f"{W}/gt",
+                                        "--no-phases", "--out", score_dir(m, s)), f"{score_dir(m, s)}/all/summary.json",
+                              f"score-{m.name}-s{s}"))
         for s in m.seeds:
             out = rollout_dir(m, s)
             steps.append(Step("rollout", ("closed-loop", *_predictor_args(work, m, s), *common, "--variant",
@@ -188,12 +194,9 @@ class Runner(engine.Runner):
         if run is not None and not finished_run(Path(run)) and self.done(step) is None:
             self.echo(f"{step.name}: not yet (no finished checkpoint at {run})")
             return
-        if step.stage == "score":
-            m = next(x for x in models() if step.name == f"score-{x.name}")
-            if not all(Path(f"{open_loop_dir(m)}/seed{s}.parquet".replace(W, str(self.work))).is_file()
-                       for s in m.seeds):
-                self.echo(f"{step.name}: not yet (predictions missing)")
-                return
+        if step.stage == "score" and not Path(step.argv(self.work)[1]).is_file():
+            self.echo(f"{step.name}: not yet (predictions missing)")
+            return
         super()._one(step)
 
 
@@ -216,9 +219,11 @@ def commands_text(o: Options, work: str | Path) -> str:
 # ---- collecting ----------------------------------------------------------------------------------------------
 
 
-def _finished_model(work: Path, m: Model) -> bool:
-    return (Path(f"{open_loop_dir(m)}-eval".replace(W, str(work))) / "per_sample.parquet").is_file() and all(
-        (Path(rollout_dir(m, s).replace(W, str(work))) / "summary.json").is_file() for s in m.seeds)
+def finished_seeds(work: Path, m: Model) -> tuple[int, ...]:
+    """The seeds of ``m`` whose open-loop score and rollouts are both finished."""
+    return tuple(s for s in m.seeds
+                 if (Path(score_dir(m, s).replace(W, str(work))) / "per_sample.parquet").is_file()
+                 and (Path(rollout_dir(m, s).replace(W, str(work))) / "summary.json").is_file())
 
 
 def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE_ROOT,
@@ -239,7 +244,8 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     if not (cal / "calibration.json").is_file():
         raise ConfigError("the calibration is not finished", where=str(cal),
                           fix="run `spvtp-bench closed-loop reference` first")
-    done = [m for m in models() if _finished_model(work, m)]
+    seeds_done = {m.name: finished_seeds(work, m) for m in models()}
+    done = [m for m in models() if seeds_done[m.name]]
     if len(done) < 3:
         raise ConfigError(f"{len(done)} model(s) finished: the agreement needs at least three", where=str(work),
                           fix="run `spvtp-bench closed-loop reference` until more are")
@@ -248,35 +254,36 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     shutil.rmtree(tmp, ignore_errors=True)
     shutil.copytree(cal, tmp / "calibration")
     roots = machine_roots(work)
+    columns = ["condition", "seed", "sample_id", "episode_key", "scene", *VALUE_KEYS]
     records, listed = {}, []
     for m in models():
+        finished = seeds_done[m.name]
         entry: dict[str, Any] = {"model": m.name, "predictor": m.predictor, "variant": m.variant,
                                  "condition": m.condition, "seeds": list(m.seeds), "preset": m.preset,
-                                 "finished": m in done}
+                                 "finished_seeds": list(finished), "finished": bool(finished)}
         if m.predictor == "spot":
             entry["checkpoints"] = {str(s): scrub(checkpoint(work, m, s)[0].replace(W, str(work)), roots)
                                     for s in m.seeds}
         listed.append(entry)
-        if m not in done:
+        if not finished:
             continue
-        rows = []
-        for s in m.seeds:
+        rows, tables = [], []
+        for s in finished:
             src = Path(rollout_dir(m, s).replace(W, str(work)))
             (tmp / "models" / m.name / f"seed{s}").mkdir(parents=True)
             for name in ("summary.json", "rollouts.parquet"):
                 shutil.copyfile(src / name, tmp / "models" / m.name / f"seed{s}" / name)
             rows += read_rollouts(src)
-        ev = Path(f"{open_loop_dir(m)}-eval".replace(W, str(work)))
-        ps = pd.read_parquet(ev / "per_sample.parquet",
-                             columns=["condition", "seed", "sample_id", "episode_key", "scene", *VALUE_KEYS])
-        (tmp / "open-loop" / m.name / "all").mkdir(parents=True)
-        engine.copy_predictions(ev / "per_sample.parquet", tmp / "open-loop" / m.name / "per_sample.parquet", roots,
-                                ["condition", "seed", "sample_id", "episode_key", "scene", *VALUE_KEYS])
-        shutil.copyfile(ev / "all" / "summary.json", tmp / "open-loop" / m.name / "all" / "summary.json")
+            ev = Path(score_dir(m, s).replace(W, str(work)))
+            (tmp / "open-loop" / m.name / f"seed{s}" / "all").mkdir(parents=True)
+            shutil.copyfile(ev / "all" / "summary.json", tmp / "open-loop" / m.name / f"seed{s}" / "all" / "summary.json")
+            tables.append(pd.read_parquet(ev / "per_sample.parquet", columns=columns))
+        ps = pd.concat(tables, ignore_index=True)
+        ps.to_parquet(tmp / "open-loop" / m.name / "per_sample.parquet", index=False)
         records[m.name] = model_record(m.name, ps, rows, condition=m.condition)
     B = n_resamples or o.resamples
     correct = [records[m.name] for m in done if m.condition == "correct"]
-    doc = agreement(correct, n_resamples=B) if len(correct) >= 3 else {"note": "fewer than three models"}
+    doc = {outcome: agreement(correct, n_resamples=B, outcome=outcome) for outcome in ("success", "grasp")}
     engine.atomic_write_json(tmp / "agreement.json", doc)
     engine.atomic_write_json(tmp / "findings.json", {"findings": findings(records, B)})
     engine.atomic_write_json(tmp / "models.json", {"scale": o.scale, "models": listed})
@@ -328,11 +335,13 @@ def summary_rows(folder: Path) -> list[dict[str, Any]]:
         if not e["finished"]:
             rows.append({**e})
             continue
-        ol = json.loads((folder / "open-loop" / e["model"] / "all" / "summary.json").read_text())
+        seeds = e["finished_seeds"]
+        ol = [json.loads((folder / "open-loop" / e["model"] / f"seed{s}" / "all" / "summary.json").read_text())
+              ["metrics"] for s in seeds]
         rates = [json.loads((folder / "models" / e["model"] / f"seed{s}" / "summary.json").read_text())
-                 ["summary"]["all"]["rates"] for s in e["seeds"]]
-        rows.append({**e, "open_loop": ol["metrics"], "success": [r["success"] for r in rates],
-                     "grasp": [r["grasp"] for r in rates]})
+                 ["summary"]["all"]["rates"] for s in seeds]
+        rows.append({**e, "open_loop": {k: sum(x[k] for x in ol) / len(ol) for k in ol[0]},
+                     "success": [r["success"] for r in rates], "grasp": [r["grasp"] for r in rates]})
     return rows
 
 
@@ -344,7 +353,8 @@ def readme_block(folder: Path) -> str:
     lines = ["| model | variant | condition | seeds | FDE (cm) | S@10 (%) | C@10 (%) | grasp (%) | success (%) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        head = f"| {r['model']} | `{r['variant']}` | {r['condition']} | {'/'.join(map(str, r['seeds']))} |"
+        seeds = r.get("finished_seeds") or r["seeds"]
+        head = f"| {r['model']} | `{r['variant']}` | {r['condition']} | {'/'.join(map(str, seeds))} |"
         if not r["finished"]:
             lines.append(head + " not finished yet | | | | |")
             continue
@@ -353,11 +363,13 @@ def readme_block(folder: Path) -> str:
         sd = f" ± {succ.std(ddof=1):.1f}" if len(succ) > 1 else ""
         lines.append(head + f" {m['fde_cm']:.2f} | {m['s10_pct']:.1f} | {m['combined10_pct']:.1f} | "
                      f"{grasp.mean():.1f} | {succ.mean():.1f}{sd} |")
-    ag = json.loads((folder / "agreement.json").read_text())
-    if "metrics" in ag:
-        lines += ["", f"Across the {ag['n_models']} models with the correct prompt ({ag['n_episodes']} validation "
-                  f"episodes, {ag['n_resamples']:,} episode resamples):", "",
-                  "| open-loop metric | Spearman | Pearson | MMRV (success) |", "|---|---|---|---|"]
+    doc = json.loads((folder / "agreement.json").read_text())
+    for outcome, what in (("success", "closed-loop success"), ("grasp", "the closed-loop grasp of the task's fork")):
+        ag = doc[outcome]
+        lines += ["", f"Each open-loop metric against {what}, across the {ag['n_models']} models with the correct "
+                  f"prompt ({ag['n_episodes']} validation episodes, {ag['n_resamples']:,} episode resamples; "
+                  "\"undefined\": every model has the same rate):", "",
+                  "| open-loop metric | Spearman | Pearson | MMRV |", "|---|---|---|---|"]
         for r in ag["metrics"]:
             lines.append(f"| {r['label']} | {_stat(r['spearman'])} | {_stat(r['pearson'])} | {_stat(r['mmrv'])} |")
     return "\n".join(lines)

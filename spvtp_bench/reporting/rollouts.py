@@ -120,13 +120,13 @@ def plot_agreement(folder: str | Path, out: str | Path) -> list[Path]:
     if not (folder / "agreement.json").is_file():
         raise ConfigError(f"{folder} holds no agreement.json", where=str(folder),
                           fix="pass a reference_results/synthetic-<scale>/closed-loop folder")
-    ag = json.loads((folder / "agreement.json").read_text())
+    ag = json.loads((folder / "agreement.json").read_text())["success"]
     listed = json.loads((folder / "models.json").read_text())["models"]
     recs = []
     for e in listed:
         if not e["finished"] or e["condition"] != "correct":
             continue
-        rows = [r for s in e["seeds"] for r in read_rollouts(folder / "models" / e["model"] / f"seed{s}")]
+        rows = [r for s in e["finished_seeds"] for r in read_rollouts(folder / "models" / e["model"] / f"seed{s}")]
         ps = pd.read_parquet(folder / "open-loop" / e["model"] / "per_sample.parquet")
         recs.append(model_record(e["model"], ps, rows))
     by = {r["metric"]: r for r in ag.get("metrics", [])}

@@ -114,8 +114,10 @@ def test_paired_success_by_hand() -> None:
 def test_model_record_from_files_and_its_refusals() -> None:
     df = pd.DataFrame({"condition": "correct", "seed": [0, 0, 0, 1, 1, 1], "episode_key": ["e1", "e1", "e2"] * 2,
                        **{c: [1.0, 3.0, 5.0, 3.0, 5.0, 7.0] for c, _, _ in OPEN_LOOP_METRICS}})
-    rows = [{"episode": "e1", "seed": 0, "success": True}, {"episode": "e2", "seed": 0, "success": False}]
+    rows = [{"episode": "e1", "seed": 0, "success": True, "grasped_task_fork": True},
+            {"episode": "e2", "seed": 0, "success": False, "grasped_task_fork": True}]
     m = model_record("x", df, rows)
+    assert m.outcome("grasp").tolist() == [[1.0, 1.0]] and m.outcome("success").tolist() == [[1.0, 0.0]]
     assert m.episodes == ("e1", "e2") and m.open_metric("fde_cm") == pytest.approx(24.0 / 6)
     np.testing.assert_allclose(m.open_counts, [2, 1])
     assert m.success.tolist() == [[1.0, 0.0]] and m.success_rate == 0.5

@@ -26,6 +26,7 @@ def test_the_plan_names_every_model_and_trains_only_what_the_spot_plan_does_not(
     assert not [s for s in ref.plan(ref.Options(scale="tiny", train=False), tmp_path) if s.stage == "train"]
     rollouts = [s for s in steps if s.stage == "rollout"]
     assert len(rollouts) == 5 + 7 + 4 * 3 + 4
+    assert len([s for s in steps if s.stage == "score"]) == len(rollouts)  # each seed scored on its own
     assert any("--condition swap" in s.shown() for s in rollouts)
 
 
@@ -39,7 +40,10 @@ def test_end_to_end_at_tiny_without_trainings(tmp_path: Path) -> None:
     dest = ref.collect(o, work, reference_root=root, n_resamples=200)
     listed = json.loads((dest / "models.json").read_text())["models"]
     assert [m["model"] for m in listed if m["finished"]] == list(ref.BASELINES)
-    ag = json.loads((dest / "agreement.json").read_text())
+    assert all(m["finished_seeds"] == [0] for m in listed if m["finished"])
+    both = json.loads((dest / "agreement.json").read_text())
+    assert both["grasp"]["outcome"] == "grasp" and both["grasp"]["n_models"] == 5
+    ag = both["success"]
     assert ag["n_models"] == 5 and [r["metric"] for r in ag["metrics"]] == ["fde_cm", "pos_l2_cm", "s10_pct",
                                                                            "combined10_pct"]
     assert json.loads((dest / "calibration" / "calibration.json").read_text())["checks"][0]["check"] == "replay"
