@@ -174,7 +174,7 @@ def agreement(models: Sequence[ModelRecord], n_resamples: int = 10_000, seed: in
                                     -(r["mmrv"]["point"] or 0.0)))
     return {"outcome": outcome, "n_models": len(models), "n_episodes": E, "n_resamples": n_resamples,
             "bootstrap_seed": seed, "rates": {m.name: float(s) for m, s in zip(models, success)}, "metrics": rows,
-            "ranks_most_like_success": best["metric"]}
+            "ranks_most_like": best["metric"]}
 
 
 def _float(x: Any) -> float | None:

@@ -271,12 +271,14 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         for s in finished:
             src = Path(rollout_dir(m, s).replace(W, str(work)))
             (tmp / "models" / m.name / f"seed{s}").mkdir(parents=True)
-            for name in ("summary.json", "rollouts.parquet"):
-                shutil.copyfile(src / name, tmp / "models" / m.name / f"seed{s}" / name)
+            into = tmp / "models" / m.name / f"seed{s}"  # the checkpoint paths of the run's identity scrubbed
+            engine.atomic_write_json(into / "summary.json", scrub(json.loads((src / "summary.json").read_text()), roots))
+            engine.copy_predictions(src / "rollouts.parquet", into / "rollouts.parquet", roots)
             rows += read_rollouts(src)
             ev = Path(score_dir(m, s).replace(W, str(work)))
             (tmp / "open-loop" / m.name / f"seed{s}" / "all").mkdir(parents=True)
-            shutil.copyfile(ev / "all" / "summary.json", tmp / "open-loop" / m.name / f"seed{s}" / "all" / "summary.json")
+            engine.atomic_write_json(tmp / "open-loop" / m.name / f"seed{s}" / "all" / "summary.json",
+                                     scrub(json.loads((ev / "all" / "summary.json").read_text()), roots))
             tables.append(pd.read_parquet(ev / "per_sample.parquet", columns=columns))
         ps = pd.concat(tables, ignore_index=True)
         ps.to_parquet(tmp / "open-loop" / m.name / "per_sample.parquet", index=False)

@@ -35,13 +35,17 @@ def plot_rollouts(runs: Sequence[str | Path], out: str | Path, episode: str | No
     """Write OUT/rollouts.png and .pdf; see the module docstring.
 
     Raises:
-        ConfigError: a folder is not a finished run, two runs share a model name, or ``episode`` is in none.
+        ConfigError: a folder is not a finished run, a run is given twice, or ``episode`` is in none (runs of one
+            model are labelled by their folders).
     """
+    folders = [Path(r).expanduser().resolve() for r in runs]
+    if len(set(folders)) != len(folders):
+        twice = sorted({str(f) for f in folders if folders.count(f) > 1})
+        raise ConfigError(f"the same run is given twice ({', '.join(twice)})", fix="name each run folder once")
     loaded = [_load(r) for r in runs]
     names = [n for n, _, _ in loaded]
-    if len(set(names)) != len(names):
-        raise ConfigError(f"two runs are of one model ({', '.join(sorted({n for n in names if names.count(n) > 1}))})",
-                          fix="plot one run per model")
+    loaded = [(f"{n} ({f.parent.name}/{f.name})" if names.count(n) > 1 else n, doc, rows)
+              for (n, doc, rows), f in zip(loaded, folders)]  # one model's runs told apart by their folders
     episodes = [r["episode"] for _, _, rows in loaded for r in rows]
     key = episode or episodes[0]
     if key not in episodes:

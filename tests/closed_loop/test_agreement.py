@@ -98,7 +98,7 @@ def test_a_metric_that_orders_models_as_success_does_ranks_best() -> None:
     by = {r["metric"]: r for r in out["metrics"]}
     assert by["fde_cm"]["spearman"]["point"] == pytest.approx(1.0) and by["fde_cm"]["mmrv"]["point"] == 0.0
     assert by["pos_l2_cm"]["spearman"]["point"] == pytest.approx(-1.0)  # larger error, more success: reversed
-    assert out["ranks_most_like_success"] in ("fde_cm", "s10_pct")
+    assert out["ranks_most_like"] in ("fde_cm", "s10_pct")
 
 
 def test_paired_success_by_hand() -> None:

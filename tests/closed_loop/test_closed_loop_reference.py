@@ -53,6 +53,7 @@ def test_end_to_end_at_tiny_without_trainings(tmp_path: Path) -> None:
     text = ref.readme_block(dest)
     assert "| zero-motion | `vision_bbox_and_bbox` | correct | 0 |" in text and "not finished yet" in text
     assert str(work) not in (dest / "models.json").read_text() + (dest / "commands.md").read_text()
+    assert not [f for f in dest.rglob("*") if f.is_file() and str(work).encode() in f.read_bytes()]
     from click.testing import CliRunner
 
     from spvtp_bench.cli import main

@@ -393,7 +393,7 @@ def test_plot_rollouts_draws_the_runs_and_refuses_what_is_not_one(spec: RolloutS
     assert bad.exit_code != 0 and "holds no closed-loop summary.json" in bad.output
     twice = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path / "demo"), str(tmp_path / "demo"),
                                       "--out", str(tmp_path / "f4")])
-    assert twice.exit_code != 0 and "two runs are of one model" in twice.output
+    assert twice.exit_code != 0 and "the same run is given twice" in twice.output
     other = CliRunner().invoke(main, ["plot", "rollouts", str(tmp_path / "demo"), "--episode", "scene9/x/y",
                                       "--out", str(tmp_path / "f5")])
     assert other.exit_code != 0 and "episode scene9/x/y is in none of the runs" in other.output
