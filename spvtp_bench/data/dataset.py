@@ -19,7 +19,7 @@ from .config import SampleConfig
 from .episodes import Episode, EpisodeIndex, scan_data_root
 from .frames import FrameCache, FrameSource
 from .manifest import SplitManifest, load_manifest
-from .samples import SampleRef, build_sample_refs, episode_actions
+from .samples import SampleRef, build_sample_refs, episode_actions, episode_states
 
 log = logging.getLogger("spvtp_bench.data")
 
@@ -43,6 +43,8 @@ class Sample:
         future: (H, 10) float32 target actions ``a_{t+1..t+H}``.
         is_final_chunk: True for the last sample of the episode.
         prompt_mask: (2,) bool, whether the object / target coordinate prompt is present (both here).
+        state: (10,) float64 pose of step t in the end-effector frame of step 0 with the width at t
+            (``SampleBatch.state``, ``samples.episode_states``).
     """
 
     sample_id: str
@@ -58,6 +60,7 @@ class Sample:
     future: Float32Array
     is_final_chunk: bool
     prompt_mask: BoolArray = field(default_factory=lambda: np.ones(2, dtype=bool))
+    state: np.ndarray | None = None
 
 
 class EgoSPTDataset:
@@ -195,6 +198,7 @@ class EgoSPTDataset:
             history=hist[j],
             future=fut[j],
             is_final_chunk=ref.is_final_chunk,
+            state=episode_states(ep.strided_poses[[0, ref.t]], ep.strided_gripper_m[[0, ref.t]])[1],
         )
 
     def __iter__(self) -> Iterator[Sample]:

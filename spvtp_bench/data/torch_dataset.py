@@ -21,7 +21,8 @@ def make_torch_dataset(dataset: Any) -> Any:
     - ``history``: (K, 10) float32; ``prompt_object``, ``prompt_target``: (4,), (2,) or (0,) float32;
       ``prompt_mask``: (2,) bool (from ``context.train_dataset()``: the correct prompt, so the same mask on
       every item, the variant's coordinate roles);
-    - ``future``: (H, 10) float32, the target chunk; ``is_final_chunk``: bool.
+    - ``future``: (H, 10) float32, the target chunk; ``is_final_chunk``: bool;
+    - ``state``: (10,) float64, the pose of step t in the frame of step 0 with the width (``SampleBatch.state``).
 
     ``SampleBatch.first_frame_source`` (a list of per-sample source-resolution frames) has no item here.
 
@@ -53,6 +54,8 @@ def make_torch_dataset(dataset: Any) -> Any:
                 "future": torch.from_numpy(np.array(s.future, copy=True)),
                 "is_final_chunk": bool(s.is_final_chunk),
             })
+            if s.state is not None:
+                item["state"] = torch.from_numpy(np.array(s.state, copy=True))
             return item
 
     return _TorchSamples()

@@ -24,7 +24,8 @@ class TrainingSamples:
     - ``prompt_mask``: (2,) bool, as ``batch.prompt_mask``;
     - ``history``: (K, 10) float32 actions of steps t-K .. t-1 relative to the pose at t;
     - ``future``: (H, 10) float32, the target chunk ``a_{t+1} .. a_{t+H}``;
-    - ``is_final_chunk``: bool, the last sample of its episode.
+    - ``is_final_chunk``: bool, the last sample of its episode;
+    - ``state``: (10,) float64, the pose of step t in the frame of step 0 with the width, as ``batch.state``.
 
     The correct prompts are used (interventions are a test-time probe), so ``prompt_mask`` is the same for
     every item: the variant's coordinate roles (``[True, True]`` for ``bbox``, ``point`` and

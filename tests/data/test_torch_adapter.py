@@ -29,3 +29,13 @@ def test_torch_dataset_items(tiny_root: Path) -> None:
     assert batch_fields <= set(batch)  # every per-sample field of SampleBatch, by the same name
     no_frames = make_torch_dataset(EgoSPTDataset(tiny_root, frames=False))[0]
     assert "first_frame" not in no_frames and no_frames["prompt_mask"].tolist() == [True, True]
+
+
+def test_a_samples_state_is_the_recorded_pose_of_step_t_in_the_frame_of_step_0(tiny_root) -> None:  # type: ignore[no-untyped-def]
+    from spvtp_bench.data.samples import episode_states
+
+    ds = EgoSPTDataset(tiny_root, frames=False)
+    for i in (0, 7, len(ds) - 1):
+        s = ds[i]
+        ep = ds.episodes[ds.samples[i].episode]
+        np.testing.assert_allclose(s.state, episode_states(ep.strided_poses, ep.strided_gripper_m)[s.t], atol=1e-12)

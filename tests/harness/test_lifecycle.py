@@ -154,7 +154,7 @@ def test_training_items_carry_the_correct_prompt_with_the_variants_constant_mask
     items = [train[i] for i in range(0, len(train), 7)]
     assert [f.name for f in dataclasses.fields(items[0])] == [
         "sample_id", "scene", "task", "episode", "t", "first_frame", "current_frame", "prompt_object",
-        "prompt_target", "history", "future", "is_final_chunk", "prompt_mask"]
+        "prompt_target", "history", "future", "is_final_chunk", "prompt_mask", "state"]
     _, _, use_obj, use_tgt, kind = VARIANTS[variant]
     want = [use_obj and kind != "none", use_tgt and kind != "none"]
     assert all(s.prompt_mask.tolist() == want for s in items)
