@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ConfigError
-from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from ..paths import REFERENCE_ROOT
 from . import plan as engine
 from .plan import Step, W, machine_roots, scrub, timing_kept, timing_record
 
@@ -91,15 +91,15 @@ class Options:
 
 
 def _data(o: Options) -> str:
-    return f"{W}/egospt-{o.scale}"
+    return engine.data_root(o.scale)
 
 
 def _manifest(o: Options) -> str:
-    return f"{PROTOCOLS_ROOT.name}/synthetic-{o.scale}/split_manifest.json"
+    return engine.manifest_path(o.scale)
 
 
 def _common(o: Options) -> tuple[str, ...]:
-    return ("--data-root", _data(o), "--manifest", _manifest(o))
+    return engine.data_options(o.scale)
 
 
 def finished_run(run_dir: Path) -> bool:

@@ -256,6 +256,21 @@ def commands_text(title: str, intro: str, steps: Sequence[Step], scratch: str, c
     return "\n".join(lines)
 
 
+def data_root(scale: str) -> str:
+    """A plan's synthetic data root in its scratch folder, ``{W}/egospt-<scale>``."""
+    return f"{W}/egospt-{scale}"
+
+
+def manifest_path(scale: str) -> str:
+    """The frozen manifest of a synthetic scale, relative to the repository root (where the steps run)."""
+    return f"{PROTOCOLS_ROOT.name}/synthetic-{scale}/split_manifest.json"
+
+
+def data_options(scale: str) -> tuple[str, ...]:
+    """The data options of every command of a plan that reads samples."""
+    return ("--data-root", data_root(scale), "--manifest", manifest_path(scale))
+
+
 def option_flags(o: Any, default: Any, names: Sequence[str]) -> list[str]:
     """``--name value`` of each field of ``names`` in which options ``o`` differ from ``default``."""
     return [f"--{name.replace('_', '-')} {getattr(o, name)}" for name in names

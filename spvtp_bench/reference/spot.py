@@ -44,7 +44,7 @@ from typing import Any
 from ..analysis.five_phase import PHASES
 from ..errors import ConfigError
 from ..io import atomic_write_json
-from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from ..paths import REFERENCE_ROOT
 from . import plan as engine
 from .baselines import intervention_changes, scale_dir
 from .plan import (
@@ -262,16 +262,16 @@ def _pred(o: Options, variant: str, seed: int) -> str:
 
 
 def _data(o: Options) -> str:
-    return f"{W}/egospt-{o.scale}"
+    return engine.data_root(o.scale)
 
 
 def _manifest(o: Options) -> str:
-    return f"{PROTOCOLS_ROOT.name}/synthetic-{o.scale}/split_manifest.json"
+    return engine.manifest_path(o.scale)
 
 
 def _common(o: Options) -> tuple[str, ...]:
     """The data options of every command that reads samples."""
-    return ("--data-root", _data(o), "--manifest", _manifest(o))
+    return engine.data_options(o.scale)
 
 
 def _interventions(o: Options) -> str:
