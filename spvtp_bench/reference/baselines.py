@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .. import wording
 from ..errors import ConfigError
 from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, README, REFERENCE_ROOT
@@ -25,9 +26,9 @@ __all__ = [
     "stats_sentence",
 ]
 
-TABLE_COLUMNS = [("pos_l2_cm", "Pos.L2 cm"), ("fde_cm", "FDE cm"), ("rot_geo_deg", "Rot.geo deg"),
-                 ("grip_l1_mm", "Grip.L1 mm"), ("s10_pct", "S@10 %"), ("g_end_pct", "G-end %"),
-                 ("combined10_pct", "C@10 %")]
+#: the README reference table's columns: (metric key, header), from the shared wording
+TABLE_COLUMNS = [(c.key, c.header) for c in wording.metric_columns(
+    ("pos_l2_cm", "fde_cm", "rot_geo_deg", "grip_l1_mm", "s10_pct", "g_end_pct", "combined10_pct"))]
 
 
 def scale_dir(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> Path:
@@ -114,7 +115,8 @@ def reference_table(folder: Path) -> str:
              "|---|" + "---|" * len(TABLE_COLUMNS)]
     for name in sorted(summaries, key=lambda n: summaries[n]["metrics"]["fde_cm"]):
         m = summaries[name]["metrics"]
-        lines.append(f"| {TABLE_LABELS[name]} | " + " | ".join(f"{m[k]:.2f}" for k, _ in TABLE_COLUMNS) + " |")
+        lines.append(f"| {TABLE_LABELS[name]} | " + " | ".join(f"{m[k]:.{wording.UNIFORM_DECIMALS}f}" for k, _ in TABLE_COLUMNS)
+                     + " |")
     any_summary = next(iter(summaries.values()))
     n = any_summary["metrics"]["n_samples"]
     head = (f"{n:,} validation samples, protocol `{any_summary['protocol_id'][:12]}`, correct prompt, "

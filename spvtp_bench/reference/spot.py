@@ -41,6 +41,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from .. import wording
 from ..analysis.five_phase import PHASES
 from ..errors import ConfigError
 from ..io import atomic_write_json
@@ -780,8 +781,9 @@ def verify_run(o: Options, variant: str, seed: int, work: str | Path, shas: Conf
 # ----------------------------------------------------------------------------------------------------------
 # the README's SPOT blocks
 
-COLUMNS = [("pos_l2_cm", "Pos.L2 cm", 2), ("fde_cm", "FDE cm", 2), ("rot_geo_deg", "Rot.geo deg", 2),
-           ("grip_l1_mm", "Grip.L1 mm", 2), ("s10_pct", "S@10 %", 1), ("combined10_pct", "C@10 %", 1)]
+#: the README SPOT tables' columns: (metric key, header, decimals), from the shared wording
+COLUMNS = [(c.key, c.header, c.decimals) for c in wording.metric_columns(
+    ("pos_l2_cm", "fde_cm", "rot_geo_deg", "grip_l1_mm", "s10_pct", "combined10_pct"))]
 
 
 def is_complete(spot_folder: Path) -> bool:
