@@ -29,3 +29,19 @@ def test_the_committed_calibration_passes_under_todays_rules() -> None:
         rows = read_rollouts(FOLDER / name)
         assert len(rows) == 24
         assert sum(r["success"] for r in rows) / 24 == checks[name]["success"]
+
+
+def test_the_readme_tables_show_the_closed_loop_success_of_the_same_models(tmp_path: Path) -> None:
+    from spvtp_bench.reference.baselines import closed_loop_cell, closed_loop_success, reference_table
+    from spvtp_bench.reference.spot import spot_table
+
+    small = FOLDER.parents[1]
+    assert closed_loop_cell(small, "prompt-retrieval") == "0.0 (s0)"
+    assert closed_loop_cell(small, "spot-cpu-bbox") == "not rolled out yet"
+    assert closed_loop_cell(tmp_path, "prompt-retrieval") is None
+    assert set(closed_loop_success(small)) == {"zero-motion", "constant-velocity", "mean-chunk",
+                                               "nearest-neighbour", "prompt-retrieval"}
+    assert reference_table(small).splitlines()[2].endswith("| closed-loop success % |")
+    cpu = spot_table(small, "cpu")
+    assert "| closed-loop success % (seeds) |" in cpu and "| 0.0 (s42) |" in cpu
+    assert "closed-loop" not in spot_table(small, "cpu-pretrained")  # its folder predates the retrained checkpoints
