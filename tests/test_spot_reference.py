@@ -341,7 +341,7 @@ def test_scrub_replaces_machine_paths_in_keys_and_values(tmp_path: Path) -> None
     data.mkdir(parents=True)
     (work / "egospt-tiny").symlink_to(data)
     doc = {"checkpoint": f"{work}/runs/x-s{{seed}}", f"{work}/k": [f"{data}/scene1", "plain"],
-           "repo": str(sr.PROTOCOLS_ROOT.parent / "protocols")}
+           "repo": str(rp.PROTOCOLS_ROOT.parent / "protocols")}
     assert rp.scrub(doc, rp.machine_roots(work)) == {"checkpoint": "$W/runs/x-s{seed}", "$W/k": ["$W/egospt-tiny/scene1", "plain"],
                                                "repo": "$REPO/protocols"}
 

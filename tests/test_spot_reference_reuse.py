@@ -574,6 +574,8 @@ def test_the_readme_blocks_skip_a_partial_folder_beside_a_complete_one(tmp_path:
     ref = tmp_path / "ref"
     shutil.copytree(SMALL / "spot", ref / "synthetic-small" / "spot", ignore=shutil.ignore_patterns("*.parquet"))
     shutil.copyfile(SMALL / "prompt-retrieval.json", ref / "synthetic-small" / "prompt-retrieval.json")
+    shutil.copytree(SMALL / "closed-loop", ref / "synthetic-small" / "closed-loop",  # the tables' closed-loop column
+                    ignore=shutil.ignore_patterns("*.parquet"))
     partial = ref / "synthetic-small" / "spot-cpu-pretrained"
     partial.mkdir()
     (partial / "runs.json").write_text(json.dumps({"preset": "cpu-pretrained", "complete": False, "runs": []}))
