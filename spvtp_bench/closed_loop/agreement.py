@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from ..stats.bootstrap import draw_resamples, paired_bootstrap
+from ..stats.bootstrap import draw_resamples, paired_bootstrap, resample_counts
 
 #: the open-loop metrics compared: per-sample column, label, +1 when higher is better
 OPEN_LOOP_METRICS: tuple[tuple[str, str, int], ...] = (
@@ -153,9 +153,7 @@ def agreement(models: Sequence[ModelRecord], n_resamples: int = 10_000, seed: in
             raise ConfigError(f"{m.name} and {models[0].name} were rolled out on different episodes",
                               fix="roll every model out on the same manifest")
     E = len(episodes)
-    _, ep_idx = draw_resamples(n_resamples, 1, E, seed)
-    M = np.zeros((n_resamples, E))
-    np.add.at(M, (np.repeat(np.arange(n_resamples), E), ep_idx.ravel()), 1.0)
+    M = resample_counts(draw_resamples(n_resamples, 1, E, seed)[1], E)  # (B, E) draws of each episode
     succ_e = np.stack([m.outcome(outcome).mean(0) for m in models])  # (N, E) over seeds
     success = succ_e.mean(1)
     success_b = (M @ succ_e.T) / E  # (B, N)
@@ -204,9 +202,7 @@ def model_intervals(m: ModelRecord, n_resamples: int = 2_000, seed: int = 0) -> 
     """95% episode-bootstrap intervals of one model's success rate and of each open-loop metric (the bars of the
     agreement figure), by column name and ``success``."""
     E = len(m.episodes)
-    _, ep_idx = draw_resamples(n_resamples, 1, E, seed)
-    M = np.zeros((n_resamples, E))
-    np.add.at(M, (np.repeat(np.arange(n_resamples), E), ep_idx.ravel()), 1.0)
+    M = resample_counts(draw_resamples(n_resamples, 1, E, seed)[1], E)
     out = {"success": tuple(np.percentile(M @ m.success.mean(0) / E, [2.5, 97.5]))}
     for column, _, _ in OPEN_LOOP_METRICS:
         v = (M @ m.open_sums[column]) / (M @ m.open_counts)

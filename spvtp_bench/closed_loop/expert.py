@@ -24,7 +24,7 @@ from ..synth import fmath as fm
 from ..synth.render import vecmat
 from ..synth.scene import FORK_HEIGHT_M, RECEPTACLE_DIMS
 from ..synth.trajectory import TIP_C, rotation_ypr
-from .world import HELD, TABLE
+from .world import TABLE
 
 #: the expert's widths (m): open, and closed on a fork (the demonstrations' 65-75 and 9-14 mm)
 EXPERT_OPEN_M, EXPERT_CLOSED_M = 0.07, 0.012
@@ -214,5 +214,3 @@ def _blend(A: np.ndarray, B: np.ndarray, s: float) -> np.ndarray:
         axis = np.linalg.svd(D - np.eye(3))[2][-1]
     return A @ rotation_about_axis(axis, np.asarray(s * angle))
 
-
-__all__ = ["DemonstrationFuture", "ScriptedExpert", "HELD"]

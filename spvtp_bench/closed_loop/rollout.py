@@ -138,11 +138,10 @@ def _start_offset(spec: RolloutSpec, key: str, seed: int) -> np.ndarray:
 
 @dataclass
 class Trace:
-    """The executed steps of one rollout: world poses (N, 4, 4) and commanded widths (N,), and the chunks."""
+    """The executed steps of one rollout: world poses (N, 4, 4) and commanded widths (N,)."""
 
     poses: list[np.ndarray] = field(default_factory=list)
     widths: list[float] = field(default_factory=list)
-    chunks: list[tuple[int, np.ndarray]] = field(default_factory=list)  # (step predicted at, (H, 10) chunk)
 
     def history(self, t: int, K: int) -> np.ndarray:
         """(K, 10) the executed actions of steps t-K .. t-1 relative to the pose at t."""
@@ -193,7 +192,6 @@ def rollout_episode(predictor: Any, setting: EpisodeSetting, ep_i: int, seed: in
             chunk = _predict(predictor, setting, ep_i, t, trace, conditioner, frame, world)
             targets, at = trace.poses[t] @ pose_from_action(chunk[:k]), t  # each relative to the pose at t
             calls += 1
-            trace.chunks.append((t, chunk))
             if on_frame is not None:
                 on_frame(t, frame, trace.poses[t], chunk)
         elif on_frame is not None:

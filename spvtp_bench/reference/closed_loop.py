@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +38,9 @@ from typing import Any
 from ..errors import ConfigError
 from ..paths import REFERENCE_ROOT
 from . import plan as engine
-from .plan import Step, W, machine_roots, scrub, timing_kept, timing_record
+from .plan import Step, W, data_options, data_root, machine_roots, manifest_path, scrub, timing_kept, timing_record
+from .spot import finished_run as _newest_finished
+from .spot import run_name
 
 #: the simple baselines rolled out (registry names), at seed 0 under the prompted variant
 BASELINES = ("zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval")
@@ -90,32 +92,14 @@ class Options:
     resamples: int = 10_000
 
 
-def _data(o: Options) -> str:
-    return engine.data_root(o.scale)
-
-
-def _manifest(o: Options) -> str:
-    return engine.manifest_path(o.scale)
-
-
-def _common(o: Options) -> tuple[str, ...]:
-    return engine.data_options(o.scale)
-
-
 def finished_run(run_dir: Path) -> bool:
     """Whether ``run_dir`` holds a finished ``spot train`` run (its newest checkpoint says so)."""
-    ck = sorted((run_dir / "checkpoints").glob("step-*/state.json"))
-    try:
-        return bool(ck) and bool(json.loads(ck[-1].read_text(encoding="utf-8")).get("finished"))
-    except (OSError, ValueError):
-        return False
+    return _newest_finished(run_dir) is not None
 
 
 def checkpoint(work: Path, m: Model, seed: int) -> tuple[str, str]:
     """(the run folder with ``{W}``, where it comes from): the SPOT plan's when it holds a training of its own
     (finished, or still running there: never start a second training of it), else this plan's."""
-    from .spot import run_name
-
     spot = f"{W}/runs/{m.tag}{run_name(m.variant, seed)}"
     if (Path(spot.replace(W, str(work))) / "run.json").is_file():
         return spot, "spot reference"
@@ -144,7 +128,7 @@ def plan(o: Options, work: str | Path) -> list[Step]:
     """Every command, in order: data and ground truth, the calibration, the trainings a model still needs, then
     per model its open-loop predictions, their score, its rollouts."""
     work = Path(work)
-    data, manifest, common = _data(o), _manifest(o), _common(o)
+    data, manifest, common = data_root(o.scale), manifest_path(o.scale), data_options(o.scale)
     steps = [Step("synth", ("synth", data, "--scale", o.scale, "--seed", "0"), f"{data}/synth_truth.json", "synth"),
              Step("gt", ("gt", data, "--manifest", manifest, "--out", f"{W}/gt", "--no-register"),
                   f"{W}/gt/protocol.json", "gt"),
@@ -384,5 +368,3 @@ def _stat(s: dict[str, Any]) -> str:
     return f"{s['point']:.2f}{ci}"
 
 
-__all__ = ["Model", "Options", "collect", "commands_text", "models", "plan", "readme_block", "run_plan",
-           "summary_rows", "FINDINGS", "Sequence"]

@@ -439,7 +439,7 @@ def reuse_committed(o: Options, work: str | Path, shas: ConfigShas, reference_ro
     names = []
     for (v, s), record in sorted(reusable_runs(o, shas, reference_root).items()):
         run_dir = work / "runs" / f"{o.tag}{run_name(v, s)}"
-        if _finished_run(run_dir) is not None:
+        if finished_run(run_dir) is not None:
             continue
         shutil.rmtree(run_dir, ignore_errors=True)  # an unfinished training of the same run: not needed now
         pred = Path(_pred(o, v, s).replace(W, str(work)))
@@ -474,7 +474,7 @@ def _reuse_interventions(committed: Path, iv: Path, work: Path) -> None:
 # running
 
 
-def _finished_run(run_dir: Path) -> Path | None:
+def finished_run(run_dir: Path) -> Path | None:
     """The newest checkpoint of a finished training run, else None."""
     ck = sorted((run_dir / "checkpoints").glob("step-*/state.json"))
     if not ck:
@@ -496,7 +496,7 @@ class Runner(engine.Runner):
         if step.stage == "train" and out is not None:
             if (out / REUSED).is_file():
                 return "reused from the committed results"
-            ck = _finished_run(out)
+            ck = finished_run(out)
             return f"finished at {ck.name}" if ck is not None else None
         if step.stage == "features":
             trains = [x for x in self.steps if x.stage == "train" and x.option("--variant") == step.option("--variant")]
@@ -519,7 +519,7 @@ class Runner(engine.Runner):
             run_dir = Path(run.replace("{seed}", argv[argv.index("--seed") + 1]))
             if (run_dir / REUSED).is_file():
                 return f"{path} (reused)"
-            ck = _finished_run(run_dir)
+            ck = finished_run(run_dir)
             if ck is None or path.stat().st_mtime < ck.stat().st_mtime:
                 return None
         return str(path)
@@ -560,7 +560,7 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
     if reused.is_file():  # a committed run of an earlier regeneration (see reuse_committed)
         return read_json(reused, "reused run record")
     run = read_json(run_dir / "run.json", "training run")
-    ck = _finished_run(run_dir)
+    ck = finished_run(run_dir)
     if ck is None:
         raise ConfigError("the training run has not finished", where=str(run_dir),
                           fix="rerun `spvtp-bench spot reference`: the training resumes")
@@ -607,7 +607,7 @@ def _finished_runs(o: Options, work: Path) -> list[tuple[str, int]]:
             pred = Path(_pred(o, v, s).replace(W, str(work)))
             if not pred.is_file():
                 continue
-            ck = _finished_run(run_dir)
+            ck = finished_run(run_dir)
             # predictions older than their checkpoint are stale (the run was retrained after predicting)
             if (run_dir / REUSED).is_file() or (ck is not None and pred.stat().st_mtime >= ck.stat().st_mtime):
                 out.append((v, s))

@@ -56,7 +56,8 @@ def draw_resamples(n_resamples: int, n_seeds: int, n_episodes: int, seed: int) -
     return seed_idx, ep_idx
 
 
-def _counts(idx: IntArray, n: int) -> FloatArray:
+def resample_counts(idx: IntArray, n: int) -> FloatArray:
+    """(B, n) how often each of ``n`` items is drawn in each resample of ``idx`` (B, k) item indices."""
     B = idx.shape[0]
     flat = (idx + (n * np.arange(B, dtype=idx.dtype))[:, None]).ravel()
     return np.bincount(flat, minlength=B * n).reshape(B, n).astype(np.float64)
@@ -65,8 +66,8 @@ def _counts(idx: IntArray, n: int) -> FloatArray:
 def resampled_metrics(T: FloatArray, n: FloatArray, seed_idx: IntArray, ep_idx: IntArray) -> FloatArray:
     """(B, K) metric values on each resample, from per-episode sums T (S, E, K)."""
     S, E, K = T.shape
-    C = _counts(seed_idx, S)
-    M = _counts(ep_idx, E)
+    C = resample_counts(seed_idx, S)
+    M = resample_counts(ep_idx, E)
     MT = (M @ T.transpose(1, 0, 2).reshape(E, S * K)).reshape(-1, S, K)
     num = np.einsum("bs,bsk->bk", C, MT)
     den = S * (M @ n)
