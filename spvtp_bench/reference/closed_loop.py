@@ -4,13 +4,19 @@ metrics rank the models as closed-loop success does. A plan on the plan engine (
 The models (:data:`MODELS`): the five simple baselines; SPOT with the randomly initialised encoder (preset
 ``cpu``) under every prompt variant at seed 42; SPOT with the pretrained frozen encoder (``cpu-pretrained``) under
 ``vision_bbox_and_bbox``, ``bbox``, ``vision_bbox`` and ``none`` at seeds 42, 0, 1; and the seed-42 ``cpu``
-``vision_bbox_and_bbox`` checkpoint under shuffled target, shuffled object, swap and missing target. For each
-model and seed: its checkpoint (the SPOT plan's own run folder in the same work folder when that training
-finished, else a training of this plan's in ``$W/closed-loop/runs/``), its open-loop predictions and their
+``vision_bbox_and_bbox`` checkpoint under shuffled target, shuffled object, swap and missing target; and LeRobot's
+ACT at the LeRobot round trip's seeds. For each model and seed: its checkpoint (the SPOT plan's own run folder in
+the same work folder when that training finished, else a training of this plan's in ``$W/closed-loop/runs/``;
+ACT's is always the LeRobot plan's ``$W/lerobot/runs/``, as this plan cannot run ``lerobot-train``), its
+open-loop predictions and their
 per-sample scores (this plan's own, so the numbers compared are those of the very checkpoint that is rolled out),
 and its rollouts. Then the calibration. :func:`collect` writes ``reference_results/synthetic-<scale>/closed-loop/``
 from what is finished, with the agreement of every open-loop metric with success over the models it holds, and
 the paired findings; a model not finished yet is listed as missing, never guessed.
+
+ACT needs the ``[lerobot]`` extra (Python 3.12) to predict and roll out: run this plan from that environment,
+after ``spvtp-bench lerobot reference --work`` the same folder; from any other environment its steps wait, saying
+so, and it is listed as missing.
 
 The committed folder::
 
@@ -28,6 +34,7 @@ The committed folder::
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import shutil
 from collections.abc import Callable
@@ -37,6 +44,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..paths import REFERENCE_ROOT
+from . import lerobot as lerobot_plan
 from . import plan as engine
 from .plan import Step, W, data_options, data_root, machine_roots, manifest_path, scrub, timing_kept, timing_record
 from .spot import finished_run as _newest_finished
@@ -53,6 +61,8 @@ PRETRAINED_SEEDS = (42, 0, 1)
 CONDITIONS = ("shuffle-target", "shuffle-object", "swap", "missing-target")
 PROMPTED = "vision_bbox_and_bbox"
 FOLDER = "closed-loop"
+#: LeRobot's ACT from the LeRobot round trip (``spvtp-bench lerobot reference``): its variant, seeds and steps
+ACT = "lerobot-act"
 
 
 @dataclass(frozen=True)
@@ -61,7 +71,7 @@ class Model:
     its seeds and the prompt condition of its rollouts."""
 
     name: str
-    predictor: str  # a registry name, or "spot"
+    predictor: str  # a registry name, "spot" or "lerobot"
     variant: str = PROMPTED
     seeds: tuple[int, ...] = (0,)
     preset: str | None = None  # SPOT's
@@ -78,6 +88,7 @@ def models() -> tuple[Model, ...]:
     out += [Model(f"spot-cpu-{v}", "spot", v, (42,), "cpu") for v in CPU_VARIANTS]
     out += [Model(f"spot-cpu-pretrained-{v}", "spot", v, PRETRAINED_SEEDS, "cpu-pretrained")
             for v in PRETRAINED_VARIANTS]
+    out.append(Model(ACT, "lerobot", lerobot_plan.VARIANT, lerobot_plan.SEEDS))
     out += [Model(f"spot-cpu-{PROMPTED}-{c}", "spot", PROMPTED, (42,), "cpu", c) for c in CONDITIONS]
     return tuple(out)
 
@@ -106,7 +117,16 @@ def checkpoint(work: Path, m: Model, seed: int) -> tuple[str, str]:
     return f"{W}/{FOLDER}/runs/{m.tag}{run_name(m.variant, seed)}", FOLDER
 
 
+def act_policy(seed: int) -> str:
+    """The ``pretrained_model/`` of the LeRobot round trip's ACT run at ``seed`` (with ``{W}``)."""
+    o = lerobot_plan.Options()
+    return str(lerobot_plan.final_checkpoint(f"{W}/lerobot/runs/{lerobot_plan.POLICY}-s{seed}", o.steps))
+
+
 def _predictor_args(work: Path, m: Model, seed: int) -> tuple[str, ...]:
+    if m.predictor == "lerobot":  # the protocol's frames resized to the policy's side, as the round trip predicts
+        return ("--predictor", "lerobot", "--predictor-arg", f"policy={act_policy(seed)}", "--predictor-arg",
+                "resize_images=true")
     if m.predictor != "spot":
         return ("--predictor", m.predictor)
     return ("--predictor", "spot", "--predictor-arg", f"checkpoint={checkpoint(work, m, seed)[0]}")
@@ -178,6 +198,16 @@ class Runner(engine.Runner):
         if run is not None and not finished_run(Path(run)) and self.done(step) is None:
             self.echo(f"{step.name}: not yet (no finished checkpoint at {run})")
             return
+        policy = next((a.removeprefix("policy=") for a in argv if a.startswith("policy=")), None)
+        if policy is not None and self.done(step) is None:
+            if not (Path(policy) / "model.safetensors").is_file():
+                self.echo(f"{step.name}: not yet (no finished LeRobot checkpoint at {policy}: run `spvtp-bench "
+                          f"lerobot reference --work {self.work}` first, in the [lerobot] environment)")
+                return
+            if importlib.util.find_spec("lerobot") is None:
+                self.echo(f"{step.name}: not yet (the lerobot predictor needs the [lerobot] extra, Python 3.12: "
+                          "rerun `spvtp-bench closed-loop reference` from that environment)")
+                return
         if step.stage == "score" and not Path(step.argv(self.work)[1]).is_file():
             self.echo(f"{step.name}: not yet (predictions missing)")
             return
@@ -248,6 +278,8 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
         if m.predictor == "spot":
             entry["checkpoints"] = {str(s): scrub(checkpoint(work, m, s)[0].replace(W, str(work)), roots)
                                     for s in m.seeds}
+        elif m.predictor == "lerobot":
+            entry["checkpoints"] = {str(s): act_policy(s) for s in m.seeds}
         listed.append(entry)
         if not finished:
             continue

@@ -13,10 +13,10 @@ from spvtp_bench.reference import closed_loop as ref
 
 def test_the_plan_names_every_model_and_trains_only_what_the_spot_plan_does_not(tmp_path: Path) -> None:
     names = [m.name for m in ref.models()]
-    assert len(names) == len(set(names)) == 5 + 7 + 4 + 4
+    assert len(names) == len(set(names)) == 5 + 7 + 4 + 1 + 4
     steps = ref.plan(ref.Options(scale="tiny"), tmp_path)
     trains = [s for s in steps if s.stage == "train"]
-    assert len(trains) == 7 + 4 * 3  # every SPOT checkpoint, none trained by a SPOT plan here
+    assert len(trains) == 7 + 4 * 3  # every SPOT checkpoint, none trained by a SPOT plan here (ACT: never)
     run = tmp_path / "runs" / "bbox-s42"
     run.mkdir(parents=True)
     (run / "run.json").write_text("{}")  # the SPOT plan trains it (running or finished): never a second training
@@ -25,9 +25,42 @@ def test_the_plan_names_every_model_and_trains_only_what_the_spot_plan_does_not(
     assert all("$W/runs/bbox-s42" not in s.shown() for s in again)
     assert not [s for s in ref.plan(ref.Options(scale="tiny", train=False), tmp_path) if s.stage == "train"]
     rollouts = [s for s in steps if s.stage == "rollout"]
-    assert len(rollouts) == 5 + 7 + 4 * 3 + 4
+    assert len(rollouts) == 5 + 7 + 4 * 3 + 3 + 4
     assert len([s for s in steps if s.stage == "score"]) == len(rollouts)  # each seed scored on its own
     assert any("--condition swap" in s.shown() for s in rollouts)
+    act = [s.shown() for s in rollouts if "--predictor lerobot" in s.shown()]
+    assert [("--seed 42" in a, "--seed 0" in a, "--seed 1" in a) for a in act] == [
+        (True, False, False), (False, True, False), (False, False, True)]
+    # the LeRobot round trip's own checkpoints and frames, as its predictions were made
+    assert all("policy=$W/lerobot/runs/act-s" in a and "resize_images=true" in a for a in act)
+    assert "$W/lerobot/runs/act-s0/checkpoints/000300/pretrained_model" in act[1]
+
+
+def test_act_waits_for_its_checkpoint_and_for_the_lerobot_environment(tmp_path: Path, monkeypatch) -> None:
+    import importlib.util
+
+    steps = [s for s in ref.plan(ref.Options(scale="tiny"), tmp_path)
+             if s.name in ("predict-lerobot-act-s42", "rollout-lerobot-act-s42")]
+    assert len(steps) == 2
+    lines: list[str] = []
+    runner = ref.Runner(tmp_path, echo=lines.append)
+    ran: list[str] = []
+    monkeypatch.setattr(ref.engine.Runner, "_one", lambda self, step: ran.append(step.name))
+    for s in steps:
+        runner._one(s)
+    assert not ran and len(lines) == 2
+    assert all("no finished LeRobot checkpoint at" in x and "lerobot reference --work" in x for x in lines)
+    policy = tmp_path / "lerobot" / "runs" / "act-s42" / "checkpoints" / "000300" / "pretrained_model"
+    policy.mkdir(parents=True)
+    (policy / "model.safetensors").write_bytes(b"x")
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "lerobot" else real(name, *a))
+    lines.clear()
+    runner._one(steps[0])
+    assert not ran and "needs the [lerobot] extra" in lines[0] and "from that environment" in lines[0]
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: object() if name == "lerobot" else real(name, *a))
+    runner._one(steps[1])
+    assert ran == ["rollout-lerobot-act-s42"]
 
 
 @pytest.mark.slow
