@@ -18,7 +18,7 @@ from ..errors import ConfigError
 from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, README, REFERENCE_ROOT
 from ..reporting.paper.results import BASELINE_LABELS as TABLE_LABELS
-from ..reporting.paper.results import INTERVENTION_MODEL
+from ..reporting.paper.results import INTERVENTION_MODEL, closed_loop_rates, closed_loop_text
 
 __all__ = [
     "INTERVENTION_MODEL", "PROTOCOLS_ROOT", "README", "REFERENCE_ROOT", "TABLE_COLUMNS", "TABLE_LABELS",
@@ -105,47 +105,22 @@ def _load(folder: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def closed_loop_cell(folder: Path, model: str) -> str | None:
-    """``8.3 (s42)``: a model's closed-loop success (%) in the scale's ``closed-loop/`` reference folder, mean over
-    the seeds it holds, named; None without the folder, "not rolled out yet" for a model it lacks."""
-    base = folder / "closed-loop" / "models"
-    if not base.is_dir():
-        return None
-    runs = sorted((base / model).glob("seed*/summary.json"), key=lambda f: int(f.parent.name.removeprefix("seed")))
-    if not runs:
-        return "not rolled out yet"
-    rates = [float(json.loads(f.read_text())["summary"]["all"]["rates"]["success"]) for f in runs]
-    seeds = "/".join(f.parent.name.removeprefix("seed") for f in runs)
-    return f"{100 * sum(rates) / len(rates):.1f} (s{seeds})"
-
-
-def closed_loop_success(folder: Path) -> dict[str, float]:
-    """Each baseline's closed-loop success rate at seed 0 from the scale's ``closed-loop/`` reference folder (the
-    rollouts of ``spvtp-bench closed-loop reference``), where it holds the baseline; empty without the folder."""
-    out = {}
-    for name in TABLE_LABELS:
-        f = folder / "closed-loop" / "models" / name / "seed0" / "summary.json"
-        if f.is_file():
-            out[name] = float(json.loads(f.read_text())["summary"]["all"]["rates"]["success"])
-    return out
-
-
 def reference_table(folder: Path) -> str:
     """The README's baseline table of one scale, best FDE first; with the closed-loop success of each baseline
-    where the scale has a closed-loop reference."""
+    where the scale has a closed-loop reference (of the very runs scored: ``results.closed_loop_text``)."""
     summaries = _load(folder)
     if not summaries:
         raise ConfigError(f"no reference summaries in {folder}", where=str(folder),
                           fix="run `spvtp-bench reference --scale ...` first")
-    loop = closed_loop_success(folder)
-    extra = " closed-loop success % |" if loop else ""
+    loop = closed_loop_rates(folder)
+    extra = " closed-loop success % (seeds) |" if loop else ""
     lines = ["| model | " + " | ".join(label for _, label in TABLE_COLUMNS) + " |" + extra,
              "|---|" + "---|" * (len(TABLE_COLUMNS) + bool(loop))]
     for name in sorted(summaries, key=lambda n: summaries[n]["metrics"]["fde_cm"]):
         m = summaries[name]["metrics"]
         cells = [f"{m[k]:.{wording.UNIFORM_DECIMALS}f}" for k, _ in TABLE_COLUMNS]
         if loop:
-            cells.append(f"{100 * loop[name]:.1f}" if name in loop else "not rolled out")
+            cells.append(closed_loop_text(loop, name, summaries[name]))
         lines.append(f"| {TABLE_LABELS[name]} | " + " | ".join(cells) + " |")
     any_summary = next(iter(summaries.values()))
     n = any_summary["metrics"]["n_samples"]

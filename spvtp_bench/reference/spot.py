@@ -46,8 +46,9 @@ from ..analysis.five_phase import PHASES
 from ..errors import ConfigError
 from ..io import atomic_write_json
 from ..paths import REFERENCE_ROOT
+from ..reporting.paper.results import NOT_ROLLED_OUT, closed_loop_rates, closed_loop_text
 from . import plan as engine
-from .baselines import closed_loop_cell, intervention_changes, scale_dir
+from .baselines import intervention_changes, scale_dir
 from .plan import (
     PREDICTIONS_DIR,
     Step,
@@ -820,10 +821,6 @@ def _cell(m: dict[str, float], sd: dict[str, float] | None, key: str, d: int) ->
     return f"{m[key]:.{d}f}"
 
 
-#: the presets whose README table shows the closed-loop success of the same checkpoints
-LOOPED_PRESETS = ("cpu",)
-
-
 def spot_table(folder: Path, preset: str = "cpu") -> str:
     """The README's SPOT table of one encoder preset: each variant (mean ± std over seeds) and the best simple
     baseline."""
@@ -831,27 +828,24 @@ def spot_table(folder: Path, preset: str = "cpu") -> str:
     if not s["variants"]:
         raise ConfigError(f"no SPOT reference summaries in {folder / reference_folder(preset)}",
                           fix=f"run `spvtp-bench spot reference --preset {preset}`")
-    # the column where the closed loop rolled out the very checkpoints of this table (the cpu preset's; the other
-    # presets' committed folders predate the retrains the closed-loop plan uses)
-    looped = preset in LOOPED_PRESETS and closed_loop_cell(folder, BASELINE) is not None
-
-    def loop(model: str) -> str:  # the closed-loop success column, where the scale has its reference
-        return f" {closed_loop_cell(folder, model)} |" if looped else ""
-
-    lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
-             + (" closed-loop success % (seeds) |" if looped else ""),
-             "|---|---|" + "---|" * (len(COLUMNS) + looped)]
-    for v, label in VARIANT_LABELS.items():
-        if v in s["variants"]:
-            doc = s["variants"][v]
-            seeds = ", ".join(str(x) for x in doc["seeds"])
-            lines.append(f"| {label} | {seeds} | " + " | ".join(_cell(doc["metrics"], doc.get("metrics_std"), k, d)
-                                                           for k, _, d in COLUMNS) + " |" + loop(f"spot-{preset}-{v}"))
+    # the closed-loop success of each row where the scale has a closed-loop reference: a number only where the
+    # closed loop rolled out the very checkpoints this table scored (their open-loop FDE equal at every seed); no
+    # column for a preset the closed loop has not rolled out
+    rates = closed_loop_rates(folder)
+    rows = [(label, doc["seeds"], doc["metrics"], doc.get("metrics_std"),
+             closed_loop_text(rates, f"spot-{preset}-{v}", doc)) for v, label in VARIANT_LABELS.items() if (doc := s["variants"].get(v)) is not None]
+    looped = any(r[-1] != NOT_ROLLED_OUT for r in rows)
     base = folder / f"{BASELINE}.json"
     if base.is_file():
         doc = json.loads(base.read_text(encoding="utf-8"))
-        lines.append(f"| {BASELINE} (best simple baseline) | {', '.join(str(x) for x in doc['seeds'])} | "
-                     + " | ".join(_cell(doc["metrics"], None, k, d) for k, _, d in COLUMNS) + " |" + loop(BASELINE))
+        rows.append((f"{BASELINE} (best simple baseline)", doc["seeds"], doc["metrics"], None,
+                     closed_loop_text(rates, BASELINE, doc)))
+    lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
+             + (" closed-loop success % (seeds) |" if looped else ""),
+             "|---|---|" + "---|" * (len(COLUMNS) + looped)]
+    for label, seeds, m, sd, loop in rows:
+        lines.append(f"| {label} | {', '.join(str(x) for x in seeds)} | "
+                     + " | ".join(_cell(m, sd, k, d) for k, _, d in COLUMNS) + " |" + (f" {loop} |" if looped else ""))
     any_doc = next(iter(s["variants"].values()))
     head = (f"{any_doc['metrics']['n_samples']:,} validation samples, protocol `{any_doc['protocol_id'][:12]}`, "
             f"correct prompt, `{preset}` preset ({ENCODER_LABELS.get(preset, 'backbone as configured')}); "

@@ -32,16 +32,71 @@ def test_the_committed_calibration_passes_under_todays_rules() -> None:
 
 
 def test_the_readme_tables_show_the_closed_loop_success_of_the_same_models(tmp_path: Path) -> None:
-    from spvtp_bench.reference.baselines import closed_loop_cell, closed_loop_success, reference_table
+    from spvtp_bench.reference.baselines import reference_table
     from spvtp_bench.reference.spot import spot_table
+    from spvtp_bench.reporting.paper.results import (
+        NOT_ROLLED_OUT,
+        OTHER_CHECKPOINTS,
+        closed_loop_rates,
+        closed_loop_text,
+    )
 
     small = FOLDER.parents[1]
-    assert closed_loop_cell(small, "prompt-retrieval") == "0.0 (s0)"
-    assert closed_loop_cell(small, "spot-cpu-bbox") == "not rolled out yet"
-    assert closed_loop_cell(tmp_path, "prompt-retrieval") is None
-    assert set(closed_loop_success(small)) == {"zero-motion", "constant-velocity", "mean-chunk",
-                                               "nearest-neighbour", "prompt-retrieval"}
-    assert reference_table(small).splitlines()[2].endswith("| closed-loop success % |")
+    rates = closed_loop_rates(small)
+    assert {"zero-motion", "constant-velocity", "mean-chunk", "nearest-neighbour", "prompt-retrieval"} <= set(rates)
+    assert closed_loop_rates(tmp_path) == {}
+    summary = json.loads((small / "interventions" / "prompt-retrieval.json").read_text())
+    assert closed_loop_text(rates, "prompt-retrieval", summary) == "0.0 (s0)"
+    assert closed_loop_text(rates, "no-such-model", summary) == NOT_ROLLED_OUT
+    moved = {**summary, "per_condition": {"correct": {"metrics": {"fde_cm": summary["metrics"]["fde_cm"] + 1e-6}}}}
+    assert closed_loop_text(rates, "prompt-retrieval", moved) == OTHER_CHECKPOINTS  # another checkpoint's numbers
+    assert reference_table(small).splitlines()[2].endswith("| closed-loop success % (seeds) |")
     cpu = spot_table(small, "cpu")
     assert "| closed-loop success % (seeds) |" in cpu and "| 0.0 (s42) |" in cpu
-    assert "closed-loop" not in spot_table(small, "cpu-pretrained")  # its folder predates the retrained checkpoints
+    assert "closed-loop" not in spot_table(small, "cpu-finetune")  # the closed loop rolls none of its models out
+
+
+def test_same_checkpoints_compares_the_open_loop_fde_at_every_seed_rolled_out() -> None:
+    from spvtp_bench.reporting.paper.results import LoopRate, open_loop_fde, same_checkpoints
+
+    three = {"seeds": [0, 1, 42], "per_seed": [{"seed": 0, "metrics": {"fde_cm": 12.0}},
+                                                {"seed": 1, "metrics": {"fde_cm": 13.0}},
+                                                {"seed": 42, "metrics": {"fde_cm": 11.5}}]}
+    one = {"seeds": [42], "metrics": {"fde_cm": 11.5},
+           "per_condition": {"correct": {"metrics": {"fde_cm": 11.5}}, "swap": {"metrics": {"fde_cm": 20.0}}}}
+    assert open_loop_fde(three) == {0: 12.0, 1: 13.0, 42: 11.5}
+    assert open_loop_fde(three, "swap") == {}  # several seeds: only the correct prompt's per seed
+    assert open_loop_fde(one, "swap") == {42: 20.0} and open_loop_fde(one, "missing-target") == {}
+    s42 = LoopRate(0.25, (42,), {42: 11.5})
+    assert same_checkpoints(s42, three) and same_checkpoints(s42, one)
+    assert not same_checkpoints(LoopRate(0.25, (42, 7), {42: 11.5, 7: 9.0}), three)  # a seed the row lacks
+    assert not same_checkpoints(LoopRate(0.25, (42,), {42: 11.5 + 1e-8}), three)
+    assert same_checkpoints(LoopRate(0.0, (42,), {42: 20.0}), one, "swap")
+    assert not same_checkpoints(LoopRate(0.0, (42,), {42: 20.0}), three, "swap")
+
+
+def test_tables_add_the_closed_loop_column_to_the_reference_rows_only() -> None:
+    from spvtp_bench.reporting.paper.render import make_tables, render
+
+    base, enc, iv = make_tables(["baseline-results", "ablation-vision-encoder-type", "prompt-interventions"],
+                                reference="small")
+    md = render(base, "markdown").splitlines()
+    head = next(x for x in md if x.startswith("| Prompt |"))
+    assert head.endswith("| S@10 (%) | CL success (%) |")
+    paper = next(x for x in md if x.startswith("| BBox + visual |"))
+    assert paper.endswith("| -- |")  # the paper reports no closed-loop success
+    assert next(x for x in md if x.startswith("| zero-motion |")).endswith("| 0.0 |")
+    assert any("CL success (%): closed-loop task success in the synthetic twin" in n for n in base.notes)
+    latex = render(base, "latex")
+    assert "S@10 (\\%) & CL success (\\%) \\\\" in latex and "{lcccccccc}" in latex
+    csv = render(base, "csv").splitlines()
+    assert csv[0].endswith(",CL success (%)")
+    rows = [x for x in render(enc, "markdown").splitlines() if "ViT-S/14, random init (frozen)" in x and
+            x.startswith("|")]
+    assert len(rows) == 4 and rows[0].endswith("| 0.0 |")  # the all split; the scenes' groups print --
+    assert all(r.endswith("| -- |") for r in rows[1:])
+    swap = next(x for x in render(iv, "markdown").splitlines() if "interventions), role swap" in x
+                and x.startswith("| SPOT (vision"))
+    assert swap.endswith("| 0.0 |")  # the seed-42 checkpoint's swap rollouts
+    plain, = make_tables(["baseline-results"])  # without reference rows: the paper's layout unchanged
+    assert "CL success" not in render(plain, "markdown")

@@ -23,8 +23,10 @@ from .tables import (
     Cell,
     Column,
     Group,
+    Num,
     PaperTable,
     Part,
+    Row,
     _bold_pass,
     _latex_escape,
     check_labels,
@@ -102,7 +104,7 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
         listed = "; ".join(f"{r.name}: {pid[:12]}" for pid, r in pids.items())
         raise ConfigError(f"table {table.label}: rows from different protocols ({listed})",
                           fix="score every model on one protocol, or pass --mix-protocols if you mean to mix them")
-    parts = []
+    parts: list[Part] = []
     any_added = False
     used: dict[str, Results] = {}
     for part in table.parts:
@@ -126,6 +128,9 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
                     added = True
                     used[res.name] = res
                 notes += why
+        if added and not parts and table.inputs != "compare":
+            part, groups, loop_note = _with_closed_loop(table, part, groups, n_paper, used)
+            notes += loop_note
         if added:
             groups = _bold_pass(table, groups, part.columns, n_paper)
             any_added = True
@@ -138,6 +143,50 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
         note = _caption_note(table, paper, shown)
         caption = detach_caption(table.caption) + " " + _latex_escape(note)
     return TableView(table, tuple(parts), caption, tuple(sources), tuple(dict.fromkeys(notes)), any_added, note)
+
+
+#: the column added to a table's first part where a reference row has a closed-loop success (not the paper's)
+LOOP_COLUMN = Column(label="CL success (%)", kind="value", metrics=("closed_loop_success",), unit="%",
+                     better="higher", where={}, scale=100.0, decimals=(1,))
+
+
+def _with_closed_loop(table: PaperTable, part: Part, groups: list[Group], n_paper: Sequence[int],
+                      used: dict[str, Results]) -> tuple[Part, list[Group], list[str]]:
+    """``part`` with :data:`LOOP_COLUMN` as its last column when an added row's results carry the closed-loop
+    success of that very row (``Results.closed_loop``: the same checkpoints under the row's prompt condition):
+    the paper's rows, the rows without one and the groups of one scene (the success is over every episode)
+    print --. A part with a header of several lines keeps its layout. Returns the part, its groups and the note
+    that says what the column is."""
+    whole = [{**table.where, **g.where}.get("scope", "all") == "all" for g in groups]
+
+    def loop(row: Row, gi: int) -> tuple[float, tuple[int, ...]] | None:
+        if not whole[gi]:
+            return None
+        res = used.get(str(row.source.get("results")))
+        hit = [x for x in (res.closed_loop if res else ()) if x[0] == row.source.get("condition")]
+        return (hit[0][1], hit[0][2]) if hit else None
+
+    added = [(r, i) for i, g in enumerate(groups) for r in g.rows[(n_paper[i] if i < len(n_paper) else 0):]]
+    looped = [(r, x) for r, i in added if (x := loop(r, i)) is not None]
+    if not looped or len(part.header_latex) != 1:
+        return part, groups, []
+    head = part.header_latex[0].rstrip().removesuffix("\\\\").rstrip()
+    column = LOOP_COLUMN if any(x[0] > 0 for _, x in looped) else replace(LOOP_COLUMN, better=None)  # no bold 0s
+    part = replace(part, colspec=part.colspec + "c", header_latex=(head + " & CL success (\\%) \\\\",),
+                   columns=(*part.columns, column))
+    out = []
+    for i, g in enumerate(groups):
+        n = n_paper[i] if i < len(n_paper) else 0
+        rows = [replace(r, cells=(*r.cells, (None,) if k < n or (x := loop(r, i)) is None else
+                                  (Num(100.0 * x[0], LOOP_COLUMN.decimals[0]),)))
+                for k, r in enumerate(g.rows)]
+        out.append(replace(g, rows=tuple(rows)))
+    seeds = "; ".join(dict.fromkeys(f"{r.name} s{'/'.join(map(str, x[1]))}" for r, x in looped))
+    note = ("CL success (%): closed-loop task success in the synthetic twin (the scale's closed-loop/ reference "
+            "folder, `spvtp-bench closed-loop reference`), not a metric of the paper (its rows: --); shown where the "
+            "closed loop rolled out the very checkpoints of the row (their open-loop FDE equal at every seed rolled out), the "
+            f"mean over the seeds rolled out: {seeds}")
+    return part, out, [note]
 
 
 def _synthetic(res: Results) -> bool:

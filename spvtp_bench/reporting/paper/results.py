@@ -71,6 +71,9 @@ class Results:
     #: one checkpoint under prompt conditions (a reference folder's ``interventions/<run>.json``): shown only in
     #: tables whose rows are prompt conditions, as its correct-prompt row repeats that run's row of its variant
     conditions_of_one_run: bool = False
+    #: the closed-loop task success of the same model in the scale's ``closed-loop/`` reference folder, by prompt
+    #: condition: (condition, success rate, the seeds rolled out), a reference row's only (:func:`closed_loop_of`)
+    closed_loop: tuple[tuple[str, float, tuple[int, ...]], ...] = ()
 
     @property
     def head(self) -> dict[str, Any]:
@@ -502,6 +505,7 @@ def encoder_reference_results(scale: str, reference_root: str | Path = REFERENCE
     another model than its encoder's name: it is left out, with a note."""
     folder, origin = _existing_reference_dir(scale, reference_root), f"reference synthetic-{scale}"
     out, notes = [], []
+    loop = closed_loop_rates(folder)
     for name, _, encoder in SPOT_ENCODER_FOLDERS:
         spot = folder / name
         sub = spot / ENCODER_TABLE_VARIANT
@@ -515,7 +519,8 @@ def encoder_reference_results(scale: str, reference_root: str | Path = REFERENCE
                          "model")
         elif (sub / "all" / "summary.json").is_file():
             row = load_score_folder(sub, encoder, _shown(sub, reference_root), origin)
-            out.append(replace(row, settings=("encoder",)))
+            out.append(closed_loop_of(replace(row, settings=("encoder",)),
+                                      _spot_loop_models(name, ENCODER_TABLE_VARIANT), loop))
         else:
             preset = "cpu" if name == "spot" else name.removeprefix("spot-")
             notes.append(f"{encoder}: no reference row yet ({_shown(sub, reference_root)} does not exist; "
@@ -523,6 +528,92 @@ def encoder_reference_results(scale: str, reference_root: str | Path = REFERENCE
     notes.append(f"the encoder rows ({origin}) are SPOT with the BBox + visual prompt (`{ENCODER_TABLE_VARIANT}`), "
                  "the paper's configuration, one row per encoder; each row's seeds are those its folder holds")
     return out, notes
+
+
+#: the closed-loop reference folder of a scale (``spvtp-bench closed-loop reference``)
+CLOSED_LOOP_FOLDER = "closed-loop"
+
+
+@dataclass(frozen=True)
+class LoopRate:
+    """One model of a closed-loop reference folder: its success rate (the mean over the seeds it rolled out), those
+    seeds, and the open-loop FDE of the very checkpoints rolled out, per seed (the folder's ``open-loop/``)."""
+
+    success: float
+    seeds: tuple[int, ...]
+    fde: Mapping[int, float]
+
+
+def closed_loop_rates(folder: Path) -> dict[str, LoopRate]:
+    """Each finished model of a scale's closed-loop reference folder (``models.json``); empty without it."""
+    base = folder / CLOSED_LOOP_FOLDER
+    if not (base / "models.json").is_file():
+        return {}
+    out = {}
+    for m in _read_json(base / "models.json").get("models", []):
+        seeds = tuple(int(s) for s in m.get("finished_seeds") or ())
+        if not seeds:
+            continue
+        name = str(m["model"])
+        rates = [float(_read_json(base / "models" / name / f"seed{s}" / "summary.json")
+                       ["summary"]["all"]["rates"]["success"]) for s in seeds]
+        fde = {s: float(_read_json(base / "open-loop" / name / f"seed{s}" / "all" / "summary.json")
+                        ["metrics"]["fde_cm"]) for s in seeds}
+        out[name] = LoopRate(sum(rates) / len(rates), seeds, fde)
+    return out
+
+
+def open_loop_fde(summary: Mapping[str, Any], condition: str = "correct") -> dict[int, float]:
+    """A score summary's FDE per seed under ``condition`` (a summary of one seed: every condition it holds; of
+    several: the correct prompt's, from ``per_seed``)."""
+    seeds = [int(x) for x in summary.get("seeds") or ()]
+    if len(seeds) == 1:
+        doc = summary.get("per_condition", {}).get(condition) or (summary if condition == "correct" else None)
+        return {seeds[0]: float(doc["metrics"]["fde_cm"])} if doc else {}
+    if condition != "correct":
+        return {}
+    return {int(p["seed"]): float(p["metrics"]["fde_cm"]) for p in summary.get("per_seed") or ()}
+
+
+def same_checkpoints(rate: LoopRate, summary: Mapping[str, Any], condition: str = "correct") -> bool:
+    """Whether the closed loop rolled out the checkpoints ``summary`` scored: at every seed it rolled out, the
+    open-loop FDE it recomputed from them equals the summary's (to 1e-9 cm: the same checkpoint and prompts
+    give the same predictions, bit for bit)."""
+    fde = open_loop_fde(summary, condition)
+    return all(s in fde and math.isclose(fde[s], rate.fde[s], rel_tol=0.0, abs_tol=1e-9) for s in rate.seeds)
+
+
+#: a closed-loop cell's words where it holds no number
+NOT_ROLLED_OUT, OTHER_CHECKPOINTS = "not rolled out yet", "other checkpoints"
+
+
+def closed_loop_text(rates: Mapping[str, LoopRate], model: str, summary: Mapping[str, Any],
+                     condition: str = "correct") -> str:
+    """``8.3 (s42)``: the closed-loop success (%) of ``model`` and the seeds rolled out; :data:`NOT_ROLLED_OUT`
+    where the folder lacks it, :data:`OTHER_CHECKPOINTS` where its checkpoints are not those ``summary`` scored."""
+    r = rates.get(model)
+    if r is None:
+        return NOT_ROLLED_OUT
+    if not same_checkpoints(r, summary, condition):
+        return OTHER_CHECKPOINTS
+    return f"{100 * r.success:.1f} (s{'/'.join(map(str, r.seeds))})"
+
+
+def closed_loop_of(row: Results, models: Mapping[str, str], rates: Mapping[str, LoopRate],
+                   seed: int | None = None) -> Results:
+    """``row`` with the closed-loop success of ``models`` (prompt condition -> the closed-loop model that is the
+    same model under it), where the folder rolled out the very checkpoints the row scored."""
+    got = tuple((cond, rates[name].success, rates[name].seeds) for cond, name in models.items()
+                if name in rates and same_checkpoints(rates[name], row.summaries["all"], cond))
+    return replace(row, closed_loop=got) if got else row
+
+
+def _spot_loop_models(folder_name: str, variant: str, conditions: Sequence[str] = ("correct",)) -> dict[str, str]:
+    """The closed-loop model names of one SPOT encoder folder's variant, by condition (the closed-loop plan's
+    names: ``spot-<preset>-<variant>[-<condition>]``)."""
+    preset = "cpu" if folder_name == "spot" else folder_name.removeprefix("spot-")
+    base = f"spot-{preset}-{variant}"
+    return {c: base if c == "correct" else f"{base}-{c}" for c in conditions}
 
 
 @dataclass
@@ -567,14 +658,16 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
     notes on what is not there."""
     folder, origin = _existing_reference_dir(scale, reference_root), f"reference synthetic-{scale}"
     out, notes = [], []
+    loop = closed_loop_rates(folder)
     for base, label in BASELINE_LABELS.items():
         f = folder / f"{base}.json"
         iv = folder / "interventions" / f"{base}.json"
         src = iv if base == INTERVENTION_MODEL and iv.is_file() else f
         if src.is_file():
-            out.append(Results(name=label, path=str(src.relative_to(Path(reference_root).parent)
-                                                    if src.is_relative_to(Path(reference_root).parent) else src),
-                               kind="score", summaries={"all": _summary(src)}, origin=origin))
+            row = Results(name=label, path=str(src.relative_to(Path(reference_root).parent)
+                                               if src.is_relative_to(Path(reference_root).parent) else src),
+                          kind="score", summaries={"all": _summary(src)}, origin=origin)
+            out.append(closed_loop_of(row, {"correct": base}, loop))
     if not (folder / "spot").is_dir():
         notes.append(f"SPOT reference rows: not available yet (reference_results/synthetic-{scale}/spot/ does not "
                      "exist)")
@@ -587,7 +680,8 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
             continue
         for sub in sorted(spot.iterdir(), key=lambda p: natural_key(p.name)):
             if sub.is_dir() and (sub / "all" / "summary.json").is_file():
-                out.append(load_score_folder(sub, f"{label} ({sub.name})", _shown(sub, reference_root), origin))
+                row = load_score_folder(sub, f"{label} ({sub.name})", _shown(sub, reference_root), origin)
+                out.append(closed_loop_of(row, _spot_loop_models(name, sub.name), loop))
             elif sub.suffix == ".json":
                 doc = _read_json(sub)
                 if doc.get("schema") == SUMMARY_SCHEMA:
@@ -596,11 +690,16 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
         for f in sorted((spot / "interventions").glob("*.json"), key=lambda p: natural_key(p.name)):
             doc = _read_json(f)  # one checkpoint under every prompt condition: the intervention tables' rows
             if doc.get("schema") == SUMMARY_SCHEMA:  # with their phases where committed (interventions/<run>/)
-                out.append(Results(name=f"{label} ({f.stem}, interventions)", path=_shown(f, reference_root),
-                                   kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin,
-                                   phases=_optional(f.with_suffix("") / "phases" / "summary.json", PHASE_SCHEMA),
-                                   conditions_of_one_run=True))
-    out += _lerobot_rows(folder, origin, reference_root)
+                row = Results(name=f"{label} ({f.stem}, interventions)", path=_shown(f, reference_root),
+                              kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin,
+                              phases=_optional(f.with_suffix("") / "phases" / "summary.json", PHASE_SCHEMA),
+                              conditions_of_one_run=True)
+                variant, _, seed = f.stem.rpartition("-s")  # the run's name: <variant>-s<seed>
+                if variant and seed.isdigit():
+                    row = closed_loop_of(row, _spot_loop_models(name, variant, row.conditions), loop)
+                out.append(row)
+    out += [closed_loop_of(r, {"correct": f"lerobot-{Path(r.path).name}"}, loop)
+            for r in _lerobot_rows(folder, origin, reference_root)]
     notes.append(f"the simple baselines' reference rows ({origin}) hold the all scope of one seed: no per-scene, "
                  "phase, pick/place or bootstrap rows")
     return out, notes
