@@ -346,6 +346,17 @@ def test_scrub_replaces_machine_paths_in_keys_and_values(tmp_path: Path) -> None
                                                "repo": "$REPO/protocols"}
 
 
+def test_scrub_of_a_markdown_text_replaces_the_escaped_paths_too(tmp_path: Path) -> None:
+    from spvtp_bench.reporting.paper.tables import md_escape
+
+    work = tmp_path / "spot_ref" / "w_1"
+    work.mkdir(parents=True)
+    text = f"see {md_escape(str(work))}/runs/vision\\_bbox-s42 and `{work}/gt`"
+    out = rp.scrub(text, rp.markdown_roots(rp.machine_roots(work)))
+    assert out == "see \\$W/runs/vision\\_bbox-s42 and `$W/gt`"
+    assert "spot" not in out and rp.scrub(text, rp.machine_roots(work)) != out  # the plain roots miss it
+
+
 # ----------------------------------------------------------------------------------------------------------
 # the committed results
 

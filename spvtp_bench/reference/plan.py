@@ -352,6 +352,15 @@ def machine_roots(work: Path) -> list[tuple[str, str]]:
     return sorted(roots.items(), key=lambda kv: -len(kv[0]))  # longest first: a path inside another
 
 
+def markdown_roots(roots: Sequence[tuple[str, str]]) -> list[tuple[str, str]]:
+    """``roots`` also as Markdown prints them (``_`` as ``\\_``, ...: a report renders paths escaped), for
+    :func:`scrub` of a Markdown text; the escaped forms first, longest first."""
+    from ..reporting.paper.tables import md_escape
+
+    escaped = [(md_escape(p), md_escape(ph)) for p, ph in roots if md_escape(p) != p]
+    return [*sorted(escaped, key=lambda kv: -len(kv[0])), *roots]
+
+
 def unscrub_roots(work: Path) -> list[tuple[str, str]]:
     """The inverse of :func:`machine_roots` for a committed file brought into ``work``: placeholders -> paths."""
     return [("$REPO", str(PROTOCOLS_ROOT.parent)), ("$W", str(work))]

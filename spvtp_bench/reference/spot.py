@@ -59,6 +59,7 @@ from .plan import (
     copy_predictions,
     existing_work,
     machine_roots,
+    markdown_roots,
     option_flags,
     read_json,
     read_timing,
@@ -700,7 +701,7 @@ def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dic
     """SPOT's reference folder from ``files`` (JSON), ``predictions``, per-sample ``samples``, the commands and
     the claims report."""
     texts = {"commands.md": commands_text(o),
-             **({"claims.md": scrub(claims, machine_roots(work))} if claims is not None else {})}
+             **({"claims.md": scrub(claims, markdown_roots(machine_roots(work)))} if claims is not None else {})}
     return write_reference_folder(scale_dir(o.scale, reference_root) / reference_folder(o.preset), work, files,
                                   predictions, texts, samples)
 
