@@ -302,8 +302,8 @@ def _train_record(o: Options, work: Path, seed: int) -> dict[str, Any]:
     if not (ck / "model.safetensors").is_file():
         raise ConfigError(f"lerobot-train of seed {seed} has not finished {o.steps} steps", where=str(run),
                           fix="rerun `spvtp-bench lerobot reference` with the same options: the training resumes")
-    config = read_json(ck / "config.json", "policy config")
-    train = read_json(ck / "train_config.json", "training config")
+    config = read_json(ck / "config.json", "policy config", "lerobot reference")
+    train = read_json(ck / "train_config.json", "training config", "lerobot reference")
     log = work / "logs" / f"train-{POLICY}-s{seed}.log"
     losses = [(int(m.group(1)), float(m.group(2)))
               for m in _LOSS.finditer(log.read_text(encoding="utf-8", errors="replace"))] if log.is_file() else []
@@ -336,7 +336,7 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
                         "lerobot reference")
     for name, _, _ in compares(o, reference_root):
         f = work / "lerobot" / "compare" / f"{name}.json"
-        files[f"compare/{name}.json"] = read_json(f, f"paired bootstrap {name}")
+        files[f"compare/{name}.json"] = read_json(f, f"paired bootstrap {name}", "lerobot reference")
     files["runs.json"] = {"lerobot": lerobot_version(), "variant": VARIANT, "image_size": o.image_size,
                           "runs": runs}
     predictions = {}

@@ -293,6 +293,16 @@ def test_collect_refuses_an_unfinished_training(tmp_path: Path) -> None:
     assert not (tmp_path / "ref").exists()
 
 
+def test_collect_names_its_own_command_for_a_missing_file(tmp_path: Path) -> None:
+    ck = tmp_path / "work" / "lerobot" / "runs" / "act-s0" / "checkpoints" / "000004" / "pretrained_model"
+    ck.mkdir(parents=True)
+    (ck / "model.safetensors").write_bytes(b"")  # finished, but its config.json lost
+    with pytest.raises(ConfigError) as err:
+        lr.collect(lr.Options(scale="tiny", seeds=(0,), steps=4), tmp_path / "work", tmp_path / "ref")
+    assert "no policy config" in str(err.value) and "`spvtp-bench lerobot reference`" in err.value.fix
+    assert not (tmp_path / "ref").exists()
+
+
 def test_no_block_before_the_folder_exists(tmp_path: Path) -> None:
     (tmp_path / "synthetic-small").mkdir()
     assert list(lr.lerobot_blocks(tmp_path)) == ["lerobot-recipe"]  # the recipe comes from the code
