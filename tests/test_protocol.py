@@ -121,6 +121,21 @@ def test_frozen_synthetic_manifests_are_current(tiny_manifest_path: Path) -> Non
         load_manifest(PROTOCOLS / "synthetic-tiny" / "split_manifest.json").content)
 
 
+def test_freezing_again_keeps_a_frozen_manifest_of_the_same_split(tmp_path: Path) -> None:
+    from spvtp_bench.reference import freeze_manifest
+
+    path = freeze_manifest("tiny", tmp_path)
+    doc = json.loads(path.read_text())
+    doc["created_with"] = "spvtp-bench 0.0.1"  # frozen by an older version: the same split
+    path.write_text(json.dumps(doc))
+    before = path.read_bytes()
+    assert freeze_manifest("tiny", tmp_path) == path and path.read_bytes() == before
+    doc["val"]["episodes"] = doc["val"]["episodes"][1:]  # an edited manifest (its hash broken): written anew
+    path.write_text(json.dumps(doc))
+    freeze_manifest("tiny", tmp_path)
+    assert load_manifest(path).content == synthetic_manifest("tiny").content
+
+
 def test_split_cli(tiny_root: Path, tmp_path: Path) -> None:
     out = tmp_path / "m.json"
     r = CliRunner().invoke(main, ["split", str(tiny_root), "--seed", "42", "--val-ratio", "0.1", "--out", str(out)])

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from .. import wording
-from ..errors import ConfigError
+from ..errors import ConfigError, SpvtpError
 from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, README, REFERENCE_ROOT
 from ..reporting.paper.results import BASELINE_LABELS as TABLE_LABELS
@@ -36,12 +36,20 @@ def scale_dir(scale: str, reference_root: str | Path = REFERENCE_ROOT) -> Path:
 
 
 def freeze_manifest(scale: str, protocols_root: str | Path = PROTOCOLS_ROOT) -> Path:
-    """Write ``protocols/synthetic-<scale>/split_manifest.json`` from the episode plan (seed 0, split seed 42)."""
-    from ..protocol import write_manifest
+    """Write ``protocols/synthetic-<scale>/split_manifest.json`` from the episode plan (seed 0, split seed 42); a
+    frozen file with the same split (its ``sha256``) is left as it is, ``created_with`` naming the version that
+    froze it."""
+    from ..protocol import load_manifest, write_manifest
     from ..synth import synthetic_manifest
 
     path = Path(protocols_root) / f"synthetic-{scale}" / "split_manifest.json"
-    write_manifest(synthetic_manifest(scale), path)
+    manifest = synthetic_manifest(scale)
+    try:
+        if load_manifest(path).sha256 == manifest.sha256:
+            return path
+    except (OSError, SpvtpError, ValueError):
+        pass  # missing or not a valid manifest: written anew
+    write_manifest(manifest, path)
     return path
 
 
