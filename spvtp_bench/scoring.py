@@ -45,6 +45,7 @@ from .stats.pairing import (
     UnpairedSeeds,
     UnpairedSeedsError,
     common_rows,
+    episode_index,
     pair,
     row_positions,
     seed_list,
@@ -240,7 +241,7 @@ def _scope_summary(cv: ConditionValues, scope_mask: np.ndarray, gt: GroundTruth 
     in_scope = scope_mask[cv.rows]
     w = in_scope.astype(np.float64)
     if gt is not None:
-        _, ep = np.unique(gt.episode_keys[cv.rows].astype(str), return_inverse=True)
+        ep = episode_index(gt.episode_keys[cv.rows])
         w = episode_balanced_weights(ep, in_scope)
     per_seed = [summarize(v, w) for v in cv.values]
     mean, std = mean_std_over_seeds(per_seed)
@@ -536,7 +537,7 @@ def shared_episodes(gt: GroundTruth, rows: np.ndarray, allow_few_episodes: bool)
     Raises:
         SubmissionError: fewer than ``MIN_EPISODES`` episodes, unless ``allow_few_episodes``.
     """
-    _, ep_idx = np.unique(gt.episode_keys[rows].astype(str), return_inverse=True)
+    ep_idx = episode_index(gt.episode_keys[rows])
     n_episodes = int(ep_idx.max() + 1)
     few = n_episodes < MIN_EPISODES
     if few and not allow_few_episodes:

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from ..stats.bootstrap import paired_bootstrap
-from ..stats.pairing import UnpairedSeeds, at_seeds, paired_seeds
+from ..stats.pairing import UnpairedSeeds, at_seeds, episode_index, paired_seeds
 from ..stats.pairing import seed_key as seed_key
 from ..submission import DEFAULT_CONDITION
 from ..wording import condition_key as condition_key
@@ -110,7 +110,7 @@ def rank_view(ids: Sequence[str], means: Sequence[float], values: Sequence[SeedV
 
     sign = -1.0 if higher_is_better(metric) else 1.0
     order = sorted(range(len(ids)), key=lambda i: (sign * means[i], ids[i]))
-    _, ep_idx = np.unique(np.asarray(episode_keys).astype(str), return_inverse=True)
+    ep_idx = episode_index(episode_keys)
     n_ep = int(ep_idx.max()) + 1 if len(ep_idx) else 0
     pos_pairs = [(p, q) for p in range(len(order)) for q in range(p + 1, len(order))]
     results = paired_differences([(values[order[p]], values[order[q]]) for p, q in pos_pairs], ep_idx, resamples,
@@ -142,7 +142,7 @@ def condition_effects(values: dict[str, SeedValues], episode_keys: np.ndarray, r
     conds = sorted((c for c in values if c != baseline), key=condition_key)
     if not conds:
         return {}
-    _, ep_idx = np.unique(np.asarray(episode_keys).astype(str), return_inverse=True)
+    ep_idx = episode_index(episode_keys)
     res = paired_differences([(values[c], values[baseline]) for c in conds], ep_idx, resamples, seed)
     base = float(np.nanmean(values[baseline][1]))
     out = {}

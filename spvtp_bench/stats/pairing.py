@@ -96,6 +96,12 @@ def at_seeds(seeds: Sequence[Seed], values: FloatArray, on: Sequence[Seed] | Non
     return values[[pos[s] for s in on]]
 
 
+def episode_index(episode_keys: Sequence[str] | np.ndarray) -> IntArray:
+    """(n,) each sample's episode as 0..E-1, the episodes in sorted key order: the clusters of a bootstrap over
+    episodes (``paired_bootstrap``'s ``episode_idx``)."""
+    return np.unique(np.asarray(episode_keys).astype(str), return_inverse=True)[1].astype(np.int64).reshape(-1)
+
+
 def common_rows(*rows: IntArray) -> IntArray:
     """(n,) the sorted rows that every one of ``rows`` holds: GT row indices (returned as int64) or sample ids.
 

@@ -189,3 +189,13 @@ def test_a_set_refuses_values_that_do_not_fit_it() -> None:
         SeedSet((0, 0), np.array([0]), np.zeros((2, 1)))
     with pytest.raises(ValueError, match="sorted"):
         SeedSet((0,), np.array([2, 1]), np.zeros((1, 2)))
+
+
+def test_episode_index_numbers_the_episodes_in_sorted_key_order() -> None:
+    from spvtp_bench.stats.pairing import episode_index
+
+    keys = ["scene2/t/episode_001", "scene1/t/episode_000", "scene2/t/episode_001", "scene1/t/episode_002"]
+    idx = episode_index(keys)
+    assert idx.dtype == np.int64 and idx.tolist() == [2, 0, 2, 1]
+    assert episode_index(np.asarray(keys, dtype=object)).tolist() == [2, 0, 2, 1]
+    assert episode_index([]).tolist() == []

@@ -42,7 +42,7 @@ def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> Paired
     the seeds the two cells average over (``Located.seeds``; all the file holds where they are not given)."""
     from ....scoring import MIN_EPISODES
     from ....stats.bootstrap import paired_bootstrap
-    from ....stats.pairing import SeedSet, UnpairedSeeds, UnpairedSeedsError, pair
+    from ....stats.pairing import SeedSet, UnpairedSeeds, UnpairedSeedsError, episode_index, pair
 
     if not a.scope or not b.scope:
         return "no interval: phase and pick/place cells have no per-sample file to resample"
@@ -81,7 +81,7 @@ def paired_interval(a: Located, b: Located, resamples: int, seed: int) -> Paired
     ids = paired.rows
     seeds = [-1 if x is None else int(x) for x in paired.seeds or ()]  # every seed is an int here
     eps = da.drop_duplicates("sample_id").set_index("sample_id").loc[ids, "episode_key"].astype(str).to_numpy()
-    _, ep_idx = np.unique(eps, return_inverse=True)
+    ep_idx = episode_index(eps)
     r = paired_bootstrap(paired.a, paired.b, ep_idx, n_resamples=resamples, seed=seed)
     n_ep = int(ep_idx.max()) + 1
     return {"delta": float(r.point[0]), "ci_low": float(r.lo[0]), "ci_high": float(r.hi[0]), "n_episodes": n_ep,
