@@ -23,6 +23,7 @@ from spvtp_bench.errors import ConfigError
 from spvtp_bench.reference import TABLE_LABELS
 from spvtp_bench.reference import plan as rp
 from spvtp_bench.reference import spot as sr
+from spvtp_bench.reference import spot_readme as srm
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 SPOT = REFERENCE / "synthetic-small" / "spot"
@@ -509,7 +510,7 @@ def test_paper_tables_take_the_spot_reference_rows() -> None:
 
 
 def test_spot_blocks_render_the_committed_results() -> None:
-    blocks = sr.spot_blocks(REFERENCE)
+    blocks = srm.spot_blocks(REFERENCE)
     # a pair per complete encoder folder (random init, pretrained frozen, fine-tuned) and the encoders' table
     assert set(blocks) == {"spot-small", "spot-finding-small", "spot-cpu-pretrained-small",
                            "spot-finding-cpu-pretrained-small", "spot-cpu-finetune-small",
@@ -526,11 +527,11 @@ def test_the_encoder_block_has_each_encoders_prompted_and_unprompted_rows(tmp_pa
     src = REFERENCE / "synthetic-small"
     dst = tmp_path / "synthetic-small"
     shutil.copytree(src / "spot", dst / "spot", ignore=shutil.ignore_patterns("predictions"))
-    assert sr.encoder_table(dst) is None  # one encoder: nothing to compare
+    assert srm.encoder_table(dst) is None  # one encoder: nothing to compare
     shutil.copytree(src / "spot", dst / "spot-cpu-finetune", ignore=shutil.ignore_patterns("predictions"))
     (dst / "spot-cpu-pretrained").mkdir()
     (dst / "spot-cpu-pretrained" / "runs.json").write_text(json.dumps({"complete": False}))  # skipped
-    table = sr.encoder_table(dst)
+    table = srm.encoder_table(dst)
     assert table is not None
     lines = table.splitlines()
     assert lines[0].startswith("| encoder | prompt | seeds | Pos.L2 cm | FDE cm |") and len(lines) == 2 + 4
@@ -540,4 +541,4 @@ def test_the_encoder_block_has_each_encoders_prompted_and_unprompted_rows(tmp_pa
                                    ("BBox + visual (`vision_bbox_and_bbox`)", "no prompt (`none`)") * 2):
         assert row.startswith(f"| {sr.ENCODER_LABELS[preset]} (`{preset}`) | {prompt} | 0, 1, 42 | "), row
         assert (fde in row) == prompt.startswith("BBox"), row
-    assert sr.spot_blocks(tmp_path)["spot-encoders-small"] == table
+    assert srm.spot_blocks(tmp_path)["spot-encoders-small"] == table

@@ -21,6 +21,7 @@ from spvtp_bench.errors import ConfigError
 from spvtp_bench.harness.prompts import RENDERING
 from spvtp_bench.reference import plan as rp
 from spvtp_bench.reference import spot as sr
+from spvtp_bench.reference import spot_readme as srm
 
 REFERENCE = Path(__file__).resolve().parents[1] / "reference_results"
 SMALL = REFERENCE / "synthetic-small"
@@ -434,8 +435,8 @@ def test_collect_partial_writes_the_finished_runs_marked_incomplete(tmp_path: Pa
     assert sorted(p.name for p in dest.iterdir()) == ["commands.md", "interventions", sr.PREDICTIONS_DIR, "runs.json"]
     # the README and the tables skip it; a later plan reuses its runs, the one trained under today's rule too
     assert not sr.is_complete(dest)
-    assert sr.load_spot(dest.parent) == {"variants": {}, "compare": {}, "interventions": {}, "runs": None}
-    assert sr.spot_blocks(ref) == {}
+    assert srm.load_spot(dest.parent) == {"variants": {}, "compare": {}, "interventions": {}, "runs": None}
+    assert srm.spot_blocks(ref) == {}
     assert sorted(_reusable(o, ref)) == sorted(done)
     fresh = tmp_path / "elsewhere"
     assert _reuse(o, fresh, ref) == [
@@ -505,7 +506,7 @@ def test_the_interventions_score_is_committed_and_reused_whole(tmp_path: Path) -
     assert sr.Runner(fresh).done(_step(o, f"score-interventions-{IV}")) == "reused from the committed results"
     # the committed folders' loaders see the summary only, as before
     (dest / "runs.json").write_text(json.dumps({**json.loads((dest / "runs.json").read_text()), "complete": True}))
-    assert list(sr.load_spot(dest.parent)["interventions"]) == [IV]
+    assert list(srm.load_spot(dest.parent)["interventions"]) == [IV]
 
 
 def test_an_interventions_score_without_phases_or_samples_is_committed_as_its_summary(tmp_path: Path) -> None:
@@ -579,14 +580,14 @@ def test_the_readme_blocks_skip_a_partial_folder_beside_a_complete_one(tmp_path:
     partial = ref / "synthetic-small" / "spot-cpu-pretrained"
     partial.mkdir()
     (partial / "runs.json").write_text(json.dumps({"preset": "cpu-pretrained", "complete": False, "runs": []}))
-    whole = sr.spot_blocks(REFERENCE)
-    assert sr.spot_blocks(ref) == {k: whole[k] for k in ("spot-small", "spot-finding-small")}
-    assert sr.load_spot(ref / "synthetic-small", "cpu-pretrained")["runs"] is None
-    assert sr.load_spot(ref / "synthetic-small")["variants"]  # the complete one is read
+    whole = srm.spot_blocks(REFERENCE)
+    assert srm.spot_blocks(ref) == {k: whole[k] for k in ("spot-small", "spot-finding-small")}
+    assert srm.load_spot(ref / "synthetic-small", "cpu-pretrained")["runs"] is None
+    assert srm.load_spot(ref / "synthetic-small")["variants"]  # the complete one is read
     # marked complete, the same folder would be rendered (and has nothing to show)
     (partial / "runs.json").write_text(json.dumps({"preset": "cpu-pretrained", "runs": []}))
     with pytest.raises(ConfigError, match="no SPOT reference summaries"):
-        sr.spot_blocks(ref)
+        srm.spot_blocks(ref)
 
 
 # ----------------------------------------------------------------------------------------------------------

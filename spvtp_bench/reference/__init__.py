@@ -18,11 +18,14 @@ Regenerate (see CONTRIBUTING.md, "Golden files")::
 - ``plan``: the plan engine the reference runs share: a plan's steps (commands), the runner (resumable, the
   trainings ``--jobs`` at a time, timed), ``commands.md``, the committed folder written whole.
 - ``spot``: SPOT's reference runs on the engine: the plan, its rules of completeness, reusing committed runs,
-  collecting ``spot/``, verifying one run, its README blocks.
+  collecting ``spot/``, verifying one run; ``spot_readme``: its README blocks (a table per encoder preset, the
+  finding under it, the encoders side by side).
 - ``lerobot``: LeRobot's round trip on the engine: the plan, ``lerobot-train``'s resume, collecting ``lerobot/``,
   verifying one run, its README blocks.
 - ``request``: what ``spot reference`` and ``lerobot reference`` ask for, checked, then run.
 - ``verify``: how far a retrained run is from the committed one; ``probe``: the probe's README block.
+- ``closed_loop``: the closed-loop reference on the engine: every reference model rolled out, the agreement of
+  the open-loop metrics with success, its README block.
 - ``readme``: every generated README block, and rewriting them in place.
 """
 

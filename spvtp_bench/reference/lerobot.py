@@ -514,7 +514,7 @@ def _timing_sentence(runs: dict[str, Any], timing_file: Path) -> str:
 def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[str] = ("small",)) -> dict[str, str]:
     """The README's LeRobot blocks, by name, from the committed JSON (none before the folder exists), and the
     recipe (``lerobot-recipe``) from the code."""
-    from .spot import COLUMNS, _cell, _delta
+    from .spot_readme import COLUMNS, _cell, _delta
 
     blocks = {"lerobot-recipe": recipe_block()}
     for scale in scales:

@@ -13,7 +13,7 @@ from .baselines import INTERVENTION_MODEL, intervention_sentence, reference_tabl
 from .closed_loop import readme_block as closed_loop_block
 from .lerobot import lerobot_blocks
 from .probe import probe_blocks
-from .spot import spot_blocks
+from .spot_readme import spot_blocks
 
 
 def readme_blocks(reference_root: str | Path = REFERENCE_ROOT) -> dict[str, str]:

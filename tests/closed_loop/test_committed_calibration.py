@@ -33,7 +33,7 @@ def test_the_committed_calibration_passes_under_todays_rules() -> None:
 
 def test_the_readme_tables_show_the_closed_loop_success_of_the_same_models(tmp_path: Path) -> None:
     from spvtp_bench.reference.baselines import reference_table
-    from spvtp_bench.reference.spot import spot_table
+    from spvtp_bench.reference.spot_readme import spot_table
     from spvtp_bench.reporting.paper.results import (
         NOT_ROLLED_OUT,
         OTHER_CHECKPOINTS,

@@ -17,6 +17,7 @@ from click.testing import CliRunner  # noqa: E402
 
 from spvtp_bench.cli import main  # noqa: E402
 from spvtp_bench.reference import spot as sr  # noqa: E402
+from spvtp_bench.reference import spot_readme as srm  # noqa: E402
 from spvtp_bench.reporting.paper.results import reference_results  # noqa: E402
 
 MICRO = ['backbone_kwargs={"depth": 1, "embed_dim": 48, "num_heads": 2}', "backbone_image_size=28", "dim=32",
@@ -85,9 +86,9 @@ def test_reference_plan_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path,
     assert {x.name for x in rows} >= {"SPOT (vision_bbox_and_bbox)", "SPOT (none)",
                                       "SPOT (vision_bbox_and_bbox-s42, interventions)"}
     assert len(next(x for x in rows if x.name.endswith("interventions)")).conditions) == 14
-    table = sr.spot_table(ref / "synthetic-tiny")
+    table = srm.spot_table(ref / "synthetic-tiny")
     assert "SPOT, BBox + visual" in table and "SPOT, no prompt" in table
-    assert "Prompted minus no-prompt SPOT: FDE" in sr.spot_finding(ref / "synthetic-tiny")
+    assert "Prompted minus no-prompt SPOT: FDE" in srm.spot_finding(ref / "synthetic-tiny")
 
     # collecting again from the same outputs gives the same bytes (timing aside)
     before = {p.relative_to(dest): p.read_bytes() for p in dest.rglob("*") if p.is_file() and p.name != "timing.json"}
