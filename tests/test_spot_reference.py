@@ -509,6 +509,23 @@ def test_paper_tables_take_the_spot_reference_rows() -> None:
     assert not any("/work/" in n or "/tmp/" in n for n in prompting.notes + interventions.notes)
 
 
+def test_the_training_times_say_what_they_measure(tmp_path: Path) -> None:
+    from spvtp_bench.reference.spot_readme import _training_times
+
+    def sentence(runs: list[dict]) -> str:
+        (tmp_path / "runs.json").write_text(json.dumps({"runs": runs}))
+        return _training_times(tmp_path)
+
+    timed = [{"variant": "bbox", "train_s": 600.0, "wall_s": 9000.0}, {"variant": "vision_bbox", "train_s": 900.0,
+                                                                      "wall_s": 900.0, "rendering": 3}]
+    assert "2 trainings (`runs.json`), 10.0-15.0 min of training each, on the machine" in sentence(timed)
+    assert "rendering version 3" in sentence(timed) and "pause" not in sentence(timed)
+    mixed = sentence([*timed, {"variant": "none", "wall_s": 1800.0}])
+    assert "10.0-15.0 min of training each (2); 30.0 min each from start to finish (1, recorded before " in mixed
+    assert "counts the pause" in sentence([{"variant": "none", "wall_s": 60.0}])
+    assert sentence([{"variant": "none"}]) == ""
+
+
 def test_spot_blocks_render_the_committed_results() -> None:
     blocks = srm.spot_blocks(REFERENCE)
     # a pair per complete encoder folder (random init, pretrained frozen, fine-tuned) and the encoders' table

@@ -95,6 +95,8 @@ STATE_SCHEMA: dict[str, Any] = {
         "epoch": {"type": "integer", "minimum": 0},
         "step_in_epoch": {"type": "integer", "minimum": 0},
         "finished": {"type": "boolean"},
+        "train_s": {"type": ["number", "null"], "minimum": 0,
+                    "description": "seconds of training up to this checkpoint, over resumed processes"},
         "conditions": {"type": "object", "description": "provenance.conditions of the process that wrote it"},
     },
 }

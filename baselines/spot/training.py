@@ -303,12 +303,15 @@ class _Training:
         self.scheduler = get_scheduler(tc.scheduler, self.optimizer, num_warmup_steps=tc.warmup_steps,
                                        num_training_steps=tc.epochs * self.steps_per_epoch)
         self.epoch, self.step_in_epoch, self.global_step = 0, 0, 0
+        self.trained_before: float | None = 0.0  # seconds of training before this process (None: not recorded)
         if self.resuming:
             ck = latest_checkpoint(self.run_dir)
             if ck is not None:
                 state = self._restore(ck)
                 self.epoch, self.step_in_epoch, self.global_step = (state["epoch"], state["step_in_epoch"],
                                                                     state["global_step"])
+                before = state.get("train_s")
+                self.trained_before = float(before) if isinstance(before, (int, float)) else None
                 if state.get("finished"):
                     return TrainResult(self.run_dir, self.global_step, True, float(state.get("last_loss", float("nan"))))
         self.ddp, self.optimizer = self.acc.prepare(self.model, self.optimizer)
@@ -348,6 +351,9 @@ class _Training:
                 "rng_cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else []},
                 {"epoch": self.epoch, "step_in_epoch": self.step_in_epoch, "global_step": self.global_step,
                  "finished": finished, "last_loss": self.last_loss, "protocol_id": self.protocol_id,
+                 # seconds spent training up to here, summed over resumed processes (not the pauses between)
+                 "train_s": None if self.trained_before is None else
+                 round(self.trained_before + time.perf_counter() - self.started, 1),
                  "variant": self.cfg.variant, "conditions": self.run["conditions"],
                  "normalization": {"mean": self.mean.tolist(), "std": self.std.tolist()}}, self.tc.keep_checkpoints)
         self.acc.wait_for_everyone()
@@ -366,6 +372,7 @@ class _Training:
                         desc=f"train {self.cfg.variant} seed {self.job.seed}", unit="step", disable=not self.progress)
         self.last_loss = float("nan")
         self.frames_before = self.model.backbone.frames_encoded
+        self.started = time.perf_counter()
         while self.epoch < tc.epochs:
             if self._steps():
                 return self._finish(False)

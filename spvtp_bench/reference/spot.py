@@ -591,6 +591,8 @@ def _run_record(run_dir: Path) -> dict[str, Any]:
             # for the record: run.json is written when the run starts, the final state when it ends (a resumed
             # run's pause included)
             "wall_s": round((ck / "state.json").stat().st_mtime - (run_dir / "run.json").stat().st_mtime, 1),
+            # the seconds spent training, summed over resumed processes, where the checkpoint records them
+            **({"train_s": state["train_s"]} if isinstance(state.get("train_s"), (int, float)) else {}),
             "n_train_samples": run["data"]["n_train_samples"],
             "validation": [{"epoch": r["epoch"], "n_samples": r["n_samples"], "fde_cm": r["all"]["fde_cm"],
                             "pos_l2_cm": r["all"]["pos_l2_cm"]} for r in val]}

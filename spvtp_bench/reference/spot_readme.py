@@ -93,22 +93,37 @@ def spot_table(folder: Path, preset: str = "cpu") -> str:
 
 
 def _training_times(folder: Path) -> str:
-    """The sentence under a SPOT table: how many trainings the folder holds, their wall-clock range and the
-    rendering versions of its visual runs (from runs.json)."""
+    """The sentence under a SPOT table: how many trainings the folder holds, how long they took and the rendering
+    versions of its visual runs (from runs.json). A run's time is its ``train_s`` (training only, summed over
+    resumed processes) where its checkpoint recorded it, else its ``wall_s`` from start to finish, which counts
+    the pause of a run resumed later: the sentence says which."""
     try:
         runs = json.loads((folder / "runs.json").read_text(encoding="utf-8")).get("runs") or []
     except (OSError, ValueError, AttributeError):
         return ""
-    walls = [r["wall_s"] / 60 for r in runs if isinstance(r, dict) and isinstance(r.get("wall_s"), (int, float))]
-    if not walls:
+    runs = [r for r in runs if isinstance(r, dict)]
+    timed = [r for r in runs if isinstance(r.get("train_s"), (int, float))]
+    spans = [r for r in runs if r not in timed and isinstance(r.get("wall_s"), (int, float))]
+    if not timed and not spans:
         return ""
     from ..submission import DRAWN_VARIANTS
 
-    renders = sorted({str(r.get("rendering", 1)) for r in runs if isinstance(r, dict)
-                      and r.get("variant") in DRAWN_VARIANTS})
+    renders = sorted({str(r.get("rendering", 1)) for r in runs if r.get("variant") in DRAWN_VARIANTS})
     drawn = f"; the visual variants drawn under rendering version {' and '.join(renders)}" if renders else ""
-    return (f"\n\n{len(runs)} trainings (`runs.json`), {min(walls):.1f}-{max(walls):.1f} min each on the machine "
-            f"that ran them, one core each, two at a time{drawn}.")
+    def span(minutes: list[float]) -> str:
+        lo, hi = f"{min(minutes):.1f}", f"{max(minutes):.1f}"
+        return lo if lo == hi else f"{lo}-{hi}"
+
+    parts = []
+    if timed:
+        parts.append(f"{span([r['train_s'] / 60 for r in timed])} min of training each"
+                     + (f" ({len(timed)})" if spans else ""))
+    if spans:
+        parts.append(f"{span([r['wall_s'] / 60 for r in spans])} min each from start to finish"
+                     + (f" ({len(spans)}, recorded before training time was)" if timed else "")
+                     + " (a training resumed in a later session counts the pause)")
+    return (f"\n\n{len(runs)} trainings (`runs.json`), {'; '.join(parts)}, on the machine that ran them, one core "
+            f"each, two at a time{drawn}.")
 
 
 def encoder_table(folder: Path) -> str | None:

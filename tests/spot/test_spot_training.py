@@ -101,8 +101,11 @@ def test_an_interrupted_run_resumes_exactly(stop: str, tiny_run: Path, tiny_root
     first = train_run(tiny_root, tiny_manifest_path, out, vit_weights, feature_dir, tc=tiny_train(epochs=2),
                       stop_after_steps=at)
     assert not first.finished and first.global_step == at
+    before = json.loads((latest_checkpoint(out) / "state.json").read_text())["train_s"]  # type: ignore[operator]
     done = train_run(tiny_root, tiny_manifest_path, out, vit_weights, feature_dir, tc=tiny_train(epochs=2), resume=True)
     assert done.finished
+    after = json.loads((latest_checkpoint(out) / "state.json").read_text())["train_s"]  # type: ignore[operator]
+    assert 0 < before < after  # the training time, summed over the two processes
     a, b = _weights(latest_checkpoint(tiny_run)), _weights(latest_checkpoint(out))  # type: ignore[arg-type]
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
