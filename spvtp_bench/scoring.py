@@ -592,6 +592,20 @@ def compare_warnings(n_episodes: int, n_samples: int, n_total: int, metrics: dic
     return warnings
 
 
+def distinguishing_parts(a: Path, b: Path) -> tuple[str, str]:
+    """The first component where two different paths differ, for each (``…/`` after it where more follows):
+    ``spot-cpu-finetune/…`` and ``spot-cpu-pretrained/…`` for two files of the same name in two folders."""
+    pa, pb = a.parts, b.parts
+    i = next((k for k, (x, y) in enumerate(zip(pa, pb)) if x != y), min(len(pa), len(pb)))
+
+    def tag(parts: tuple[str, ...]) -> str:
+        if i >= len(parts):
+            return str(Path(*parts)) if parts else "."
+        return parts[i] + ("/…" if i + 1 < len(parts) else "")
+
+    return tag(pa), tag(pb)
+
+
 def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resamples: int = 10_000, seed: int = 0,
             condition: str | None = None, condition_b: str | None = None, allow_partial: bool = False,
             allow_few_episodes: bool = False, out: str | Path | None = None,
@@ -631,10 +645,14 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     res = paired_bootstrap(paired.a, paired.b, ep_idx, n_resamples=resamples, seed=seed)
     metrics = interval_metrics(res, False)  # the overall interval: refused when few unless asked for, then flagged
     n_total = len(gt.sample_ids)
+    label_a, label_b = f"{pa_.label} [{cond_a}]", f"{pb_.label} [{cond_b}]"
+    if label_a == label_b and Path(a) != Path(b):  # two models of one name (SPOT with two encoders): where from
+        tag_a, tag_b = distinguishing_parts(Path(a), Path(b))
+        label_a, label_b = f"{label_a} from {tag_a}", f"{label_b} from {tag_b}"
     result = {
         "tool_version": __version__, "protocol_id": gt.protocol_id,
         "model_a": pa_.model, "model_b": pb_.model, "variant_a": pa_.variant, "variant_b": pb_.variant,
-        "label_a": f"{pa_.label} [{cond_a}]", "label_b": f"{pb_.label} [{cond_b}]",
+        "label_a": label_a, "label_b": label_b,
         "condition": cond_a if cond_a == cond_b else f"{cond_a} vs {cond_b}", "condition_a": cond_a,
         "condition_b": cond_b, "seeds": list(paired.seeds or ()),
         "n_samples": int(len(common)), "n_episodes": n_episodes, "min_episodes": MIN_EPISODES, "few_episodes": few,

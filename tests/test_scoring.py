@@ -584,3 +584,28 @@ def test_common_seeds_compares_at_the_seeds_both_have_and_says_so(tiny_gt: Path,
     write_predictions(tmp_path / "c" / "s7.parquet", gt.sample_ids, noisy(tiny_gt, 7), gt.protocol_id, "c", seed=7)
     code, out = run("compare", str(tmp_path / "a"), str(tmp_path / "c"), *base, "--common-seeds")
     assert code == 2 and "share none" in out
+
+
+def test_compare_names_where_two_models_of_one_name_come_from(tiny_gt: Path, tmp_path: Path) -> None:
+    """The same model name on both sides (SPOT with two encoders writes ``spot-<variant>`` for each): the header
+    says which folder each side is, not "spot-x minus spot-x"."""
+    from spvtp_bench.scoring import distinguishing_parts
+
+    gt = load_gt(tiny_gt)
+    for enc, scale in (("frozen", 0.01), ("tuned", 0.05)):
+        (tmp_path / enc / "preds").mkdir(parents=True)
+        write_predictions(tmp_path / enc / "preds" / "seed42.parquet", gt.sample_ids, noisy(tiny_gt, 42, scale),
+                          gt.protocol_id, "spot-x", seed=42)
+    code, out = run("compare", str(tmp_path / "tuned" / "preds" / "seed42.parquet"),
+                    str(tmp_path / "frozen" / "preds" / "seed42.parquet"), "--gt", str(tiny_gt), "--resamples", "1000",
+                    "--allow-few-episodes", "--no-phases")
+    assert code == 0, out
+    assert out.splitlines()[0].startswith("spot-x [correct] from tuned/… minus spot-x [correct] from frozen/…")
+    assert distinguishing_parts(Path("a/b/c.parquet"), Path("a/d/c.parquet")) == ("b/…", "d/…")
+    assert distinguishing_parts(Path("r/m1.parquet"), Path("r/m2.parquet")) == ("m1.parquet", "m2.parquet")
+    assert distinguishing_parts(Path("r/x"), Path("r/x/y")) == ("r/x", "y")
+    write_predictions(tmp_path / "other.parquet", gt.sample_ids, noisy(tiny_gt, 42, 0.05), gt.protocol_id, "spot-y",
+                      seed=42)
+    code, out = run("compare", str(tmp_path / "other.parquet"), str(tmp_path / "frozen" / "preds" / "seed42.parquet"),
+                    "--gt", str(tiny_gt), "--resamples", "1000", "--allow-few-episodes", "--no-phases")
+    assert code == 0 and out.splitlines()[0].startswith("spot-y [correct] minus spot-x [correct]  ")  # no tags

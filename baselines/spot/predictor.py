@@ -52,6 +52,17 @@ def noise_rule(noise_seed: int | None) -> int | str:
     return "run" if noise_seed is None else noise_seed
 
 
+def encoder_description(run: dict[str, Any]) -> str:
+    """A run's image encoder in words, for the predictions' notes (one model name serves every encoder):
+    ``tf_efficientnet_lite0, weights efficientnet-lite0, frozen``."""
+    model, weights = run.get("model", {}), (run.get("backbone") or {}).get("weights_file_name")
+    init = f"weights {weights}" if weights else "random init"
+    blocks = model.get("backbone_frozen_blocks") or 0
+    tuned = "frozen" if model.get("freeze_backbone", True) else (
+        f"fine-tuned (first {blocks} blocks frozen)" if blocks else "fine-tuned")
+    return f"{model.get('backbone', '?')}, {init}, {tuned}"
+
+
 def load_cached(checkpoint: str, device: str) -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """``checkpoint.load_policy`` memoised per (path, device) for the life of the process."""
     from .checkpoint import load_policy
@@ -117,14 +128,17 @@ class SpotPredictor:
             self.variant = variants.pop()
             #: written into the predictions' ``spvtp.notes`` (beside the run's own protocol id and variant), so a
             #: mismatch accepted with ``allow_mismatch`` stays visible in the file
+            encoders = sorted({encoder_description(r) for r in runs})
             self.run_notes: dict[str, Any] = {"spot_trained_protocol_id": sorted(pids)[0] if len(pids) == 1 else sorted(pids),
                                               "spot_trained_variant": self.variant, "spot_checkpoint": self.template,
+                                              "spot_encoder": encoders[0] if len(encoders) == 1 else encoders,
                                               "spot_noise_seed": noise_rule(self.noise_seed)}
         else:
             self._select(self.template)
             self.variant = self.run["data"]["variant"]
             self.run_notes = {"spot_trained_protocol_id": self.run["data"]["protocol_id"],
                               "spot_trained_variant": self.variant, "spot_training_seed": self.run["seed"],
+                              "spot_encoder": encoder_description(self.run),
                               "spot_checkpoint_step": self.state.get("global_step"),
                               "spot_noise_seed": noise_rule(self.noise_seed)}
         # one name for every training seed, so per-seed files of a model score and compare as one model

@@ -77,6 +77,7 @@ def test_a_mismatched_checkpoint_is_refused_unless_allowed(tiny_run: Path, tiny_
     meta = pq.read_schema(out).metadata
     assert meta[b"spvtp.variant"] == b"bbox"
     assert json.loads(meta[b"spvtp.notes"])["spot_trained_variant"] == "vision_bbox_and_bbox"
+    assert json.loads(meta[b"spvtp.notes"])["spot_encoder"] == "vit_small_patch14_dinov2, weights tiny_vit.safetensors, frozen"
     assert json.loads(meta[b"spvtp.predictor_options"])["allow_mismatch"] is True
 
 
@@ -121,3 +122,15 @@ def test_a_seed_template_scores_as_one_model(tiny_run: Path, tiny_root: Path, ti
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(main, [*base, "--seed", "7", "--out", str(tmp_path / "s7.parquet")])
     assert r.exit_code != 0 and "no checkpoint for seed 7" in r.output
+
+
+def test_the_encoder_is_described_in_words() -> None:
+    from spvtp_baselines.spot.predictor import encoder_description
+
+    frozen = {"model": {"backbone": "tf_efficientnet_lite0", "freeze_backbone": True, "backbone_frozen_blocks": 0},
+              "backbone": {"weights_file_name": "efficientnet-lite0"}}
+    assert encoder_description(frozen) == "tf_efficientnet_lite0, weights efficientnet-lite0, frozen"
+    tuned = {**frozen, "model": {**frozen["model"], "freeze_backbone": False, "backbone_frozen_blocks": 8}}
+    assert encoder_description(tuned) == "tf_efficientnet_lite0, weights efficientnet-lite0, fine-tuned (first 8 blocks frozen)"
+    assert encoder_description({"model": {"backbone": "vit_small_patch14_dinov2"}, "backbone": {}}) == (
+        "vit_small_patch14_dinov2, random init, frozen")
