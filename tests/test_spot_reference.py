@@ -478,6 +478,14 @@ def test_committed_pretrained_results_answer_the_issue() -> None:
     assert json.loads((folder / "compare" / "vision_bbox_and_bbox-vs-bbox.json").read_text())["seeds"] == [0, 1, 42]
 
 
+def test_committed_claims_reports_name_their_encoder() -> None:
+    for preset in sr.PRESET_RUNS:
+        text = (REFERENCE / "synthetic-small" / sr.reference_folder(preset) / "claims.md").read_text(encoding="utf-8")
+        assert text.startswith(sr.claims_header(sr.Options(preset=preset, scale="small")))
+        assert sr.ENCODER_LABELS[preset] in text.splitlines()[0] and "DINOv2" in text
+        assert text.splitlines()[4].startswith("| claim | verdict |")
+
+
 def test_committed_claims_report_checks_the_papers_prompting_claims() -> None:
     text = (SPOT / "claims.md").read_text(encoding="utf-8")
     for cid in ("pb-bbv-lowers-pos-fde", "abstract-prompting-reduces-errors", "pi-shuffle-raises-fde"):

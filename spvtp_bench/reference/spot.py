@@ -695,12 +695,22 @@ def collect(o: Options, work: str | Path, reference_root: str | Path = REFERENCE
     return _write_folder(o, work, reference_root, files, predictions, claims, samples)
 
 
+def claims_header(o: Options) -> str:
+    """The lines above a SPOT folder's ``claims.md`` table: which encoder the claims were checked on, and that it
+    stands in for the paper's."""
+    return (f"# The paper's claims on SPOT, {ENCODER_LABELS.get(o.preset, o.preset)} (`{o.preset}`), "
+            f"synthetic-{o.scale}\n\n`spvtp-bench claims` on this folder's scores. The encoder stands in for the "
+            "paper's DINOv2 ViT-B/14 (no pretrained DINOv2 weights can be downloaded here): a verdict on SPOT is a "
+            "verdict on this stand-in, on synthetic data.\n\n")
+
+
 def _write_folder(o: Options, work: Path, reference_root: str | Path, files: dict[str, Any],
                   predictions: dict[str, Path], claims: str | None, samples: dict[str, Path]) -> Path:
     """SPOT's reference folder from ``files`` (JSON), ``predictions``, per-sample ``samples``, the commands and
     the claims report."""
     texts = {"commands.md": commands_text(o),
-             **({"claims.md": scrub(claims, markdown_roots(machine_roots(work)))} if claims is not None else {})}
+             **({"claims.md": claims_header(o) + scrub(claims, markdown_roots(machine_roots(work)))}
+                if claims is not None else {})}
     return write_reference_folder(scale_dir(o.scale, reference_root) / reference_folder(o.preset), work, files,
                                   predictions, texts, samples)
 
