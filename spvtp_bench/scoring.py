@@ -594,7 +594,8 @@ def compare_warnings(n_episodes: int, n_samples: int, n_total: int, metrics: dic
 
 def distinguishing_parts(a: Path, b: Path) -> tuple[str, str]:
     """The first component where two different paths differ, for each (``…/`` after it where more follows):
-    ``spot-cpu-finetune/…`` and ``spot-cpu-pretrained/…`` for two files of the same name in two folders."""
+    ``spot-cpu-finetune/…`` and ``spot-cpu-pretrained/…`` for two files of the same name in two folders (give
+    both resolved, or both as written: a relative and an absolute spelling differ from the first part)."""
     pa, pb = a.parts, b.parts
     i = next((k for k, (x, y) in enumerate(zip(pa, pb)) if x != y), min(len(pa), len(pb)))
 
@@ -646,8 +647,8 @@ def compare(a: str | Path, b: str | Path, gt_dir: str | Path | None = None, resa
     metrics = interval_metrics(res, False)  # the overall interval: refused when few unless asked for, then flagged
     n_total = len(gt.sample_ids)
     label_a, label_b = f"{pa_.label} [{cond_a}]", f"{pb_.label} [{cond_b}]"
-    if label_a == label_b and Path(a) != Path(b):  # two models of one name (SPOT with two encoders): where from
-        tag_a, tag_b = distinguishing_parts(Path(a), Path(b))
+    if label_a == label_b and Path(a).resolve() != Path(b).resolve():  # two models of one name (SPOT with two
+        tag_a, tag_b = distinguishing_parts(Path(a).resolve(), Path(b).resolve())  # encoders): where each is from
         label_a, label_b = f"{label_a} from {tag_a}", f"{label_b} from {tag_b}"
     result = {
         "tool_version": __version__, "protocol_id": gt.protocol_id,

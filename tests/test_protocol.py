@@ -130,6 +130,14 @@ def test_freezing_again_keeps_a_frozen_manifest_of_the_same_split(tmp_path: Path
     path.write_text(json.dumps(doc))
     before = path.read_bytes()
     assert freeze_manifest("tiny", tmp_path) == path and path.read_bytes() == before
+    from spvtp_bench.data.layout import EpisodeKey
+    from spvtp_bench.protocol import build_manifest, write_manifest
+
+    keys = [EpisodeKey.parse(k) for k in (*doc["train"]["episodes"], *doc["val"]["episodes"])]
+    write_manifest(build_manifest(keys, seed=7, val_ratio=0.3), path)  # a valid manifest of another split
+    assert load_manifest(path).sha256 != synthetic_manifest("tiny").sha256
+    freeze_manifest("tiny", tmp_path)
+    assert load_manifest(path).content == synthetic_manifest("tiny").content
     doc["val"]["episodes"] = doc["val"]["episodes"][1:]  # an edited manifest (its hash broken): written anew
     path.write_text(json.dumps(doc))
     freeze_manifest("tiny", tmp_path)

@@ -96,7 +96,9 @@ STATE_SCHEMA: dict[str, Any] = {
         "step_in_epoch": {"type": "integer", "minimum": 0},
         "finished": {"type": "boolean"},
         "train_s": {"type": ["number", "null"], "minimum": 0,
-                    "description": "seconds of training up to this checkpoint, over resumed processes"},
+                    "description": "seconds in the epochs loop (steps, validation, checkpoints) up to this "
+                                   "checkpoint, summed over resumed processes; the setup before it (frames, "
+                                   "feature cache) is not counted; null where a resumed run began without it"},
         "conditions": {"type": "object", "description": "provenance.conditions of the process that wrote it"},
     },
 }

@@ -37,6 +37,7 @@ def test_the_readme_tables_show_the_closed_loop_success_of_the_same_models(tmp_p
     from spvtp_bench.reporting.paper.results import (
         NOT_ROLLED_OUT,
         OTHER_CHECKPOINTS,
+        UNVERIFIED,
         closed_loop_rates,
         closed_loop_text,
     )
@@ -48,12 +49,41 @@ def test_the_readme_tables_show_the_closed_loop_success_of_the_same_models(tmp_p
     summary = json.loads((small / "interventions" / "prompt-retrieval.json").read_text())
     assert closed_loop_text(rates, "prompt-retrieval", summary) == "0.0 (s0)"
     assert closed_loop_text(rates, "no-such-model", summary) == NOT_ROLLED_OUT
-    moved = {**summary, "per_condition": {"correct": {"metrics": {"fde_cm": summary["metrics"]["fde_cm"] + 1e-6}}}}
+    moved = {**summary, "per_condition": {"correct": {"metrics": {"fde_cm": summary["metrics"]["fde_cm"] + 1e-3}}}}
     assert closed_loop_text(rates, "prompt-retrieval", moved) == OTHER_CHECKPOINTS  # another checkpoint's numbers
     assert reference_table(small).splitlines()[2].endswith("| closed-loop success % (seeds) |")
     cpu = spot_table(small, "cpu")
     assert "| closed-loop success % (seeds) |" in cpu and "| 0.0 (s42) |" in cpu
     assert "closed-loop" not in spot_table(small, "cpu-finetune")  # the closed loop rolls none of its models out
+    assert closed_loop_text(rates, "prompt-retrieval", {"seeds": [0, 1], "per_seed": []}) == UNVERIFIED
+
+
+def test_a_folder_of_other_checkpoints_says_so(tmp_path: Path) -> None:
+    """The pretrained table's closed-loop cells hold numbers while the closed loop rolled out its checkpoints;
+    once the open-loop folder is of other checkpoints (another FDE at a seed rolled out), "other checkpoints"."""
+    import shutil
+
+    from spvtp_bench.reference.spot_readme import spot_table
+    from spvtp_bench.reporting.paper.results import OTHER_CHECKPOINTS, closed_loop_rates
+
+    small = FOLDER.parents[1]
+    dst = tmp_path / "synthetic-small"
+    skip = shutil.ignore_patterns("*.parquet", "predictions")
+    for name in ("spot-cpu-pretrained", "closed-loop"):
+        shutil.copytree(small / name, dst / name, ignore=skip)
+    shutil.copy(small / "prompt-retrieval.json", dst / "prompt-retrieval.json")
+    model = "spot-cpu-pretrained-vision_bbox_and_bbox"
+    assert model in closed_loop_rates(dst)
+    row = next(x for x in spot_table(dst, "cpu-pretrained").splitlines() if "`vision_bbox_and_bbox`" in x)
+    assert row.rstrip(" |").endswith(")") and OTHER_CHECKPOINTS not in row  # a number and its seeds
+    f = dst / "closed-loop" / "open-loop" / model / "seed42" / "all" / "summary.json"
+    doc = json.loads(f.read_text())
+    doc["metrics"]["fde_cm"] += 0.01
+    f.write_text(json.dumps(doc))
+    row = next(x for x in spot_table(dst, "cpu-pretrained").splitlines() if "`vision_bbox_and_bbox`" in x)
+    assert row.endswith(f"| {OTHER_CHECKPOINTS} |")
+    (dst / "closed-loop" / "models" / model / "seed42" / "summary.json").unlink()  # a damaged folder: left out
+    assert model not in closed_loop_rates(dst)
 
 
 def test_same_checkpoints_compares_the_open_loop_fde_at_every_seed_rolled_out() -> None:
@@ -65,12 +95,15 @@ def test_same_checkpoints_compares_the_open_loop_fde_at_every_seed_rolled_out() 
     one = {"seeds": [42], "metrics": {"fde_cm": 11.5},
            "per_condition": {"correct": {"metrics": {"fde_cm": 11.5}}, "swap": {"metrics": {"fde_cm": 20.0}}}}
     assert open_loop_fde(three) == {0: 12.0, 1: 13.0, 42: 11.5}
-    assert open_loop_fde(three, "swap") == {}  # several seeds: only the correct prompt's per seed
+    assert open_loop_fde(three, "swap") == {}  # several seeds: only the summary's own condition per seed
+    assert open_loop_fde({**three, "condition": "swap"}) == {}  # a summary of another condition is not correct's
+    assert open_loop_fde({**three, "condition": "swap"}, "swap") == {0: 12.0, 1: 13.0, 42: 11.5}
     assert open_loop_fde(one, "swap") == {42: 20.0} and open_loop_fde(one, "missing-target") == {}
     s42 = LoopRate(0.25, (42,), {42: 11.5})
     assert same_checkpoints(s42, three) and same_checkpoints(s42, one)
     assert not same_checkpoints(LoopRate(0.25, (42, 7), {42: 11.5, 7: 9.0}), three)  # a seed the row lacks
-    assert not same_checkpoints(LoopRate(0.25, (42,), {42: 11.5 + 1e-8}), three)
+    assert same_checkpoints(LoopRate(0.25, (42,), {42: 11.5 * (1 + 1e-12)}), three)  # a float reduction's last bits
+    assert not same_checkpoints(LoopRate(0.25, (42,), {42: 11.5 + 1e-4}), three)  # another checkpoint
     assert same_checkpoints(LoopRate(0.0, (42,), {42: 20.0}), one, "swap")
     assert not same_checkpoints(LoopRate(0.0, (42,), {42: 20.0}), three, "swap")
 
@@ -85,7 +118,8 @@ def test_tables_add_the_closed_loop_column_to_the_reference_rows_only() -> None:
     assert head.endswith("| S@10 (%) | CL success (%) |")
     paper = next(x for x in md if x.startswith("| BBox + visual |"))
     assert paper.endswith("| -- |")  # the paper reports no closed-loop success
-    assert next(x for x in md if x.startswith("| zero-motion |")).endswith("| 0.0 |")
+    assert next(x for x in md if x.startswith("| zero-motion |")).endswith("| 0.0 |")  # never bold
+    assert "**" not in "".join(x.rsplit("|", 2)[-2] for x in md if x.startswith("| "))
     assert any("CL success (%): closed-loop task success in the synthetic twin" in n for n in base.notes)
     latex = render(base, "latex")
     assert "S@10 (\\%) & CL success (\\%) \\\\" in latex and "{lcccccccc}" in latex
@@ -100,3 +134,6 @@ def test_tables_add_the_closed_loop_column_to_the_reference_rows_only() -> None:
     assert swap.endswith("| 0.0 |")  # the seed-42 checkpoint's swap rollouts
     plain, = make_tables(["baseline-results"])  # without reference rows: the paper's layout unchanged
     assert "CL success" not in render(plain, "markdown")
+    for view in make_tables(["phase-analysis", "pick-place-analysis", "pick-place-high-confidence"],
+                            reference="small"):  # columns of a phase or a stage: the success over every episode is not one
+        assert "CL success" not in render(view, "markdown")

@@ -145,19 +145,28 @@ def build_table(table: PaperTable, paper: bool = True, results: Sequence[Results
     return TableView(table, tuple(parts), caption, tuple(sources), tuple(dict.fromkeys(notes)), any_added, note)
 
 
-#: the column added to a table's first part where a reference row has a closed-loop success (not the paper's)
+#: the column added to a table's first part where a reference row has a closed-loop success (not the paper's; not
+#: bolded: a supplement to the paper's columns)
 LOOP_COLUMN = Column(label="CL success (%)", kind="value", metrics=("closed_loop_success",), unit="%",
-                     better="higher", where={}, scale=100.0, decimals=(1,))
+                     better=None, where={}, scale=100.0, decimals=(1,))
+
+
+def _whole(where: dict[str, str]) -> bool:
+    """Whether cells at ``where`` are over every validation sample (no scene, phase, split or subset)."""
+    return all(k == "scope" and v == "all" for k, v in where.items())
 
 
 def _with_closed_loop(table: PaperTable, part: Part, groups: list[Group], n_paper: Sequence[int],
                       used: dict[str, Results]) -> tuple[Part, list[Group], list[str]]:
     """``part`` with :data:`LOOP_COLUMN` as its last column when an added row's results carry the closed-loop
     success of that very row (``Results.closed_loop``: the same checkpoints under the row's prompt condition):
-    the paper's rows, the rows without one and the groups of one scene (the success is over every episode)
-    print --. A part with a header of several lines keeps its layout. Returns the part, its groups and the note
-    that says what the column is."""
-    whole = [{**table.where, **g.where}.get("scope", "all") == "all" for g in groups]
+    the paper's rows, the rows without one and the groups of one scene, split or subset (the success is over
+    every episode) print --. A part with a header of several lines, or whose columns are of a phase, a scene or a
+    split (the phase and pick/place tables), keeps its layout. Returns the part, its groups and the note that
+    says what the column is."""
+    if not all(_whole(c.where) for c in part.columns):
+        return part, groups, []
+    whole = [_whole({**table.where, **g.where}) for g in groups]
 
     def loop(row: Row, gi: int) -> tuple[float, tuple[int, ...]] | None:
         if not whole[gi]:
@@ -171,9 +180,8 @@ def _with_closed_loop(table: PaperTable, part: Part, groups: list[Group], n_pape
     if not looped or len(part.header_latex) != 1:
         return part, groups, []
     head = part.header_latex[0].rstrip().removesuffix("\\\\").rstrip()
-    column = LOOP_COLUMN if any(x[0] > 0 for _, x in looped) else replace(LOOP_COLUMN, better=None)  # no bold 0s
     part = replace(part, colspec=part.colspec + "c", header_latex=(head + " & CL success (\\%) \\\\",),
-                   columns=(*part.columns, column))
+                   columns=(*part.columns, LOOP_COLUMN))
     out = []
     for i, g in enumerate(groups):
         n = n_paper[i] if i < len(n_paper) else 0

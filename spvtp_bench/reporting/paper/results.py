@@ -545,62 +545,72 @@ class LoopRate:
 
 
 def closed_loop_rates(folder: Path) -> dict[str, LoopRate]:
-    """Each finished model of a scale's closed-loop reference folder (``models.json``); empty without it."""
+    """Each finished model of a scale's closed-loop reference folder (``models.json``); empty without it. A model
+    whose rollout or open-loop summary is missing or unreadable is left out (it shows as not rolled out)."""
     base = folder / CLOSED_LOOP_FOLDER
     if not (base / "models.json").is_file():
         return {}
     out = {}
     for m in _read_json(base / "models.json").get("models", []):
-        seeds = tuple(int(s) for s in m.get("finished_seeds") or ())
-        if not seeds:
+        try:
+            seeds = tuple(int(s) for s in m.get("finished_seeds") or ())
+            name = str(m["model"])
+            rates = [float(json.loads((base / "models" / name / f"seed{s}" / "summary.json").read_text())
+                           ["summary"]["all"]["rates"]["success"]) for s in seeds]
+            fde = {s: float(json.loads((base / "open-loop" / name / f"seed{s}" / "all" / "summary.json").read_text())
+                            ["metrics"]["fde_cm"]) for s in seeds}
+        except (OSError, ValueError, KeyError, TypeError):
             continue
-        name = str(m["model"])
-        rates = [float(_read_json(base / "models" / name / f"seed{s}" / "summary.json")
-                       ["summary"]["all"]["rates"]["success"]) for s in seeds]
-        fde = {s: float(_read_json(base / "open-loop" / name / f"seed{s}" / "all" / "summary.json")
-                        ["metrics"]["fde_cm"]) for s in seeds}
-        out[name] = LoopRate(sum(rates) / len(rates), seeds, fde)
+        if seeds:
+            out[name] = LoopRate(sum(rates) / len(rates), seeds, fde)
     return out
 
 
 def open_loop_fde(summary: Mapping[str, Any], condition: str = "correct") -> dict[int, float]:
-    """A score summary's FDE per seed under ``condition`` (a summary of one seed: every condition it holds; of
-    several: the correct prompt's, from ``per_seed``)."""
-    seeds = [int(x) for x in summary.get("seeds") or ()]
+    """A score summary's FDE per seed under ``condition``: a summary of one seed, every condition it holds; of
+    several, its own condition's (``per_seed``). Empty where the summary cannot say (no such condition, no
+    per-seed values, a file without seeds)."""
+    seeds = [x for x in summary.get("seeds") or () if isinstance(x, int)]
+    own = str(summary.get("condition") or "correct")
     if len(seeds) == 1:
-        doc = summary.get("per_condition", {}).get(condition) or (summary if condition == "correct" else None)
+        doc = summary.get("per_condition", {}).get(condition) or (summary if condition == own else None)
         return {seeds[0]: float(doc["metrics"]["fde_cm"])} if doc else {}
-    if condition != "correct":
+    if condition != own:
         return {}
-    return {int(p["seed"]): float(p["metrics"]["fde_cm"]) for p in summary.get("per_seed") or ()}
+    return {int(p["seed"]): float(p["metrics"]["fde_cm"]) for p in summary.get("per_seed") or ()
+            if isinstance(p.get("seed"), int)}
 
 
 def same_checkpoints(rate: LoopRate, summary: Mapping[str, Any], condition: str = "correct") -> bool:
     """Whether the closed loop rolled out the checkpoints ``summary`` scored: at every seed it rolled out, the
-    open-loop FDE it recomputed from them equals the summary's (to 1e-9 cm: the same checkpoint and prompts
-    give the same predictions, bit for bit)."""
+    open-loop FDE it recomputed from them equals the summary's, to 1e-7 relative (the same checkpoint and
+    prompts give the same predictions up to the last bits of a float reduction; another checkpoint differs by
+    far more)."""
     fde = open_loop_fde(summary, condition)
-    return all(s in fde and math.isclose(fde[s], rate.fde[s], rel_tol=0.0, abs_tol=1e-9) for s in rate.seeds)
+    return all(s in fde and math.isclose(fde[s], rate.fde[s], rel_tol=1e-7, abs_tol=1e-9) for s in rate.seeds)
 
 
 #: a closed-loop cell's words where it holds no number
 NOT_ROLLED_OUT, OTHER_CHECKPOINTS = "not rolled out yet", "other checkpoints"
+UNVERIFIED = "not verifiable (no per-seed scores)"
 
 
 def closed_loop_text(rates: Mapping[str, LoopRate], model: str, summary: Mapping[str, Any],
                      condition: str = "correct") -> str:
     """``8.3 (s42)``: the closed-loop success (%) of ``model`` and the seeds rolled out; :data:`NOT_ROLLED_OUT`
-    where the folder lacks it, :data:`OTHER_CHECKPOINTS` where its checkpoints are not those ``summary`` scored."""
+    where the folder lacks it, :data:`OTHER_CHECKPOINTS` where its checkpoints are not those ``summary`` scored,
+    :data:`UNVERIFIED` where ``summary`` holds no per-seed FDE to tell."""
     r = rates.get(model)
     if r is None:
         return NOT_ROLLED_OUT
+    if not open_loop_fde(summary, condition):
+        return UNVERIFIED
     if not same_checkpoints(r, summary, condition):
         return OTHER_CHECKPOINTS
     return f"{100 * r.success:.1f} (s{'/'.join(map(str, r.seeds))})"
 
 
-def closed_loop_of(row: Results, models: Mapping[str, str], rates: Mapping[str, LoopRate],
-                   seed: int | None = None) -> Results:
+def closed_loop_of(row: Results, models: Mapping[str, str], rates: Mapping[str, LoopRate]) -> Results:
     """``row`` with the closed-loop success of ``models`` (prompt condition -> the closed-loop model that is the
     same model under it), where the folder rolled out the very checkpoints the row scored."""
     got = tuple((cond, rates[name].success, rates[name].seeds) for cond, name in models.items()
@@ -694,8 +704,8 @@ def reference_results(scale: str, reference_root: str | Path = REFERENCE_ROOT) -
                               kind="score", summaries={"all": check_summary(doc, str(f))}, origin=origin,
                               phases=_optional(f.with_suffix("") / "phases" / "summary.json", PHASE_SCHEMA),
                               conditions_of_one_run=True)
-                variant, _, seed = f.stem.rpartition("-s")  # the run's name: <variant>-s<seed>
-                if variant and seed.isdigit():
+                variant = f.stem.rpartition("-s")[0]  # the run's name: <variant>-s<seed>
+                if variant:  # its seed is checked by same_checkpoints: the rollouts' seeds must be the file's
                     row = closed_loop_of(row, _spot_loop_models(name, variant, row.conditions), loop)
                 out.append(row)
     out += [closed_loop_of(r, {"correct": f"lerobot-{Path(r.path).name}"}, loop)
