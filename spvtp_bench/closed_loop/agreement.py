@@ -181,19 +181,23 @@ def _float(x: Any) -> float | None:
 
 
 def paired_success(a: ModelRecord, b: ModelRecord, n_resamples: int = 10_000, seed: int = 0) -> dict[str, Any]:
-    """Success of A minus success of B (percentage points), paired over seeds (by position) and episodes.
+    """Success of A minus success of B (percentage points), paired over the seeds both rolled out (seed values:
+    ``stats.pairing``'s rule, never one model's seed 42 against another's seed 0) and over episodes.
 
     Raises:
-        ConfigError: different episodes, or different numbers of seeds.
+        ConfigError: different episodes, or no seed in common.
     """
     if a.episodes != b.episodes:
         raise ConfigError(f"{a.name} and {b.name} were rolled out on different episodes",
                           fix="roll both out on the same manifest")
-    S = min(len(a.seeds), len(b.seeds))
-    va = 100.0 * a.success[:S, :, None]
-    vb = 100.0 * b.success[:S, :, None]
+    common = [s for s in a.seeds if s in b.seeds]
+    if not common:
+        raise ConfigError(f"{a.name} (seeds {list(a.seeds)}) and {b.name} (seeds {list(b.seeds)}) share no seed",
+                          fix="roll both out at a common seed")
+    va = 100.0 * a.success[[a.seeds.index(s) for s in common], :, None]
+    vb = 100.0 * b.success[[b.seeds.index(s) for s in common], :, None]
     r = paired_bootstrap(va, vb, np.arange(len(a.episodes)), n_resamples=n_resamples, seed=seed)
-    return {"a": a.name, "b": b.name, "seeds": [list(a.seeds[:S]), list(b.seeds[:S])],
+    return {"a": a.name, "b": b.name, "seeds": [common, common],
             "difference_pp": float(r.point[0]), "lo": float(r.lo[0]), "hi": float(r.hi[0]),
             "excludes_zero": bool(r.excludes_zero[0])}
 

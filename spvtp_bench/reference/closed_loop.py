@@ -336,8 +336,11 @@ def findings(records: dict[str, Any], n_resamples: int) -> list[dict[str, Any]]:
 
     out = []
     for fid, what, a, b in FINDINGS:
-        if a in records and b in records:
+        if a in records and b in records and set(records[a].seeds) & set(records[b].seeds):
             out.append({"id": fid, "what": what, **paired_success(records[a], records[b], n_resamples)})
+        elif a in records and b in records:
+            out.append({"id": fid, "what": what, "a": a, "b": b, "missing": [],
+                        "no_common_seed": [list(records[a].seeds), list(records[b].seeds)]})
         else:
             out.append({"id": fid, "what": what, "a": a, "b": b,
                         "missing": [x for x in (a, b) if x not in records]})

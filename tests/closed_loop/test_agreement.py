@@ -111,6 +111,19 @@ def test_paired_success_by_hand() -> None:
     assert -1e-9 <= r["lo"] <= r["difference_pp"] <= r["hi"] <= 100.0
 
 
+def test_paired_success_pairs_seed_values_not_positions() -> None:
+    from dataclasses import replace
+
+    counts = np.full(4, 1)
+    o = {c: np.zeros(4) for c, _, _ in OPEN_LOOP_METRICS}
+    a = replace(record("a", o, counts, np.array([[1, 1, 1, 1], [0, 0, 0, 0]])), seeds=(42, 0))
+    b = replace(record("b", o, counts, np.array([[0, 0, 0, 0]])), seeds=(0,))
+    r = paired_success(a, b, n_resamples=500)
+    assert r["seeds"] == [[0], [0]] and r["difference_pp"] == pytest.approx(0.0)  # a's seed 0, not its seed 42
+    with pytest.raises(ConfigError, match="share no seed"):
+        paired_success(a, replace(b, seeds=(1,)), n_resamples=500)
+
+
 def test_model_record_from_files_and_its_refusals() -> None:
     df = pd.DataFrame({"condition": "correct", "seed": [0, 0, 0, 1, 1, 1], "episode_key": ["e1", "e1", "e2"] * 2,
                        **{c: [1.0, 3.0, 5.0, 3.0, 5.0, 7.0] for c, _, _ in OPEN_LOOP_METRICS}})
