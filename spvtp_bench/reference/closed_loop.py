@@ -3,9 +3,9 @@ metrics rank the models as closed-loop success does. A plan on the plan engine (
 
 The models (:data:`MODELS`): the five simple baselines; SPOT with the randomly initialised encoder (preset
 ``cpu``) under every prompt variant at seed 42; SPOT with the pretrained frozen encoder (``cpu-pretrained``) under
-``vision_bbox_and_bbox``, ``bbox``, ``vision_bbox`` and ``none`` at seeds 42, 0, 1; and the seed-42 ``cpu``
-``vision_bbox_and_bbox`` checkpoint under shuffled target, shuffled object, swap and missing target; and LeRobot's
-ACT at the LeRobot round trip's seeds. For each model and seed: its checkpoint (the SPOT plan's own run folder in
+``vision_bbox_and_bbox``, ``bbox``, ``vision_bbox`` and ``none`` at seeds 42, 0, 1; LeRobot's ACT at the LeRobot
+round trip's seeds; and the seed-42 ``vision_bbox_and_bbox`` checkpoints of both frozen encoders under shuffled
+target, shuffled object, swap and missing target. For each model and seed: its checkpoint (the SPOT plan's own run folder in
 the same work folder when that training finished, else a training of this plan's in ``$W/closed-loop/runs/``;
 ACT's is always the LeRobot plan's ``$W/lerobot/runs/``, as this plan cannot run ``lerobot-train``), its
 open-loop predictions and their
@@ -57,8 +57,10 @@ CPU_VARIANTS = ("vision_bbox_and_bbox", "bbox", "point", "vision_bbox", "object_
 #: SPOT's prompt variants with the pretrained frozen encoder, and their seeds
 PRETRAINED_VARIANTS = ("vision_bbox_and_bbox", "bbox", "vision_bbox", "none")
 PRETRAINED_SEEDS = (42, 0, 1)
-#: the interventions run closed loop on the seed-42 ``cpu`` ``vision_bbox_and_bbox`` checkpoint
+#: the interventions run closed loop on the seed-42 ``vision_bbox_and_bbox`` checkpoints of both frozen encoders
+#: (the random-init one the issue names, whose correct prompt succeeds nowhere, and the pretrained one, which does)
 CONDITIONS = ("shuffle-target", "shuffle-object", "swap", "missing-target")
+INTERVENTION_PRESETS = ("cpu", "cpu-pretrained")
 PROMPTED = "vision_bbox_and_bbox"
 FOLDER = "closed-loop"
 #: LeRobot's ACT from the LeRobot round trip (``spvtp-bench lerobot reference``): its variant, seeds and steps
@@ -89,7 +91,8 @@ def models() -> tuple[Model, ...]:
     out += [Model(f"spot-cpu-pretrained-{v}", "spot", v, PRETRAINED_SEEDS, "cpu-pretrained")
             for v in PRETRAINED_VARIANTS]
     out.append(Model(ACT, "lerobot", lerobot_plan.VARIANT, lerobot_plan.SEEDS))
-    out += [Model(f"spot-cpu-{PROMPTED}-{c}", "spot", PROMPTED, (42,), "cpu", c) for c in CONDITIONS]
+    out += [Model(f"spot-{p}-{PROMPTED}-{c}", "spot", PROMPTED, (42,), p, c)
+            for p in INTERVENTION_PRESETS for c in CONDITIONS]
     return tuple(out)
 
 
@@ -325,8 +328,10 @@ FINDINGS = (
      f"spot-cpu-pretrained-{PROMPTED}", "spot-cpu-pretrained-none"),
     ("visual-prompt-pretrained", "the visual prompt with the pretrained encoder: BBox + visual against BBox",
      f"spot-cpu-pretrained-{PROMPTED}", "spot-cpu-pretrained-bbox"),
-    *[(f"intervention-{c}", f"the correct prompt against {c}", f"spot-cpu-{PROMPTED}", f"spot-cpu-{PROMPTED}-{c}")
-      for c in CONDITIONS],
+    *[(f"intervention-{c}", f"the correct prompt against {c}, random-init encoder", f"spot-cpu-{PROMPTED}",
+       f"spot-cpu-{PROMPTED}-{c}") for c in CONDITIONS],
+    *[(f"intervention-pretrained-{c}", f"the correct prompt against {c}, pretrained frozen encoder",
+       f"spot-cpu-pretrained-{PROMPTED}", f"spot-cpu-pretrained-{PROMPTED}-{c}") for c in CONDITIONS],
 )
 
 

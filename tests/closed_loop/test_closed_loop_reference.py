@@ -13,7 +13,7 @@ from spvtp_bench.reference import closed_loop as ref
 
 def test_the_plan_names_every_model_and_trains_only_what_the_spot_plan_does_not(tmp_path: Path) -> None:
     names = [m.name for m in ref.models()]
-    assert len(names) == len(set(names)) == 5 + 7 + 4 + 1 + 4
+    assert len(names) == len(set(names)) == 5 + 7 + 4 + 1 + 4 * 2
     steps = ref.plan(ref.Options(scale="tiny"), tmp_path)
     trains = [s for s in steps if s.stage == "train"]
     assert len(trains) == 7 + 4 * 3  # every SPOT checkpoint, none trained by a SPOT plan here (ACT: never)
@@ -25,9 +25,11 @@ def test_the_plan_names_every_model_and_trains_only_what_the_spot_plan_does_not(
     assert all("$W/runs/bbox-s42" not in s.shown() for s in again)
     assert not [s for s in ref.plan(ref.Options(scale="tiny", train=False), tmp_path) if s.stage == "train"]
     rollouts = [s for s in steps if s.stage == "rollout"]
-    assert len(rollouts) == 5 + 7 + 4 * 3 + 3 + 4
+    assert len(rollouts) == 5 + 7 + 4 * 3 + 3 + 4 * 2
     assert len([s for s in steps if s.stage == "score"]) == len(rollouts)  # each seed scored on its own
     assert any("--condition swap" in s.shown() for s in rollouts)
+    swaps = [s.shown() for s in rollouts if "--condition swap" in s.shown()]
+    assert len(swaps) == 2 and any("runs/cpu-pretrained/vision_bbox_and_bbox-s42" in x for x in swaps)
     act = [s.shown() for s in rollouts if "--predictor lerobot" in s.shown()]
     assert [("--seed 42" in a, "--seed 0" in a, "--seed 1" in a) for a in act] == [
         (True, False, False), (False, True, False), (False, False, True)]
