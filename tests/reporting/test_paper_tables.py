@@ -357,7 +357,9 @@ def test_tables_cli_user_errors_are_one_line(tmp_path: Path, fakes: dict) -> Non
                       (["--no-paper"], "nothing to show"),
                       (["--row", f"a={fakes['mine'][0]}", "--row", f"b={fakes['foreign'][0]}"],
                        "rows from different protocols"),
-                      (["--row", f"a={fakes['mine'][0]}", "--row", f"a={fakes['other'][0]}"], "share a name")):
+                      (["--row", f"a={fakes['mine'][0]}", "--row", f"a={fakes['other'][0]}"], "share a name"),
+                      (["--table", "baseline-results", "--reference", "small", "--mix-protocols", "--row",
+                        f"zero-motion={fakes['mine'][0]}"], "is named like a reference row")):
         code, out = run("tables", *args)
         assert code == 2 and out.startswith("error: ") and msg in out and "Traceback" not in out, (args, out)
 

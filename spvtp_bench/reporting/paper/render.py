@@ -448,6 +448,10 @@ def make_tables(labels: Sequence[str] = (), paper: bool = True, rows: Sequence[s
     views = []
     for label in chosen:  # tables chosen for the results take only the results that fit them
         ref, ref_notes = refs(label) if refs is not None else ([], [])
+        clash = sorted({r.name for r in ref} & set(names))
+        if clash:  # a row set is found by its name (the closed-loop column among others): one name, one set
+            raise ConfigError(f"--row {clash[0]!r} is named like a reference row of --reference {reference}",
+                              fix="name your --row differently: NAME=RESULTS")
         shown = [*ref, *loaded]
         view = build_table(load_paper_table(label), paper=paper, results=shown,
                            allow_mixed_protocols=allow_mixed_protocols, only_fitting=bool(shown) and not labels)
