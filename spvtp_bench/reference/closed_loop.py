@@ -44,6 +44,7 @@ from typing import Any
 
 from ..errors import ConfigError
 from ..paths import REFERENCE_ROOT
+from ..reporting.paper.results import CLOSED_LOOP_FOLDER
 from . import lerobot as lerobot_plan
 from . import plan as engine
 from .plan import Step, W, data_options, data_root, machine_roots, manifest_path, scrub, timing_kept, timing_record
@@ -62,7 +63,7 @@ PRETRAINED_SEEDS = (42, 0, 1)
 CONDITIONS = ("shuffle-target", "shuffle-object", "swap", "missing-target")
 INTERVENTION_PRESETS = ("cpu", "cpu-pretrained")
 PROMPTED = "vision_bbox_and_bbox"
-FOLDER = "closed-loop"
+FOLDER = CLOSED_LOOP_FOLDER  # the reference folder's name, as the tables read it
 #: LeRobot's ACT from the LeRobot round trip (``spvtp-bench lerobot reference``): its variant, seeds and steps
 ACT = "lerobot-act"
 

@@ -175,20 +175,19 @@ def _with_closed_loop(table: PaperTable, part: Part, groups: list[Group], n_pape
         hit = [x for x in (res.closed_loop if res else ()) if x[0] == row.source.get("condition")]
         return (hit[0][1], hit[0][2]) if hit else None
 
-    added = [(r, i) for i, g in enumerate(groups) for r in g.rows[(n_paper[i] if i < len(n_paper) else 0):]]
-    looped = [(r, x) for r, i in added if (x := loop(r, i)) is not None]
-    if not looped or len(part.header_latex) != 1:
+    # each added row's value, once: (group, row) -> (success, seeds); the paper's rows (the first n_paper) take none
+    values = {(i, k): x for i, g in enumerate(groups) for k, r in enumerate(g.rows)
+              if k >= (n_paper[i] if i < len(n_paper) else 0) and (x := loop(r, i)) is not None}
+    if not values or len(part.header_latex) != 1:
         return part, groups, []
+    looped = [(groups[i].rows[k], x) for (i, k), x in values.items()]
     head = part.header_latex[0].rstrip().removesuffix("\\\\").rstrip()
     part = replace(part, colspec=part.colspec + "c", header_latex=(head + " & CL success (\\%) \\\\",),
                    columns=(*part.columns, LOOP_COLUMN))
-    out = []
-    for i, g in enumerate(groups):
-        n = n_paper[i] if i < len(n_paper) else 0
-        rows = [replace(r, cells=(*r.cells, (None,) if k < n or (x := loop(r, i)) is None else
-                                  (Num(100.0 * x[0], LOOP_COLUMN.decimals[0]),)))
-                for k, r in enumerate(g.rows)]
-        out.append(replace(g, rows=tuple(rows)))
+    out = [replace(g, rows=tuple(replace(r, cells=(*r.cells, (None,) if (i, k) not in values else
+                                                   (Num(100.0 * values[i, k][0], LOOP_COLUMN.decimals[0]),)))
+                                 for k, r in enumerate(g.rows)))
+           for i, g in enumerate(groups)]
     seeds = "; ".join(dict.fromkeys(f"{r.name} s{'/'.join(map(str, x[1]))}" for r, x in looped))
     note = ("CL success (%): closed-loop task success in the synthetic twin (the scale's closed-loop/ reference "
             "folder, `spvtp-bench closed-loop reference`), not a metric of the paper (its rows: --); shown where the "
