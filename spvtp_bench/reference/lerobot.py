@@ -42,6 +42,7 @@ from typing import Any
 from ..errors import ConfigError
 from ..io import atomic_write_json
 from ..paths import PROTOCOLS_ROOT, REFERENCE_ROOT
+from ..reporting.paper.results import NOT_ROLLED_OUT, closed_loop_rates, closed_loop_text
 from ..values import quote
 from . import plan as engine
 from .baselines import scale_dir
@@ -523,17 +524,25 @@ def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence
         if not (lr / "runs.json").is_file():
             continue
         runs = json.loads((lr / "runs.json").read_text(encoding="utf-8"))
-        rows = [(f"LeRobot ACT (`{VARIANT}`), {runs['runs'][0]['steps']} steps", lr / POLICY / "all" / "summary.json"),
+        # (label, summary, the closed-loop model that is this row's model)
+        rows = [(f"LeRobot ACT (`{VARIANT}`), {runs['runs'][0]['steps']} steps", lr / POLICY / "all" / "summary.json",
+                 f"lerobot-{POLICY}"),
                 (f"SPOT, BBox + visual (`{VARIANT}`), random-init encoder", folder / "spot" / VARIANT / "all" /
-                 "summary.json"),
-                (f"{BASELINE} (best simple baseline)", folder / f"{BASELINE}.json")]
-        lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |",
-                 "|---|---|" + "---|" * len(COLUMNS)]
-        for label, f in rows:
-            if f.is_file():
-                doc = json.loads(f.read_text(encoding="utf-8"))
-                lines.append(f"| {label} | {', '.join(str(x) for x in doc['seeds'])} | " + " | ".join(
-                    _cell(doc["metrics"], doc.get("metrics_std"), k, d) for k, _, d in COLUMNS) + " |")
+                 "summary.json", f"spot-cpu-{VARIANT}"),
+                (f"{BASELINE} (best simple baseline)", folder / f"{BASELINE}.json", BASELINE)]
+        docs = [(label, json.loads(f.read_text(encoding="utf-8")), model) for label, f, model in rows if f.is_file()]
+        # the closed-loop success where the scale has a closed-loop reference of the very checkpoints scored here
+        # (as in the SPOT tables: ``results.closed_loop_text``); no column before the closed loop rolled any out
+        rates = closed_loop_rates(folder)
+        loops = [closed_loop_text(rates, model, doc) for _, doc, model in docs]
+        looped = any(c != NOT_ROLLED_OUT for c in loops)
+        lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
+                 + (" closed-loop success % (seeds) |" if looped else ""),
+                 "|---|---|" + "---|" * (len(COLUMNS) + looped)]
+        for (label, doc, _), loop in zip(docs, loops, strict=True):
+            lines.append(f"| {label} | {', '.join(str(x) for x in doc['seeds'])} | " + " | ".join(
+                _cell(doc["metrics"], doc.get("metrics_std"), k, d) for k, _, d in COLUMNS) + " |"
+                + (f" {loop} |" if looped else ""))
         text = "\n".join(lines)
         sentences = []
         for name, what in ((f"{POLICY}-vs-{BASELINE}", f"ACT minus {BASELINE}"),

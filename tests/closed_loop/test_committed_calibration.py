@@ -55,6 +55,11 @@ def test_the_readme_tables_show_the_closed_loop_success_of_the_same_models(tmp_p
     cpu = spot_table(small, "cpu")
     assert "| closed-loop success % (seeds) |" in cpu and "| 0.0 (s42) |" in cpu
     assert "closed-loop" not in spot_table(small, "cpu-finetune")  # the closed loop rolls none of its models out
+    from spvtp_bench.reference.lerobot import lerobot_blocks
+
+    act = lerobot_blocks(small.parent)["lerobot-small"].splitlines()  # the committed ACT is the one rolled out
+    assert act[0].endswith("| C@10 % | closed-loop success % (seeds) |")
+    assert next(x for x in act if x.startswith("| LeRobot ACT")).endswith("| 0.0 (s42/0/1) |")
     assert closed_loop_text(rates, "prompt-retrieval", {"seeds": [0, 1], "per_seed": []}) == UNVERIFIED
 
 

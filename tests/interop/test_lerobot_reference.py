@@ -525,6 +525,7 @@ def test_the_round_trip_runs_end_to_end_on_tiny(tiny_root: Path, tmp_path: Path,
         assert str(work).encode() not in data, rel
     text = lr.lerobot_blocks(ref, scales=("tiny",))["lerobot-tiny"]
     assert "LeRobot ACT (`vision_bbox_and_bbox`), 4 steps" in text and "ACT minus SPOT (BBox + visual): FDE" in text
+    assert "closed-loop" not in text  # no closed-loop reference of this scale: no column
 
     # a rerun: nothing trained, exported or predicted again; the committed files the same (timing aside)
     before = _tree(dest)
