@@ -529,7 +529,9 @@ def test_the_training_times_say_what_they_measure(tmp_path: Path) -> None:
     assert "2 trainings (`runs.json`), 10.0-15.0 min of training each, on the machine" in sentence(timed)
     assert "rendering version 3" in sentence(timed) and "pause" not in sentence(timed)
     mixed = sentence([*timed, {"variant": "none", "wall_s": 1800.0}])
-    assert "10.0-15.0 min of training each (2); 30.0 min each from start to finish (1, recorded before " in mixed
+    assert ("3 trainings (`runs.json`): 2 timed in training alone, 10.0-15.0 min each; 1 recorded before training "
+            "time was, 30.0 min each from start to finish (a training resumed in a later session counts the pause); "
+            "on the machine") in mixed
     assert "counts the pause" in sentence([{"variant": "none", "wall_s": 60.0}])
     assert sentence([{"variant": "none"}]) == ""
 

@@ -114,16 +114,16 @@ def _training_times(folder: Path) -> str:
         lo, hi = f"{min(minutes):.1f}", f"{max(minutes):.1f}"
         return lo if lo == hi else f"{lo}-{hi}"
 
-    parts = []
+    pause = "(a training resumed in a later session counts the pause)"
+    where = f"on the machine that ran them, one core each, two at a time{drawn}."
+    head = f"\n\n{len(runs)} trainings (`runs.json`)"
+    if timed and spans:  # each kind counted and named
+        return (f"{head}: {len(timed)} timed in training alone, {span([r['train_s'] / 60 for r in timed])} min each; "
+                f"{len(spans)} recorded before training time was, {span([r['wall_s'] / 60 for r in spans])} min each "
+                f"from start to finish {pause}; {where}")
     if timed:
-        parts.append(f"{span([r['train_s'] / 60 for r in timed])} min of training each"
-                     + (f" ({len(timed)})" if spans else ""))
-    if spans:
-        parts.append(f"{span([r['wall_s'] / 60 for r in spans])} min each from start to finish"
-                     + (f" ({len(spans)}, recorded before training time was)" if timed else "")
-                     + " (a training resumed in a later session counts the pause)")
-    return (f"\n\n{len(runs)} trainings (`runs.json`), {'; '.join(parts)}, on the machine that ran them, one core "
-            f"each, two at a time{drawn}.")
+        return f"{head}, {span([r['train_s'] / 60 for r in timed])} min of training each, {where}"
+    return f"{head}, {span([r['wall_s'] / 60 for r in spans])} min each from start to finish {pause}, {where}"
 
 
 def encoder_table(folder: Path) -> str | None:
