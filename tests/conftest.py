@@ -58,3 +58,23 @@ def tiny_gt(tiny_root: Path, tiny_manifest_path: Path, tmp_path_factory: pytest.
     out = tmp_path_factory.mktemp("gt") / "gt"
     build_gt(tiny_root, load_manifest(tiny_manifest_path), out)
     return out
+
+
+@pytest.hookimpl(trylast=True)  # after -k and -m deselected what will not run
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Start the long sub-suites of the collected modules now, so they run beside the rest (a test module that
+    defines ``start_in_background`` has one: ``tests/interop/test_python312.py``), and move their tests, which wait
+    for them, to the end of the run."""
+    if config.getoption("collectonly"):
+        return
+    started, waiting = [], []
+    for item in items:
+        module = getattr(item, "module", None)
+        start = getattr(module, "start_in_background", None)
+        if callable(start):
+            waiting.append(item)
+            if module not in started:
+                started.append(module)
+                start()
+    if waiting:
+        items[:] = [x for x in items if x not in waiting] + waiting
