@@ -515,7 +515,7 @@ def _timing_sentence(runs: dict[str, Any], timing_file: Path) -> str:
 def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence[str] = ("small",)) -> dict[str, str]:
     """The README's LeRobot blocks, by name, from the committed JSON (none before the folder exists), and the
     recipe (``lerobot-recipe``) from the code."""
-    from .spot_readme import COLUMNS, _cell, _delta
+    from .spot_readme import _delta, metrics_table
 
     blocks = {"lerobot-recipe": recipe_block()}
     for scale in scales:
@@ -530,20 +530,12 @@ def lerobot_blocks(reference_root: str | Path = REFERENCE_ROOT, scales: Sequence
                 (f"SPOT, BBox + visual (`{VARIANT}`), random-init encoder", folder / "spot" / VARIANT / "all" /
                  "summary.json", f"spot-cpu-{VARIANT}"),
                 (f"{BASELINE} (best simple baseline)", folder / f"{BASELINE}.json", BASELINE)]
-        docs = [(label, json.loads(f.read_text(encoding="utf-8")), model) for label, f, model in rows if f.is_file()]
         # the closed-loop success where the scale has a closed-loop reference of the very checkpoints scored here
         # (as in the SPOT tables: ``results.closed_loop_text``); no column before the closed loop rolled any out
         rates = closed_loop_rates(folder)
-        loops = [closed_loop_text(rates, model, doc) for _, doc, model in docs]
-        looped = any(c != NOT_ROLLED_OUT for c in loops)
-        lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
-                 + (" closed-loop success % (seeds) |" if looped else ""),
-                 "|---|---|" + "---|" * (len(COLUMNS) + looped)]
-        for (label, doc, _), loop in zip(docs, loops, strict=True):
-            lines.append(f"| {label} | {', '.join(str(x) for x in doc['seeds'])} | " + " | ".join(
-                _cell(doc["metrics"], doc.get("metrics_std"), k, d) for k, _, d in COLUMNS) + " |"
-                + (f" {loop} |" if looped else ""))
-        text = "\n".join(lines)
+        table = [(label, doc["seeds"], doc["metrics"], doc.get("metrics_std"), closed_loop_text(rates, model, doc))
+                 for label, f, model in rows if f.is_file() and (doc := json.loads(f.read_text(encoding="utf-8")))]
+        text = metrics_table(table, any(r[-1] != NOT_ROLLED_OUT for r in table))
         sentences = []
         for name, what in ((f"{POLICY}-vs-{BASELINE}", f"ACT minus {BASELINE}"),
                            (f"{POLICY}-vs-spot-{VARIANT}", "ACT minus SPOT (BBox + visual)")):

@@ -79,17 +79,24 @@ def spot_table(folder: Path, preset: str = "cpu") -> str:
         doc = json.loads(base.read_text(encoding="utf-8"))
         rows.append((f"{BASELINE} (best simple baseline)", doc["seeds"], doc["metrics"], None,
                      closed_loop_text(rates, BASELINE, doc)))
+    any_doc = next(iter(s["variants"].values()))
+    head = (f"{any_doc['metrics']['n_samples']:,} validation samples, protocol `{any_doc['protocol_id'][:12]}`, "
+            f"correct prompt, `{preset}` preset ({ENCODER_LABELS.get(preset, 'backbone as configured')}); "
+            "mean ± standard deviation over seeds:")
+    return head + "\n\n" + metrics_table(rows, looped) + _training_times(folder / reference_folder(preset))
+
+
+def metrics_table(rows: Sequence[tuple[str, Sequence[Any], dict[str, Any], dict[str, Any] | None, str]],
+                  looped: bool) -> str:
+    """A README table of models: each row (label, seeds, metrics, their std or None, its closed-loop cell) in
+    :data:`COLUMNS`, and the closed-loop column when ``looped``."""
     lines = ["| model | seeds | " + " | ".join(label for _, label, _ in COLUMNS) + " |"
              + (" closed-loop success % (seeds) |" if looped else ""),
              "|---|---|" + "---|" * (len(COLUMNS) + looped)]
     for label, seeds, m, sd, loop in rows:
         lines.append(f"| {label} | {', '.join(str(x) for x in seeds)} | "
                      + " | ".join(_cell(m, sd, k, d) for k, _, d in COLUMNS) + " |" + (f" {loop} |" if looped else ""))
-    any_doc = next(iter(s["variants"].values()))
-    head = (f"{any_doc['metrics']['n_samples']:,} validation samples, protocol `{any_doc['protocol_id'][:12]}`, "
-            f"correct prompt, `{preset}` preset ({ENCODER_LABELS.get(preset, 'backbone as configured')}); "
-            "mean ± standard deviation over seeds:")
-    return head + "\n\n" + "\n".join(lines) + _training_times(folder / reference_folder(preset))
+    return "\n".join(lines)
 
 
 def _training_times(folder: Path) -> str:
